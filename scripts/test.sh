@@ -1,0 +1,7 @@
+#!/usr/bin/env bash
+# Run the whole test suite, slow tests included (sets up .venv/ first when needed).
+# Extra arguments go to pytest, e.g. `bash scripts/test.sh -m "not slow"` for the fast set.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+exec .venv/bin/python -m pytest -m "slow or not slow" "$@"

@@ -1,0 +1,69 @@
+"""One entry point: ``python -m src.cli <command> ...``.
+
+``fit``/``validate``/``test``/``predict`` go to LightningCLI (the diffusion stage);
+the other commands are the project's own. Each command's module is imported only when
+it runs, so ``collect`` does not pay for importing torch's training stack and a
+broken optional stage cannot break the others.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
+
+# command -> (module, function, one-line help); each function takes the remaining argv.
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "quickstart": ("src.quickstart", "main", "the main job: dataset → frame pairs → preview"),
+    "collect": ("src.kitchen.collect", "main", "record scripted-expert episodes to Minari"),
+    "pairs": ("src.data.cli", "main", "build the frame-pair cache and a preview PNG"),
+}
+
+BENCHMARKS: dict[str, tuple[str, str, str]] = {
+    "render": ("src.kitchen.bench_render", "main", "our renderer vs FrankaKitchen-v1 rgb_array"),
+    "expert": ("src.kitchen.bench_expert", "main", "scripted expert success per task"),
+    "sampler": ("src.diffusion.bench_sampler", "main", "diffusion samplers vs copy-current"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: python -m src.cli <command> [options]", "", "commands:"]
+    for name in LIGHTNING_SUBCOMMANDS:
+        lines.append(f"  {name:<12} LightningCLI {name} of the subgoal diffusion model")
+    for name, (_, _, text) in COMMANDS.items():
+        lines.append(f"  {name:<12} {text}")
+    lines.append(f"  {'bench':<12} benchmarks: " + ", ".join(BENCHMARKS))
+    for name, (_, _, text) in BENCHMARKS.items():
+        lines.append(f"    bench {name:<8} {text}")
+    return "\n".join(lines)
+
+
+def _run(target: tuple[str, str, str], argv: list[str]) -> int:
+    module_name, function_name, _ = target
+    result = getattr(importlib.import_module(module_name), function_name)(argv)
+    return int(result or 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0 if argv else 2
+    command, rest = argv[0], argv[1:]
+    if command in LIGHTNING_SUBCOMMANDS:
+        return _run(("src.diffusion.cli", "main", ""), argv)
+    if command in COMMANDS:
+        return _run(COMMANDS[command], rest)
+    if command == "bench":
+        if not rest or rest[0] not in BENCHMARKS:
+            known = ", ".join(BENCHMARKS)
+            print(f"bench needs one of: {known} (got {rest[:1] or 'nothing'})", file=sys.stderr)
+            return 2
+        return _run(BENCHMARKS[rest[0]], rest[1:])
+    print(f"unknown command {command!r}\n\n{_usage()}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

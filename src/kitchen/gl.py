@@ -1,0 +1,36 @@
+"""Headless OpenGL selection for MuJoCo.
+
+MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is first imported, so this module must
+run before that import; ``src.kitchen`` imports it first for that reason.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+GL_INSTALL_HINT = (
+    "MuJoCo could not create an OpenGL context for offscreen rendering. On Debian/Ubuntu "
+    "install Mesa's EGL and OSMesa libraries (`apt-get install libegl1 libgl1-mesa-dri "
+    "libosmesa6`) and use MUJOCO_GL=egl (GPU or llvmpipe) or MUJOCO_GL=osmesa (software); "
+    "with a display, MUJOCO_GL=glfw. MUJOCO_GL is currently {value!r}."
+)
+
+
+def configure_headless_gl() -> str | None:
+    """Select ``MUJOCO_GL=egl`` on a Linux machine without a display, if the user set none.
+
+    A value the user set always wins. Returns the value in force afterwards.
+    """
+    if "MUJOCO_GL" not in os.environ:
+        no_display = not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY")
+        if sys.platform.startswith("linux") and no_display:
+            os.environ["MUJOCO_GL"] = "egl"
+            # PyOpenGL, used by gymnasium's MuJoCo renderer, needs the same platform.
+            os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    return os.environ.get("MUJOCO_GL")
+
+
+def gl_error(cause: BaseException) -> RuntimeError:
+    """The error to raise when no GL backend works, naming what to install."""
+    return RuntimeError(GL_INSTALL_HINT.format(value=os.environ.get("MUJOCO_GL")))

@@ -1,0 +1,1 @@
+"""Small helpers shared by every stage (no stage imports here)."""

@@ -1,0 +1,62 @@
+"""Shared fixtures: CPU only, a private Minari store, a small kitchen dataset."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")  # tests run on the CPU, always
+
+import src.kitchen  # noqa: E402,F401  (headless GL before anything imports MuJoCo)
+
+
+@pytest.fixture(scope="session")
+def minari_store(tmp_path_factory):
+    """A private ``MINARI_DATASETS_PATH`` for the whole session (never ~/.minari)."""
+    path = tmp_path_factory.mktemp("minari")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("MINARI_DATASETS_PATH", str(path))
+        yield path
+
+
+def record_random_kitchen_dataset(dataset_id: str, episodes: int, steps: int, seed: int = 0):
+    """A small FrankaKitchen dataset recorded through ``minari.DataCollector`` with
+    random actions: real kitchen states, no downloads."""
+    import gymnasium as gym
+    import gymnasium_robotics
+    from minari import DataCollector
+
+    gym.register_envs(gymnasium_robotics)
+    env = DataCollector(
+        gym.make(
+            "FrankaKitchen-v1",
+            tasks_to_complete=["kettle", "microwave"],
+            max_episode_steps=steps,
+            disable_env_checker=True,
+        )
+    )
+    env.action_space.seed(seed)
+    for episode in range(episodes):
+        env.reset(seed=seed + episode)
+        for _ in range(steps):
+            *_, terminated, truncated, _ = env.step(env.action_space.sample())
+            if terminated or truncated:
+                break
+    dataset = env.create_dataset(
+        dataset_id=dataset_id,
+        algorithm_name="random actions (tests)",
+        author="dreamer-policy tests",
+        author_email="tests@example.com",
+        code_permalink="https://example.com/dreamer-policy",
+        description="random-action FrankaKitchen episodes for tests",
+        eval_env=env.env.spec,
+    )
+    env.close()
+    return dataset
+
+
+@pytest.fixture(scope="session")
+def random_kitchen_dataset(minari_store):
+    """4 random-action episodes of 12 steps (13 states each) under ``test/kitchen-random-v0``."""
+    return record_random_kitchen_dataset("test/kitchen-random-v0", episodes=4, steps=12)

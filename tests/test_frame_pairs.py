@@ -1,0 +1,204 @@
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from src.data import DatasetNotFoundError, FramePairDataModule, FramePairSpec, split_episodes
+from src.data.episodes import pair_offsets, truncate_at_last_completion
+from src.data.frame_pairs import cache_key, cache_path, load_or_build_frame_pairs
+from src.kitchen.tasks import OBS_ELEMENT_GOALS, OBS_ELEMENT_INDICES, last_completion_step
+
+SIZE = 32
+DATASET = "test/kitchen-random-v0"
+
+
+def _spec(**overrides):
+    return FramePairSpec(
+        **{"dataset_id": DATASET, "k": 5, "num_episodes": None, "image_size": SIZE, **overrides}
+    )
+
+
+def _set_task_state(observation, task, value):
+    """Write ``value`` into the observation's copy of ``task``'s sim joints."""
+    qpos_index = OBS_ELEMENT_INDICES[task]
+    obs_index = np.where(qpos_index < 9, qpos_index, qpos_index + 9)
+    observation[obs_index] = value
+
+
+def test_truncation_at_last_completion():
+    observations = np.zeros((20, 59))
+    for t in range(20):
+        _set_task_state(observations[t], "kettle", OBS_ELEMENT_GOALS["kettle"] + 1.0)
+    for t in range(6, 20):  # kettle reaches its goal at step 6, microwave at step 11
+        _set_task_state(observations[t], "kettle", OBS_ELEMENT_GOALS["kettle"])
+    for t in range(11, 20):
+        _set_task_state(observations[t], "microwave", OBS_ELEMENT_GOALS["microwave"])
+    assert last_completion_step(observations, ["kettle"]) == 6
+    assert last_completion_step(observations, ["kettle", "microwave"]) == 11
+    kept, last = truncate_at_last_completion(observations, ["kettle", "microwave"])
+    assert last == 11 and len(kept) == 12
+    never = np.zeros((7, 59))
+    _set_task_state(never[0], "kettle", OBS_ELEMENT_GOALS["kettle"] + 1.0)
+    never[:] = never[0]
+    kept, last = truncate_at_last_completion(never, ["kettle"])
+    assert last is None and len(kept) == 7
+
+
+def test_pair_offsets():
+    np.testing.assert_array_equal(pair_offsets(8, 5), [0, 1, 2])
+    assert len(pair_offsets(5, 5)) == 0
+    with pytest.raises(ValueError):
+        pair_offsets(8, 0)
+
+
+def test_pair_count_offsets_and_episodes(random_kitchen_dataset, tmp_path):
+    pairs, _ = load_or_build_frame_pairs(_spec(), tmp_path, progress=False)
+    # 4 episodes of 13 states each (random actions complete no task: nothing truncated).
+    assert len(pairs.frames) == 4 * 13
+    assert len(pairs) == 4 * (13 - 5)
+    np.testing.assert_array_equal(pairs.future - pairs.current, 5)
+    np.testing.assert_array_equal(
+        pairs.frame_episode[pairs.current], pairs.frame_episode[pairs.future]
+    )
+    assert sorted(pairs.episode_ids) == [0, 1, 2, 3]
+    # Pairs follow the dataset: the future frame is what the state k steps later looks like.
+    from src.kitchen.render import KitchenRenderer
+
+    episode = next(random_kitchen_dataset.iterate_episodes(episode_indices=[2]))
+    with KitchenRenderer(SIZE, "fast") as renderer:
+        expected = renderer.render_observation(episode.observations["observation"][7])
+    first_of_episode = int(np.flatnonzero(pairs.frame_episode[pairs.current] == 2)[0])
+    np.testing.assert_array_equal(pairs.frames[pairs.future[first_of_episode + 2]], expected)
+
+
+def test_first_n_episodes(random_kitchen_dataset, tmp_path):
+    pairs, _ = load_or_build_frame_pairs(_spec(num_episodes=2, k=3), tmp_path, progress=False)
+    assert sorted(pairs.episode_ids) == [0, 1]
+    assert len(pairs) == 2 * (13 - 3)
+
+
+def test_frames_are_not_blank(random_kitchen_dataset, tmp_path):
+    pairs, _ = load_or_build_frame_pairs(_spec(num_episodes=1), tmp_path, progress=False)
+    assert pairs.frames.dtype == np.uint8
+    assert pairs.frames.std(axis=(1, 2)).min() > 20
+    assert all(len(np.unique(f)) > 32 for f in pairs.frames)
+
+
+def test_cache_round_trips_and_is_reused(random_kitchen_dataset, tmp_path, monkeypatch):
+    built, path = load_or_build_frame_pairs(_spec(num_episodes=2), tmp_path, progress=False)
+    assert path.exists() and path.suffix == ".npz"
+
+    def no_rendering(*args, **kwargs):
+        raise AssertionError("a valid cache must not be re-rendered")
+
+    monkeypatch.setattr("src.data.frame_pairs.render_frame_pairs", no_rendering)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        loaded, same_path = load_or_build_frame_pairs(
+            _spec(num_episodes=2), tmp_path, progress=False
+        )
+    assert same_path == path
+    for name in ("frames", "frame_episode", "current", "future"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(built, name))
+        assert getattr(loaded, name).dtype == getattr(built, name).dtype
+    assert not list(tmp_path.glob(".*"))  # no temporary files left behind
+
+
+def test_cache_key_separates_settings(random_kitchen_dataset):
+    base = cache_key(_spec(), 4, 48, ["kettle"])
+    for change in ({"k": 3}, {"image_size": 64}, {"num_episodes": 2}, {"render_preset": "full"}):
+        other = cache_key(_spec(**change), 4, 48, ["kettle"])
+        assert cache_path("c", other) != cache_path("c", base)
+    assert cache_path("c", cache_key(_spec(), 5, 60, ["kettle"])) != cache_path("c", base)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip_byte", "garbage"])
+def test_corrupt_cache_is_rebuilt_with_warning(random_kitchen_dataset, tmp_path, damage):
+    built, path = load_or_build_frame_pairs(_spec(num_episodes=1), tmp_path, progress=False)
+    raw = bytearray(path.read_bytes())
+    if damage == "truncate":
+        raw = raw[: len(raw) // 2]
+    elif damage == "flip_byte":
+        raw[len(raw) // 2] ^= 0xFF  # inside the frames array
+    else:
+        raw = bytearray(b"not a cache at all")
+    path.write_bytes(bytes(raw))
+    with pytest.warns(UserWarning, match="rebuilding"):
+        rebuilt, _ = load_or_build_frame_pairs(_spec(num_episodes=1), tmp_path, progress=False)
+    np.testing.assert_array_equal(rebuilt.frames, built.frames)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_or_build_frame_pairs(_spec(num_episodes=1), tmp_path, progress=False)
+
+
+def test_stale_cache_is_rebuilt_with_warning(random_kitchen_dataset, tmp_path):
+    _, path = load_or_build_frame_pairs(_spec(num_episodes=1), tmp_path, progress=False)
+    import json
+
+    with np.load(path) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    header = json.loads(str(arrays["header"]))
+    header["states_sha256"] = "0" * 64  # as if the dataset had been re-made under the same id
+    arrays["header"] = np.array(json.dumps(header))
+    np.savez(path, **arrays)
+    with pytest.warns(UserWarning, match="stale"):
+        load_or_build_frame_pairs(_spec(num_episodes=1), tmp_path, progress=False)
+
+
+def test_split_by_episode_is_seeded_and_disjoint():
+    ids = np.arange(10)
+    train, val = split_episodes(ids, 0.2, seed=1)
+    assert len(val) == 2 and len(train) == 8
+    assert not set(train) & set(val) and set(train) | set(val) == set(ids)
+    np.testing.assert_array_equal(split_episodes(ids, 0.2, seed=1)[1], val)
+    assert any(not np.array_equal(split_episodes(ids, 0.2, seed=s)[1], val) for s in range(2, 8))
+    assert len(split_episodes(np.arange(2), 0.01, 0)[1]) == 1
+    with pytest.raises(ValueError):
+        split_episodes(ids, 1.0, 0)
+
+
+def test_datamodule_serves_pairs_split_by_episode(random_kitchen_dataset, tmp_path):
+    dm = FramePairDataModule(
+        dataset_id=DATASET,
+        k=5,
+        num_episodes=None,
+        image_size=SIZE,
+        val_fraction=0.25,
+        batch_size=3,
+        cache_dir=str(tmp_path),
+    )
+    dm.prepare_data()
+    dm.setup("fit")
+    dm.setup("fit")  # idempotent
+    assert len(dm.val_episodes) == 1 and len(dm.train_episodes) == 3
+    train_episodes = set(dm.pairs.frame_episode[dm.train_dataset.current.numpy()])
+    val_episodes = set(dm.pairs.frame_episode[dm.val_dataset.current.numpy()])
+    assert not train_episodes & val_episodes
+    assert len(dm.train_dataset) == 3 * 8 and len(dm.val_dataset) == 8
+    current, future = next(iter(dm.train_dataloader()))
+    assert current.shape == future.shape == (3, 1, SIZE, SIZE)
+    assert current.dtype == torch.float32
+    assert current.min() >= -1 and current.max() <= 1 and current.std() > 0.1
+    val_current, _ = next(iter(dm.val_dataloader()))
+    expected = (
+        torch.from_numpy(dm.pairs.frames[dm.val_dataset.current[0].item()]).float() / 127.5 - 1
+    )
+    torch.testing.assert_close(val_current[0, 0], expected)
+
+
+def test_missing_dataset_names_the_id_and_the_fix(minari_store, tmp_path):
+    dm = FramePairDataModule(
+        dataset_id="nobody/absent-v0", image_size=SIZE, cache_dir=str(tmp_path)
+    )
+    with pytest.raises(DatasetNotFoundError, match=r"nobody/absent-v0.*collect"):
+        dm.prepare_data()
+
+
+def test_bad_settings_fail_early():
+    with pytest.raises(ValueError, match="k"):
+        FramePairSpec(k=0)
+    with pytest.raises(ValueError, match="preset"):
+        FramePairSpec(render_preset="ultra")
+    with pytest.raises(ValueError, match="unknown kitchen task"):
+        FramePairSpec(tasks=("kettle", "dishwasher"))

@@ -202,3 +202,19 @@ def test_bad_settings_fail_early():
         FramePairSpec(render_preset="ultra")
     with pytest.raises(ValueError, match="unknown kitchen task"):
         FramePairSpec(tasks=("kettle", "dishwasher"))
+
+
+def test_pairs_command_writes_cache_and_preview(random_kitchen_dataset, tmp_path, capsys):
+    from src.cli import main
+
+    argv = [
+        "pairs", "--config", "configs/data/frame_pairs.yaml",
+        "--pairs.dataset_id", DATASET, "--pairs.image_size", str(SIZE),
+        "--pairs.num_episodes", "2", "--cache_dir", str(tmp_path / "cache"),
+        "--preview", str(tmp_path / "preview.png"),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    assert "16 pairs (k = 5) from 2 episodes" in capsys.readouterr().out
+    png = (tmp_path / "preview.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and len(png) > 10_000
+    assert len(list((tmp_path / "cache").glob("*.npz"))) == 1

@@ -8,7 +8,7 @@ import pytest
 
 os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")  # tests run on the CPU, always
 
-import src.kitchen  # noqa: E402,F401  (headless GL before anything imports MuJoCo)
+import src  # noqa: E402,F401  (selects headless GL before any test module imports MuJoCo)
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,6 @@ import gymnasium_robotics
 import numpy as np
 from jsonargparse import ArgumentParser
 
-import src.kitchen  # noqa: F401  (selects headless GL before MuJoCo loads)
 from src.kitchen.render import RENDER_PRESETS, KitchenRenderer
 from src.utils.report import emit_report
 

@@ -52,15 +52,25 @@ RENDER_PRESETS: dict[str, RenderPreset] = {
 }
 
 
-# GL contexts must be freed while EGL is still loaded: at interpreter exit MuJoCo's own
-# finalisers run too late and print EGL errors, so live renderers are closed first.
+# GL contexts must be freed while EGL is still up. MuJoCo's EGL module terminates the
+# display in an atexit hook that it registers when the first context is made; atexit
+# runs hooks last-in first-out, so ours is registered after that, at the first render
+# context, and closes the live renderers before EGL goes away.
 _LIVE_RENDERERS: weakref.WeakSet[KitchenRenderer] = weakref.WeakSet()
+_EXIT_HOOK_REGISTERED = False
 
 
-@atexit.register
 def _close_live_renderers() -> None:
     for renderer in list(_LIVE_RENDERERS):
         renderer.close()
+
+
+def _track(renderer: KitchenRenderer) -> None:
+    global _EXIT_HOOK_REGISTERED
+    if not _EXIT_HOOK_REGISTERED:
+        atexit.register(_close_live_renderers)
+        _EXIT_HOOK_REGISTERED = True
+    _LIVE_RENDERERS.add(renderer)
 
 
 def get_preset(name: str) -> RenderPreset:
@@ -106,7 +116,7 @@ class KitchenRenderer:
         except Exception as error:  # mujoco raises several types for missing GL
             raise gl_error(error) from error
         self._camera = default_camera()
-        _LIVE_RENDERERS.add(self)
+        _track(self)
 
     def render_qpos_qvel(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         """Frame (H, W) uint8 of the sim state (qpos 30, qvel 29)."""

@@ -15,7 +15,7 @@ LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
 
 # command -> (module, function, one-line help); each function takes the remaining argv.
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "quickstart": ("src.quickstart", "main", "the main job: dataset → frame pairs → preview"),
+    "quickstart": ("src.quickstart", "main", "the main job: expert dataset → frame pairs → preview"),
     "collect": ("src.kitchen.collect", "main", "record scripted-expert episodes to Minari"),
     "pairs": ("src.data.cli", "main", "build the frame-pair cache and a preview PNG"),
 }
@@ -24,6 +24,7 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "render": ("src.kitchen.bench_render", "main", "our renderer vs FrankaKitchen-v1 rgb_array"),
     "expert": ("src.kitchen.bench_expert", "main", "scripted expert success per task"),
     "sampler": ("src.diffusion.bench_sampler", "main", "diffusion samplers vs copy-current"),
+    "env": ("src.envs.bench", "main", "DreamerKitchen-v0 vs rendered FrankaKitchen-v1 steps/s"),
 }
 
 

@@ -1,0 +1,73 @@
+"""``python -m src.cli bench expert``: the scripted expert's success rate per task.
+
+Each task gets its own episodes of FrankaKitchen-v1 (default observation noise) with
+only that task to complete, one per seed; an episode ends when the env reports the
+task done or after ``--max_steps``. Mean steps are over the successful episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+
+from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert, run_episode
+from src.kitchen.tasks import validate_tasks
+from src.utils.report import emit_report
+
+
+def benchmark(tasks: list[str], seeds: int, max_steps: int) -> dict[str, dict[str, float]]:
+    """Success rate and mean steps to completion per task, over ``seeds`` episodes."""
+    gym.register_envs(gymnasium_robotics)
+    results = {}
+    for task in tasks:
+        env = gym.make("FrankaKitchen-v1", tasks_to_complete=[task], max_episode_steps=max_steps)
+        expert = KitchenExpert(env, [task])
+        steps = [run_episode(env, expert, seed).completions.get(task) for seed in range(seeds)]
+        env.close()
+        solved = [s for s in steps if s is not None]
+        results[task] = {
+            "success": len(solved) / seeds,
+            "mean_steps": float(np.mean(solved)) if solved else float("nan"),
+        }
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m src.cli bench expert", description=__doc__)
+    parser.add_argument("--seeds", type=int, default=50, help="episodes per task (seeds 0..N-1)")
+    parser.add_argument("--tasks", nargs="+", default=list(SOLVABLE_TASKS), help="tasks to test")
+    parser.add_argument("--max_steps", type=int, default=280, help="step limit per episode")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
+    try:
+        tasks = validate_tasks(args.tasks)
+    except ValueError as error:
+        parser.error(str(error))
+    unsolvable = [t for t in tasks if t not in SOLVABLE_TASKS]
+    if unsolvable:
+        parser.error(f"the expert does not solve {unsolvable}; choose from {list(SOLVABLE_TASKS)}")
+
+    start = time.perf_counter()
+    with warnings.catch_warnings():
+        # Gymnasium's env checker warns that reset and step share an observation buffer.
+        warnings.simplefilter("ignore", UserWarning)
+        results = benchmark(tasks, args.seeds, args.max_steps)
+    rows = [{"task": task, **values} for task, values in results.items()]
+    # NaN is not JSON: a task never solved has no mean steps.
+    summary = {
+        "seeds": args.seeds,
+        "tasks": {
+            task: {k: None if np.isnan(v) else round(v, 4) for k, v in values.items()}
+            for task, values in results.items()
+        },
+    }
+    emit_report(summary, rows, ["task", "success", "mean_steps"])
+    print(f"wall time {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    return 0

@@ -1,0 +1,229 @@
+"""``python -m src.cli collect``: record scripted-expert episodes into a local Minari dataset.
+
+The episodes are FrankaKitchen-v1's own (``observation`` 59-dim plus the
+``achieved_goal``/``desired_goal`` dicts of the configured tasks, like the D4RL kitchen
+datasets), recorded through ``minari.DataCollector`` so the env spec travels with the
+data and ``dataset.recover_environment()`` rebuilds the env. An episode terminates at
+the step its last task is done (the env's own rule), so no idle frames are stored.
+
+The dataset is written under a hidden staging root inside the datasets folder and
+moved into place at the end: an interrupted run leaves nothing under the dataset id.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+import time
+import warnings
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import gymnasium_robotics
+import minari
+import numpy as np
+from jsonargparse import ActionConfigFile, ArgumentParser
+from minari.namespace import NAMESPACE_METADATA_FILENAME
+from minari.storage.datasets_root_dir import get_dataset_path
+from tqdm import tqdm
+
+from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert, run_episode
+from src.kitchen.tasks import validate_tasks
+
+DEFAULT_DESCRIPTION = (
+    "Scripted-expert episodes of FrankaKitchen-v1 (src.kitchen.expert): Cartesian "
+    "waypoints relative to each task's site, damped least-squares IK, joint-velocity "
+    "actions through env.step only. Per-episode randomness in approach, speed, pauses "
+    "and how far each object is moved. Each episode terminates when its last task is done."
+)
+
+
+@dataclass
+class CollectConfig:
+    """What to record.
+
+    Args:
+        dataset_id: Minari dataset id, ``namespace/name-vN``.
+        tasks: kitchen tasks solved in each episode, in this order unless shuffled.
+        shuffle_tasks: draw a new task order per episode.
+        episodes: number of episodes.
+        seed: episode ``i`` resets the env and seeds the expert with ``seed + i``.
+        max_steps: step limit per episode (the env truncates there).
+        robot_noise_ratio: FrankaKitchen-v1's robot observation noise.
+        object_noise_ratio: FrankaKitchen-v1's object observation noise.
+        author: dataset author.
+        author_email: contact for the dataset, if any.
+        description: dataset description.
+        code_permalink: link to the code that made it, if any.
+        overwrite: replace an existing dataset with the same id.
+        progress: show a progress bar.
+    """
+
+    dataset_id: str = "dreamer/kitchen-expert-v0"
+    tasks: list[str] = field(
+        default_factory=lambda: ["microwave", "kettle", "bottom burner", "light switch"]
+    )
+    shuffle_tasks: bool = False
+    episodes: int = 11
+    seed: int = 0
+    max_steps: int = 500
+    robot_noise_ratio: float = 0.01
+    object_noise_ratio: float = 0.0005
+    author: str = "Dreamer Policy"
+    author_email: str | None = None
+    description: str = DEFAULT_DESCRIPTION
+    code_permalink: str | None = None
+    overwrite: bool = False
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        self.tasks = validate_tasks(self.tasks)
+        unsolvable = [t for t in self.tasks if t not in SOLVABLE_TASKS]
+        if unsolvable:
+            raise ValueError(
+                f"the scripted expert does not solve {unsolvable}; tasks must come from "
+                f"{list(SOLVABLE_TASKS)}"
+            )
+        if self.episodes < 1 or self.max_steps < 1:
+            raise ValueError(f"episodes and max_steps must be positive, got {self}")
+
+
+class DatasetExistsError(FileExistsError):
+    """The dataset id is taken and overwriting was not asked for."""
+
+
+@contextlib.contextmanager
+def _datasets_root(path: Path) -> Iterator[None]:
+    """Point Minari (which reads ``MINARI_DATASETS_PATH`` on each call) at ``path``."""
+    previous = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(path)
+    try:
+        yield
+    finally:
+        if previous is None:
+            del os.environ["MINARI_DATASETS_PATH"]
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = previous
+
+
+def make_env(config: CollectConfig) -> gym.Env:
+    gym.register_envs(gymnasium_robotics)
+    return gym.make(
+        "FrankaKitchen-v1",
+        tasks_to_complete=list(config.tasks),
+        max_episode_steps=config.max_steps,
+        robot_noise_ratio=config.robot_noise_ratio,
+        object_noise_ratio=config.object_noise_ratio,
+    )
+
+
+def _install(staged: Path, staging_root: Path, root: Path, dataset_id: str) -> None:
+    """Move the staged dataset directory to ``root/dataset_id`` (replacing what is
+    there), bringing along the namespace metadata Minari wrote for new namespaces."""
+    namespaces = dataset_id.split("/")[:-1]
+    for depth in range(1, len(namespaces) + 1):
+        source = staging_root.joinpath(*namespaces[:depth], NAMESPACE_METADATA_FILENAME)
+        target = root.joinpath(*namespaces[:depth], NAMESPACE_METADATA_FILENAME)
+        if source.exists() and not target.exists():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+    final = root / dataset_id
+    final.parent.mkdir(parents=True, exist_ok=True)
+    old = None
+    if final.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".old", dir=final.parent))
+        os.replace(final, old / final.name)
+    try:
+        os.replace(staged, final)
+    except BaseException:
+        if old is not None:
+            os.replace(old / final.name, final)
+        raise
+    finally:
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def collect_dataset(config: CollectConfig) -> minari.MinariDataset:
+    """Record ``config.episodes`` expert episodes and return the new local dataset."""
+    root = Path(get_dataset_path())
+    final = root / config.dataset_id
+    if final.exists() and not config.overwrite:
+        raise DatasetExistsError(
+            f"Minari dataset {config.dataset_id!r} already exists at {final}; "
+            "pass --overwrite to replace it"
+        )
+    staging = Path(tempfile.mkdtemp(prefix=".collect-", dir=root))
+    try:
+        with _datasets_root(staging), warnings.catch_warnings():
+            # Gymnasium's checker warns that reset and step share an observation
+            # buffer; Minari warns about each optional metadata field left empty.
+            warnings.simplefilter("ignore", UserWarning)
+            env = minari.DataCollector(make_env(config))
+            try:
+                _record(env, config)
+                env.create_dataset(
+                    dataset_id=config.dataset_id,
+                    algorithm_name="scripted expert (src.kitchen.expert.KitchenExpert)",
+                    author=config.author,
+                    author_email=config.author_email,
+                    code_permalink=config.code_permalink,
+                    description=config.description,
+                    requirements=["gymnasium-robotics==1.4.2", "mujoco>=3.2,<3.12"],
+                )
+            finally:
+                env.close()
+        _install(staging / config.dataset_id, staging, root, config.dataset_id)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return minari.load_dataset(config.dataset_id)
+
+
+def _record(env: minari.DataCollector, config: CollectConfig) -> None:
+    rng = np.random.default_rng(config.seed)
+    expert = KitchenExpert(env, config.tasks, rng, shuffle=config.shuffle_tasks)
+    solved = 0
+    bar = tqdm(total=config.episodes, desc="collect", unit="episode", disable=not config.progress)
+    with bar:
+        for episode in range(config.episodes):
+            # The expert holds still once done; the env terminates at the last task.
+            result = run_episode(env, expert, config.seed + episode, stop_when_done=False)
+            solved += len(result.completions) == len(config.tasks)
+            bar.update()
+            bar.set_postfix(steps=result.steps, all_tasks=f"{solved}/{episode + 1}")
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(
+        prog="python -m src.cli collect",
+        description="Record scripted-expert FrankaKitchen-v1 episodes into a Minari dataset.",
+    )
+    parser.add_argument("--config", action=ActionConfigFile, help="a YAML config (configs/data/)")
+    parser.add_class_arguments(CollectConfig, as_group=False)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    namespace = parser.parse_args(argv)
+    values = namespace.as_dict()
+    values.pop("config", None)
+    try:
+        config = CollectConfig(**values)
+    except ValueError as error:
+        parser.error(str(error))
+    start = time.perf_counter()
+    try:
+        dataset = collect_dataset(config)
+    except DatasetExistsError as error:
+        parser.error(str(error))
+    print(
+        f"wrote {config.dataset_id}: {dataset.total_episodes} episodes, "
+        f"{dataset.total_steps} steps in {time.perf_counter() - start:.0f} s "
+        f"(tasks: {', '.join(config.tasks)})"
+    )
+    return 0

@@ -1,0 +1,92 @@
+"""The scripted expert solves kitchen tasks through env.step alone, within [-1, 1]."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+import pytest
+
+from src.kitchen.expert import KitchenExpert, run_episode
+
+# Gymnasium's env checker warns that FrankaKitchen's reset and step share a buffer.
+pytestmark = pytest.mark.filterwarnings("ignore:.*share an object:UserWarning")
+
+
+def _kitchen(tasks: list[str], max_steps: int = 200) -> gym.Env:
+    gym.register_envs(gymnasium_robotics)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return gym.make("FrankaKitchen-v1", tasks_to_complete=tasks, max_episode_steps=max_steps)
+
+
+@pytest.mark.parametrize("task", ["kettle", "microwave"])
+def test_expert_solves_task_on_a_few_seeds(task):
+    env = _kitchen([task])
+    expert = KitchenExpert(env, [task])
+    results = [run_episode(env, expert, seed) for seed in range(3)]
+    assert all(r.solved(task) for r in results), [r.completions for r in results]
+    assert all(r.completions[task] < 120 for r in results)
+
+
+def test_actions_stay_in_bounds_and_episodes_differ():
+    env = _kitchen(["kettle"])
+    expert = KitchenExpert(env, ["kettle"])
+    trajectories = []
+    for seed in (0, 1):
+        obs, _ = env.reset(seed=seed)
+        expert.reset(obs, rng=np.random.default_rng(seed))
+        actions = []
+        for _ in range(40):
+            action = expert.act(obs)
+            assert action.shape == (9,)
+            assert np.all(action >= -1.0) and np.all(action <= 1.0)
+            actions.append(action)
+            obs, *_ = env.step(action)
+        trajectories.append(np.array(actions))
+    assert not np.allclose(trajectories[0], trajectories[1])
+
+
+def test_expert_never_writes_the_sim_state(monkeypatch):
+    env = _kitchen(["kettle"])
+    expert = KitchenExpert(env, ["kettle"])
+    obs, _ = env.reset(seed=0)
+    expert.reset(obs, rng=np.random.default_rng(0))
+    data = env.unwrapped.data
+    for _ in range(5):
+        before = (data.qpos.copy(), data.qvel.copy())
+        expert.act(obs)
+        np.testing.assert_array_equal(data.qpos, before[0])
+        np.testing.assert_array_equal(data.qvel, before[1])
+        obs, *_ = env.step(expert.act(obs))
+
+
+def test_shuffle_draws_a_task_order_per_episode():
+    env = _kitchen(["kettle", "microwave", "light switch"])
+    expert = KitchenExpert(env, ["kettle", "microwave", "light switch"], shuffle=True)
+    orders = set()
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        expert.reset(obs, rng=np.random.default_rng(seed))
+        orders.add(tuple(expert.order))
+        assert sorted(expert.order) == ["kettle", "light switch", "microwave"]
+    assert len(orders) > 1
+
+
+def test_unknown_or_unsolvable_tasks_are_rejected():
+    env = _kitchen(["kettle"])
+    with pytest.raises(ValueError, match="unknown kitchen task"):
+        KitchenExpert(env, ["teleport"])
+    with pytest.raises(ValueError, match="cannot solve"):
+        KitchenExpert(env, ["hinge cabinet"])
+
+
+def test_expert_solves_the_multitask_sequence():
+    tasks = ["microwave", "kettle", "bottom burner", "light switch"]
+    env = _kitchen(tasks, max_steps=500)
+    expert = KitchenExpert(env, tasks)
+    for seed in range(3):
+        result = run_episode(env, expert, seed)
+        assert set(result.completions) == set(tasks), result.completions

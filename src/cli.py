@@ -15,7 +15,7 @@ LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
 
 # command -> (module, function, one-line help); each function takes the remaining argv.
 COMMANDS: dict[str, tuple[str, str, str]] = {
-    "quickstart": ("src.quickstart", "main", "the main job: expert dataset → frame pairs → preview"),
+    "quickstart": ("src.quickstart", "main", "the main job, end to end"),
     "collect": ("src.kitchen.collect", "main", "record scripted-expert episodes to Minari"),
     "pairs": ("src.data.cli", "main", "build the frame-pair cache and a preview PNG"),
 }

@@ -1,0 +1,71 @@
+"""The stages together: expert data from ``collect`` feeds the frame-pair DataModule,
+and the quickstart runs end to end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from src.data import FramePairDataModule
+from src.kitchen.collect import CollectConfig, collect_dataset
+from src.kitchen.tasks import task_completed
+
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
+
+EXPERT_ID = "dreamer/kitchen-pipeline-test-v0"
+
+
+@pytest.fixture(scope="module")
+def expert_dataset(minari_store):
+    config = CollectConfig(
+        dataset_id=EXPERT_ID,
+        tasks=["kettle", "microwave"],
+        episodes=3,
+        max_steps=200,
+        progress=False,
+    )
+    return collect_dataset(config)
+
+
+def test_datamodule_trains_on_collected_expert_data(expert_dataset, tmp_path):
+    dm = FramePairDataModule(
+        dataset_id=EXPERT_ID, k=5, num_episodes=None, image_size=32, val_fraction=0.34,
+        batch_size=4, cache_dir=str(tmp_path),
+    )  # fmt: skip
+    dm.prepare_data()
+    dm.setup("fit")
+    header = dm.pairs.header
+    assert header["tasks"] == ["kettle", "microwave"]  # read from the dataset's desired_goal
+    for episode_info, episode in zip(
+        header["episodes"], expert_dataset.iterate_episodes(), strict=True
+    ):
+        observations = episode.observations["observation"]
+        last = episode_info["last_completion"]
+        # Truncated exactly at the last task completion, by the kitchen's own test.
+        assert episode_info["kept_length"] == last + 1 <= len(observations)
+        assert all(task_completed(observations[last], t) for t in ("kettle", "microwave"))
+        assert not all(task_completed(observations[last - 1], t) for t in ("kettle", "microwave"))
+    assert len(dm.val_episodes) == 1 and len(dm.train_episodes) == 2
+    current, future = next(iter(dm.train_dataloader()))
+    assert current.shape == (4, 1, 32, 32) and future.dtype == torch.float32
+    # The expert moves things: pairs differ somewhere in the frame.
+    assert (current - future).abs().amax(dim=(1, 2, 3)).min() > 0
+    assert np.isin(dm.pairs.pair_episode, dm.val_episodes).sum() == len(dm.val_dataset)
+
+
+def test_quickstart_end_to_end(minari_store, tmp_path, capsys):
+    from src.cli import main
+
+    pairs_config = tmp_path / "pairs.yaml"
+    pairs_config.write_text(
+        f"pairs:\n  k: 5\n  num_episodes: 2\n  image_size: 32\ncache_dir: {tmp_path / 'cache'}\n"
+    )
+    argv = [
+        "quickstart", "--collect_config", "configs/data/quickstart.yaml",
+        "--pairs_config", str(pairs_config), "--out", str(tmp_path / "out"),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    assert (tmp_path / "out" / "pairs.png").read_bytes().startswith(b"\x89PNG")
+    assert main(argv) == 0  # a second run reuses the dataset and the cache
+    assert "already in the local Minari store" in capsys.readouterr().out

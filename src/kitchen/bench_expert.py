@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-import warnings
 
 import gymnasium as gym
 import gymnasium_robotics
@@ -26,7 +25,14 @@ def benchmark(tasks: list[str], seeds: int, max_steps: int) -> dict[str, dict[st
     gym.register_envs(gymnasium_robotics)
     results = {}
     for task in tasks:
-        env = gym.make("FrankaKitchen-v1", tasks_to_complete=[task], max_episode_steps=max_steps)
+        env = gym.make(
+            "FrankaKitchen-v1",
+            tasks_to_complete=[task],
+            max_episode_steps=max_steps,
+            # FrankaKitchen-v1 returns one observation buffer from reset and step; the
+            # passive checker would warn about it on every episode.
+            disable_env_checker=True,
+        )
         expert = KitchenExpert(env, [task])
         steps = [run_episode(env, expert, seed).completions.get(task) for seed in range(seeds)]
         env.close()
@@ -55,10 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"the expert does not solve {unsolvable}; choose from {list(SOLVABLE_TASKS)}")
 
     start = time.perf_counter()
-    with warnings.catch_warnings():
-        # Gymnasium's env checker warns that reset and step share an observation buffer.
-        warnings.simplefilter("ignore", UserWarning)
-        results = benchmark(tasks, args.seeds, args.max_steps)
+    results = benchmark(tasks, args.seeds, args.max_steps)
     rows = [{"task": task, **values} for task, values in results.items()]
     # NaN is not JSON: a task never solved has no mean steps.
     summary = {

@@ -118,6 +118,9 @@ def make_env(config: CollectConfig) -> gym.Env:
         max_episode_steps=config.max_steps,
         robot_noise_ratio=config.robot_noise_ratio,
         object_noise_ratio=config.object_noise_ratio,
+        # FrankaKitchen-v1 returns the same observation buffer from reset and step; the
+        # passive checker would warn about it on every episode (DataCollector copies).
+        disable_env_checker=True,
     )
 
 
@@ -160,9 +163,9 @@ def collect_dataset(config: CollectConfig) -> minari.MinariDataset:
     staging = Path(tempfile.mkdtemp(prefix=".collect-", dir=root))
     try:
         with _datasets_root(staging), warnings.catch_warnings():
-            # Gymnasium's checker warns that reset and step share an observation
-            # buffer; Minari warns about each optional metadata field left empty.
-            warnings.simplefilter("ignore", UserWarning)
+            # Minari warns about each optional metadata field left empty (eval_env,
+            # author_email, ...); every other warning still shows.
+            warnings.filterwarnings("ignore", message=r"`\w+` is set to None", category=UserWarning)
             env = minari.DataCollector(make_env(config))
             try:
                 _record(env, config)

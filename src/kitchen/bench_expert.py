@@ -71,6 +71,6 @@ def main(argv: list[str] | None = None) -> int:
             for task, values in results.items()
         },
     }
+    print(f"wall time {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
     emit_report(summary, rows, ["task", "success", "mean_steps"])
-    print(f"wall time {time.perf_counter() - start:.1f} s", file=sys.stderr)
     return 0

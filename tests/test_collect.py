@@ -66,7 +66,7 @@ def test_second_collect_refuses_without_overwrite(minari_root, capsys):
         collect_dataset(_tiny(episodes=2))
     args = ["--dataset_id", DATASET_ID, "--tasks", "[kettle]", "--episodes", "1"]
     with pytest.raises(SystemExit) as exit_info:
-        main([*args, "--max_steps", "80", "--progress", "false"])
+        main([*args, "--max_steps", "80", "--no_progress"])
     assert exit_info.value.code != 0
     assert DATASET_ID in capsys.readouterr().err
     assert minari.load_dataset(DATASET_ID).total_steps == before
@@ -114,3 +114,10 @@ def test_bad_config_is_rejected():
         CollectConfig(tasks=["hinge cabinet"])
     with pytest.raises(ValueError, match="unknown kitchen task"):
         CollectConfig(tasks=["toaster"])
+
+
+def test_overwrite_flag_on_the_command_line(minari_root):
+    args = ["--dataset_id", DATASET_ID, "--tasks", "[kettle]", "--max_steps", "80", "--no_progress"]
+    assert main([*args, "--episodes", "1"]) == 0
+    assert main([*args, "--episodes", "2", "--overwrite"]) == 0
+    assert minari.load_dataset(DATASET_ID).total_episodes == 2

@@ -26,7 +26,7 @@ import gymnasium as gym
 import gymnasium_robotics
 import minari
 import numpy as np
-from jsonargparse import ActionConfigFile, ArgumentParser
+from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentParser
 from minari.namespace import NAMESPACE_METADATA_FILENAME
 from minari.storage.datasets_root_dir import get_dataset_path
 from tqdm import tqdm
@@ -206,7 +206,13 @@ def build_parser() -> ArgumentParser:
         description="Record scripted-expert FrankaKitchen-v1 episodes into a Minari dataset.",
     )
     parser.add_argument("--config", action=ActionConfigFile, help="a YAML config (configs/data/)")
-    parser.add_class_arguments(CollectConfig, as_group=False)
+    # Flags, not "--overwrite true": the command-line habit for switches.
+    flags = {"overwrite", "progress"}
+    parser.add_class_arguments(CollectConfig, as_group=False, skip=flags)
+    parser.add_argument(
+        "--overwrite", action=ActionYesNo, default=False, help="replace an existing dataset"
+    )
+    parser.add_argument("--progress", action=ActionYesNo, default=True, help="show a progress bar")
     return parser
 
 

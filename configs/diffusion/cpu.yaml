@@ -1,0 +1,86 @@
+# The largest run that trains a useful subgoal model on 2 CPU cores in about an hour.
+#
+# Why these choices (speeds from DESIGN.md and from 20-step runs of this preset):
+# - Network: the paper's, unchanged (1.8 M parameters, attention at the lowest level).
+#   Shrinking it saves less than shrinking the image and costs quality.
+# - 64 px, not 120: a training sample costs ~4x less (bf16: 22.6 vs 5.2 samples/s in
+#   DESIGN.md; 17-27/s at batch 16 measured here), so an hour is 60-95k samples,
+#   20-30 epochs of the ≈3,100 training pairs of all 11 expert episodes. At 120 px
+#   the same hour gives a third of that, which leaves a DDPM blurry.
+#   64 = 4 x 16: attention runs at 16x16. The predictor's image_size is then 64:
+#   the env renders (or resizes) to 64 px.
+# - bf16-mixed: 1.4x faster than fp32 here (DESIGN.md: 22.6 vs 16 samples/s); the loss
+#   is computed in fp32.
+# - batch 16, lr 2e-4: a CPU runs a batch of 16 ~1.3x faster per sample than one of 8
+#   and far faster than the paper's 2; with 8x fewer optimizer steps than batch 2, a
+#   2x higher learning rate recovers most of the progress per sample. EMA 0.999 spans
+#   ~1000 of those steps.
+# - max_time 1 h stops the run whatever the dataset size. To train longer, resume with
+#   --ckpt_path last and a larger --trainer.max_time (the elapsed time is restored).
+# - On a machine whose cores are busy with other work, run with OMP_NUM_THREADS=1:
+#   two threads contending with other processes measured 1.5-6 samples/s, one 17.
+seed_everything: 0
+trainer:
+  accelerator: cpu
+  devices: 1
+  precision: bf16-mixed
+  max_epochs: 1000
+  max_time: "00:01:00:00"
+  gradient_clip_val: 1.0
+  check_val_every_n_epoch: 2
+  log_every_n_steps: 10
+  logger:
+    class_path: lightning.pytorch.loggers.TensorBoardLogger
+    init_args:
+      save_dir: runs/diffusion
+      name: cpu
+  callbacks:
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        dirpath: runs/diffusion/cpu/checkpoints
+        filename: "epoch={epoch}-step={step}-psnr={val/psnr:.2f}"
+        auto_insert_metric_name: false
+        monitor: val/psnr
+        mode: max
+        save_top_k: 1
+        save_last: true
+model:
+  net:
+    class_path: src.diffusion.unet.ConditionalUNet
+    init_args:
+      sample_size: 64
+      image_channels: 1
+      block_out_channels: [32, 64, 96]
+      down_block_types: [DownBlock2D, DownBlock2D, AttnDownBlock2D]
+      up_block_types: [AttnUpBlock2D, UpBlock2D, UpBlock2D]
+      layers_per_block: 1
+      mid_block_attention: true
+      attention_head_dim: 12
+      norm_num_groups: 32
+      dropout: 0.1
+      time_embedding_dim: 128
+  num_train_timesteps: 1000
+  beta_start: 1.0e-4
+  beta_end: 0.02
+  beta_schedule: linear
+  optimizer:
+    class_path: torch.optim.AdamW
+    init_args:
+      lr: 2.0e-4
+  ema_decay: 0.999
+  eval_sampler: ddim
+  eval_steps: 10
+  eval_samples: 16
+  image_every_n_epochs: 10
+  image_samples: 8
+data:
+  class_path: src.data.FramePairDataModule
+  init_args:
+    dataset_id: dreamer/kitchen-expert-v0
+    k: 5
+    # All 11 expert episodes (≈3,100 train / 800 val pairs at k = 5): the expert's
+    # episodes are shorter than D4RL's human ones, so 5 would give half the paper's pairs.
+    num_episodes: null
+    image_size: 64
+    batch_size: 16
+    num_workers: 0

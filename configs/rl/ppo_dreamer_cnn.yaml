@@ -1,0 +1,47 @@
+# What the paper did not try: ppo_dreamer with SB3's CNN on the frames instead of the
+# flattened MLP input.
+#
+# MultiInputPolicy on the Dict observation: NatureCNN on the current frame (achieved_goal)
+# and on the imagined subgoal (desired_goal), an MLP on the 59-dim state, then the
+# paper's pi/vf heads. NatureCNN needs frames of at least 36 px: the default model's
+# 64 px is fine; a 32 px test model is not. VecNormalize normalises the state only;
+# frames stay uint8 and SB3 scales them to [0, 1].
+#
+# - Env, reward and PPO hyperparameters: as ppo_dreamer.yaml.
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
+#   --env.max_episode_steps 280.
+variant: ppo_dreamer_cnn
+algo: ppo
+env:
+  id: DreamerKitchen-v0
+  tasks: [kettle]
+  max_episode_steps: 50
+  kwargs:
+    goal_source: diffusion
+    goal_interval: 5
+    reward_type: pixel
+    sampler: ddim
+    sampler_steps: 10
+  observation: dict
+  n_envs: 1
+  vec_env: dummy
+  normalize: true
+policy:
+  name: MultiInputPolicy
+  net_arch: {pi: [256, 256], vf: [256, 256]}
+  features_extractor: default
+ppo:
+  learning_rate: 3.0e-4
+  n_steps: 2048
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.01
+eval:
+  freq: 5000
+  episodes: 10
+  gif_freq: 20000
+total_timesteps: 100000
+checkpoint_freq: 10000

@@ -1,0 +1,56 @@
+# SAC + hindsight relabelling on the image goals: HerReplayBuffer replaces a transition's
+# subgoal frame (desired_goal) by a frame the agent reached later in the episode
+# (achieved_goal), and DreamerKitchenEnv.compute_reward scores it with the same pixel
+# reward as step(), so missed imagined subgoals still teach reaching real frames.
+#
+# - Env: as ppo_dreamer.yaml (default model, subgoal every 5 steps, pixel reward).
+# - Policy: MultiInputPolicy with every key flattened into one vector (the paper's MLP
+#   input; HER needs the Dict observation). Frames stay uint8 in the replay buffer.
+# - Replay sized for 24 GB: at the default model's 64 px one transition stores
+#   observation and next observation, each 59 float64 + 2 frames of 64x64 uint8
+#   = 8664 B, so 17.3 kB, and 1e6 transitions ≈ 17.3 GB. With a 120 px model a
+#   transition is 58.5 kB: use --sac.buffer_size 400000 (≈ 23.4 GB).
+# - No VecNormalize: see sac_state.yaml.
+# - 50-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 50).
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
+#   --env.max_episode_steps 280.
+variant: sac_her_dreamer
+algo: sac
+env:
+  id: DreamerKitchen-v0
+  tasks: [kettle]
+  max_episode_steps: 50
+  kwargs:
+    goal_source: diffusion
+    goal_interval: 5
+    reward_type: pixel
+    sampler: ddim
+    sampler_steps: 10
+  observation: dict
+  n_envs: 1
+  vec_env: dummy
+  normalize: false
+policy:
+  name: MultiInputPolicy
+  net_arch: {pi: [256, 256], qf: [256, 256]}
+  activation: relu
+  features_extractor: flatten
+sac:
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  learning_starts: 1000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+  her: true
+  n_sampled_goal: 4
+  goal_selection_strategy: future
+eval:
+  freq: 5000
+  episodes: 10
+  gif_freq: 20000
+total_timesteps: 100000
+checkpoint_freq: 10000

@@ -1,0 +1,39 @@
+# Off-policy state baseline: SAC on FrankaKitchen-v1's 59-dim state, sparse task reward.
+#
+# - SB3's SAC defaults (rl-zoo's usual MuJoCo settings): lr 3e-4, batch 256, tau 0.005,
+#   one gradient step per env step, learned entropy temperature, [256, 256] ReLU nets.
+#   No VecNormalize (the replay buffer would hold observations normalised by
+#   statistics that keep moving).
+# - Replay: 1e6 transitions x 2 x 59 float64 ≈ 0.9 GB.
+# - 50-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 50).
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
+#   --env.max_episode_steps 280.
+variant: sac_state
+algo: sac
+env:
+  id: FrankaKitchen-v1
+  tasks: [kettle]
+  max_episode_steps: 50
+  n_envs: 1
+  vec_env: dummy
+  normalize: false
+policy:
+  name: MlpPolicy
+  net_arch: {pi: [256, 256], qf: [256, 256]}
+  activation: relu
+sac:
+  learning_rate: 3.0e-4
+  buffer_size: 1000000
+  learning_starts: 1000
+  batch_size: 256
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto
+eval:
+  freq: 5000
+  episodes: 10
+  gif_freq: 50000
+total_timesteps: 100000
+checkpoint_freq: 10000

@@ -1,0 +1,288 @@
+"""The conditional DDPM as a LightningModule: ε-prediction training, EMA, evaluation.
+
+Training follows Ho et al. (2020) as the paper sets it: pick t uniformly in [0, T),
+noise the true future frame with diffusers' ``DDPMScheduler``, and regress the noise
+from (noisy future, t, current frame) with an MSE. Validation, testing and prediction
+use the exponential moving average of the weights, which samples far cleaner than the
+raw weights of a short run.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable
+from typing import Any, Literal
+
+import lightning.pytorch as pl
+import torch
+import torch.nn.functional as F
+from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
+from lightning.pytorch.loggers import TensorBoardLogger
+from torch import nn
+from torchmetrics import MeanSquaredError, MetricCollection
+from torchmetrics.image import PeakSignalNoiseRatio, StructuralSimilarityIndexMeasure
+
+from src.diffusion.predictor import CHECKPOINT_FORMAT, CHECKPOINT_KEY
+from src.diffusion.sampling import SAMPLERS, make_scheduler, make_training_scheduler, sample_subgoal
+from src.diffusion.unet import ConditionalUNet
+
+
+def paper_adamw(params: Iterable[torch.Tensor]) -> torch.optim.Optimizer:
+    """The paper's optimizer, AdamW at lr 1e-4 (a named function so configs can print it)."""
+    return torch.optim.AdamW(params, lr=1e-4)
+
+
+class ExponentialMovingAverage(nn.Module):
+    """A frozen copy of ``model`` whose weights trail the trained ones.
+
+    The decay warms up as ``min(decay, (1 + n) / (10 + n))`` after n updates, so the
+    average tracks the fast early changes instead of being dominated by the random
+    initialisation for the first ~1/(1 - decay) steps. Being a submodule, the copy and
+    its update count are part of the LightningModule's state dict and resume with it.
+    It only ever runs in evaluation loops, where Lightning has switched dropout off.
+    """
+
+    def __init__(self, model: nn.Module, decay: float = 0.999) -> None:
+        super().__init__()
+        if not 0.0 <= decay < 1.0:
+            raise ValueError(f"EMA decay must be in [0, 1), got {decay}")
+        self.decay = decay
+        self.module = copy.deepcopy(model).requires_grad_(False)
+        self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
+
+    @torch.no_grad()
+    def update(self, model: nn.Module) -> None:
+        self.num_updates += 1
+        n = int(self.num_updates)
+        decay = min(self.decay, (1 + n) / (10 + n))
+        for averaged, current in zip(self.module.parameters(), model.parameters(), strict=True):
+            averaged.lerp_(current.detach(), 1.0 - decay)
+        for averaged, current in zip(self.module.buffers(), model.buffers(), strict=True):
+            averaged.copy_(current)
+
+    def forward(self, *args: Any, **kwargs: Any) -> Any:
+        return self.module(*args, **kwargs)
+
+
+class SubgoalDDPM(pl.LightningModule):
+    """Learns p(I_{t+k} | I_t) over frame pairs ``(current, future)`` in [-1, 1].
+
+    Batches are ``(current, future)`` float tensors (B, C, H, W) with H = W =
+    ``net.sample_size``. Validation and test log the ε-MSE of the EMA network and, on
+    the first ``eval_samples`` pairs of each epoch, PSNR / SSIM / MSE of frames sampled
+    with ``eval_sampler`` at ``eval_steps`` steps; every ``image_every_n_epochs`` a
+    current | imagined | true grid goes to TensorBoard.
+    """
+
+    def __init__(
+        self,
+        net: ConditionalUNet,
+        num_train_timesteps: int = 1000,
+        beta_start: float = 1e-4,
+        beta_end: float = 0.02,
+        beta_schedule: str = "linear",
+        optimizer: OptimizerCallable = paper_adamw,
+        lr_scheduler: LRSchedulerCallable | None = None,
+        lr_scheduler_interval: Literal["step", "epoch"] = "epoch",
+        ema_decay: float = 0.999,
+        gradient_checkpointing: bool = False,
+        eval_sampler: str = "ddim",
+        eval_steps: int = 10,
+        eval_samples: int = 16,
+        image_every_n_epochs: int = 5,
+        image_samples: int = 8,
+        eval_seed: int = 0,
+    ) -> None:
+        super().__init__()
+        if eval_sampler not in SAMPLERS:
+            raise ValueError(f"eval_sampler must be one of {SAMPLERS}, got {eval_sampler!r}")
+        if eval_samples < 1:
+            raise ValueError("eval_samples must be >= 1: val/psnr is the checkpoint metric")
+        # The network arrives as a module outside LightningCLI and as a config dict inside
+        # it; keep its plain config, so checkpoints load with torch.load(weights_only=True)
+        # and the logger shows the architecture.
+        self.save_hyperparameters(ignore=["net", "optimizer", "lr_scheduler"])
+        self.save_hyperparameters({**self.hparams, "net": net.config})
+        self.net = net
+        if gradient_checkpointing:
+            self.net.enable_gradient_checkpointing()
+        self.ema = ExponentialMovingAverage(net, decay=ema_decay)
+        self.noise_scheduler = make_training_scheduler(
+            num_train_timesteps, beta_start, beta_end, beta_schedule
+        )
+        self.optimizer_factory = optimizer
+        self.lr_scheduler_factory = lr_scheduler
+
+        # [0, 1] intensities: PSNR and MSE read like image-quality numbers elsewhere.
+        # PSNR is per frame then averaged (dim=(1, 2, 3)), as the sampler benchmark does.
+        metrics = MetricCollection(
+            {
+                "psnr": PeakSignalNoiseRatio(data_range=1.0, dim=(1, 2, 3)),
+                "ssim": StructuralSimilarityIndexMeasure(data_range=1.0),
+                "mse": MeanSquaredError(),
+            }
+        )
+        self.val_metrics = metrics.clone(prefix="val/")
+        self.test_metrics = metrics.clone(prefix="test/")
+        self._eval_scored = 0
+        self._grid_rows: list[torch.Tensor] = []
+
+    # -- the one step shared by train / val / test ------------------------------------
+
+    def model_step(
+        self,
+        batch: tuple[torch.Tensor, torch.Tensor],
+        net: nn.Module,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """ε-MSE of ``net`` on one batch, at uniformly drawn diffusion times."""
+        current, future = self._check_batch(batch)
+        noise = torch.randn(
+            future.shape, generator=generator, device=future.device, dtype=future.dtype
+        )
+        timesteps = torch.randint(
+            0,
+            self.noise_scheduler.config.num_train_timesteps,
+            (future.shape[0],),
+            generator=generator,
+            device=future.device,
+        )
+        noisy = self.noise_scheduler.add_noise(future, noise, timesteps)
+        noise_pred = net(noisy, timesteps, current)
+        return F.mse_loss(noise_pred.float(), noise.float())
+
+    def _check_batch(
+        self, batch: tuple[torch.Tensor, torch.Tensor]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        current, future = batch
+        expected = (self.net.image_channels, self.net.sample_size, self.net.sample_size)
+        for name, frames in (("current", current), ("future", future)):
+            if frames.ndim != 4 or tuple(frames.shape[1:]) != expected:
+                raise ValueError(
+                    f"{name} frames have shape {tuple(frames.shape)}, but the model expects "
+                    f"(B, {expected[0]}, {expected[1]}, {expected[2]}): set the data's "
+                    f"image_size and model.net.sample_size to the same value"
+                )
+        return current, future
+
+    # -- training ----------------------------------------------------------------------
+
+    def training_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int):
+        loss = self.model_step(batch, self.net)
+        if not torch.isfinite(loss):
+            raise FloatingPointError(
+                f"training loss is {loss.item()} at epoch {self.current_epoch}, step "
+                f"{self.global_step}: check the frames for NaN/inf, lower the learning "
+                f"rate, or train in bf16-mixed / 32 rather than 16-mixed"
+            )
+        self.log("train/loss", loss, prog_bar=True, batch_size=batch[0].shape[0])
+        return loss
+
+    def optimizer_step(self, *args: Any, **kwargs: Any) -> None:
+        # After the weights change, once per optimizer step (not per accumulated batch).
+        super().optimizer_step(*args, **kwargs)
+        self.ema.update(self.net)
+
+    def configure_optimizers(self) -> Any:
+        optimizer = self.optimizer_factory(self.net.parameters())
+        if self.lr_scheduler_factory is None:
+            return optimizer
+        return {
+            "optimizer": optimizer,
+            "lr_scheduler": {
+                "scheduler": self.lr_scheduler_factory(optimizer),
+                "interval": self.hparams.lr_scheduler_interval,
+                "monitor": "val/loss",
+            },
+        }
+
+    # -- evaluation --------------------------------------------------------------------
+
+    @torch.no_grad()
+    def sample(
+        self,
+        current: torch.Tensor,
+        sampler: str | None = None,
+        steps: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Imagined futures for ``current`` from the EMA network."""
+        scheduler = make_scheduler(
+            sampler or self.hparams.eval_sampler, self.noise_scheduler.config
+        )
+        steps = steps or self.hparams.eval_steps
+        return sample_subgoal(self.ema, scheduler, current, steps, generator=generator)
+
+    def on_validation_epoch_start(self) -> None:
+        self._eval_scored = 0
+        self._grid_rows = []
+
+    def on_test_epoch_start(self) -> None:
+        self._eval_scored = 0
+        self._grid_rows = []
+
+    def validation_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int) -> None:
+        self._evaluation_step(batch, batch_idx, "val", self.val_metrics)
+
+    def test_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int) -> None:
+        self._evaluation_step(batch, batch_idx, "test", self.test_metrics)
+
+    def _evaluation_step(
+        self,
+        batch: tuple[torch.Tensor, torch.Tensor],
+        batch_idx: int,
+        stage: str,
+        metrics: MetricCollection,
+    ) -> None:
+        # Noise seeded by batch index: the same pairs see the same noise every epoch, so
+        # epoch-to-epoch changes in val/loss are the model's, not the draw's.
+        generator = torch.Generator(device=self.device).manual_seed(
+            self.hparams.eval_seed + batch_idx
+        )
+        loss = self.model_step(batch, self.ema, generator=generator)
+        batch_size = batch[0].shape[0]
+        self.log(f"{stage}/loss", loss, prog_bar=True, sync_dist=True, batch_size=batch_size)
+
+        wanted = min(batch_size, self.hparams.eval_samples - self._eval_scored)
+        if wanted <= 0:
+            return
+        current, future = batch[0][:wanted], batch[1][:wanted]
+        imagined = self.sample(current, generator=generator)
+        metrics.update(_unit(imagined).float(), _unit(future).float())
+        self.log_dict(metrics, batch_size=wanted)
+        self._eval_scored += wanted
+        room = self.hparams.image_samples - sum(len(r) for r in self._grid_rows)
+        if room > 0:
+            self._grid_rows.append(
+                torch.cat([current[:room], imagined[:room], future[:room]], dim=-1).cpu()
+            )
+
+    def on_validation_epoch_end(self) -> None:
+        if self.trainer.sanity_checking or not self._grid_rows:
+            return
+        if (self.current_epoch + 1) % self.hparams.image_every_n_epochs:
+            return
+        if isinstance(self.logger, TensorBoardLogger):
+            # Rows of current | imagined | true future, stacked vertically.
+            grid = _unit(torch.cat(list(torch.cat(self._grid_rows)), dim=-2).float())
+            self.logger.experiment.add_image(
+                "val/current_imagined_true", grid, self.global_step, dataformats="CHW"
+            )
+
+    def predict_step(self, batch: Any, batch_idx: int) -> torch.Tensor:
+        current = batch[0] if isinstance(batch, (tuple, list)) else batch
+        return self.sample(current)
+
+    # -- checkpoints -------------------------------------------------------------------
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        checkpoint[CHECKPOINT_KEY] = {
+            "format": CHECKPOINT_FORMAT,
+            "net": self.net.config,
+            "noise_scheduler": dict(self.noise_scheduler.config),
+        }
+
+
+def _unit(frames: torch.Tensor) -> torch.Tensor:
+    """[-1, 1] → [0, 1]."""
+    return ((frames + 1.0) / 2.0).clamp(0.0, 1.0)

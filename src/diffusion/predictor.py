@@ -1,0 +1,214 @@
+"""Inference API of the subgoal model: frames in, imagined frames k steps ahead out.
+
+This is all the environment knows of the diffusion stage. It loads either a Lightning
+checkpoint of :class:`~src.diffusion.module.SubgoalDDPM` (taking its EMA weights) or
+the weights-only export written by :meth:`SubgoalPredictor.save_weights` — a
+``.safetensors`` file with a ``.json`` config beside it, a few MB, which is how the
+project ships its default model.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from src.diffusion.sampling import SAMPLERS, make_scheduler, sample_subgoal
+from src.diffusion.unet import ConditionalUNet
+from src.utils.io import atomic_path
+
+# A SubgoalDDPM checkpoint carries this entry (architecture and noise schedule); the
+# weights-only export carries the same dict as JSON. Its presence marks the file as ours.
+# Defined here, not beside the LightningModule, so inference never imports Lightning.
+CHECKPOINT_KEY = "subgoal_model"
+CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
+_EMA_PREFIX = "ema.module."
+
+
+def resolve_device(device: str | torch.device = "auto") -> torch.device:
+    """``"auto"`` picks CUDA, then Apple MPS, then the CPU."""
+    if str(device) != "auto":
+        return torch.device(device)
+    if torch.cuda.is_available():
+        return torch.device("cuda")
+    if torch.backends.mps.is_available():
+        return torch.device("mps")
+    return torch.device("cpu")
+
+
+class SubgoalPredictor:
+    """Imagines I_{t+k} from I_t with the EMA network and a fast sampler.
+
+    ``predict`` takes either uint8 frames (B, H, W) — NumPy or torch — and returns
+    uint8 frames of the same shape and kind, or float tensors (B, 1, H, W) in [-1, 1]
+    and returns the same. H = W = :attr:`image_size`.
+    """
+
+    def __init__(
+        self,
+        net: ConditionalUNet,
+        noise_scheduler_config: Mapping[str, Any],
+        device: str | torch.device = "auto",
+        sampler: str = "ddim",
+        steps: int = 10,
+    ) -> None:
+        self.device = resolve_device(device)
+        self.net = net.to(self.device).eval().requires_grad_(False)
+        self.noise_scheduler_config = dict(noise_scheduler_config)
+        self.set_sampler(sampler, steps)
+
+    @property
+    def image_size(self) -> int:
+        return self.net.sample_size
+
+    def set_sampler(self, sampler: str, steps: int) -> None:
+        if sampler not in SAMPLERS:
+            raise ValueError(f"unknown sampler {sampler!r}; choose one of {', '.join(SAMPLERS)}")
+        if steps < 1:
+            raise ValueError(f"steps must be >= 1, got {steps}")
+        self.sampler, self.steps = sampler, steps
+        self._scheduler = make_scheduler(sampler, self.noise_scheduler_config)
+
+    # -- loading and saving ------------------------------------------------------------
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        path: str | Path,
+        device: str | torch.device = "auto",
+        sampler: str = "ddim",
+        steps: int = 10,
+    ) -> SubgoalPredictor:
+        """Load a ``.ckpt`` from training or a ``.safetensors`` export (config beside it)."""
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no subgoal model at {path}")
+        if path.suffix == ".safetensors":
+            meta, state_dict = _read_export(path)
+        else:
+            meta, state_dict = _read_lightning_checkpoint(path)
+        net = ConditionalUNet.from_config(meta["net"])
+        net.load_state_dict(state_dict)
+        return cls(net, meta["noise_scheduler"], device=device, sampler=sampler, steps=steps)
+
+    def save_weights(self, path: str | Path) -> Path:
+        """Write the weights to ``path`` (.safetensors) and the config to ``path``.json."""
+        path = Path(path)
+        if path.suffix != ".safetensors":
+            raise ValueError(f"weights go to a .safetensors file, got {path}")
+        state_dict = {k: v.detach().cpu().contiguous() for k, v in self.net.state_dict().items()}
+        meta = {
+            "format": CHECKPOINT_FORMAT,
+            "net": self.net.config,
+            "noise_scheduler": self.noise_scheduler_config,
+        }
+        with atomic_path(path, suffix=".safetensors") as tmp:
+            save_file(state_dict, str(tmp))
+        with atomic_path(_config_path(path)) as tmp:
+            tmp.write_text(json.dumps(meta, indent=2) + "\n")
+        return path
+
+    # -- inference ---------------------------------------------------------------------
+
+    @torch.inference_mode()
+    def predict(
+        self, frames: np.ndarray | torch.Tensor, generator: torch.Generator | None = None
+    ) -> np.ndarray | torch.Tensor:
+        """Imagined futures of ``frames``, in the same form as ``frames``.
+
+        ``generator`` seeds the sampling noise; the same seed gives the same frames.
+        """
+        as_numpy = isinstance(frames, np.ndarray)
+        tensor = torch.from_numpy(frames) if as_numpy else frames
+        if tensor.dtype == torch.uint8:
+            if tensor.ndim != 3:
+                raise ValueError(f"uint8 frames must be (B, H, W), got shape {tuple(tensor.shape)}")
+            self._check_size(tensor.shape[-2:])
+            current = tensor.to(self.device, torch.float32).unsqueeze(1) / 127.5 - 1.0
+            imagined = sample_subgoal(
+                self.net, self._scheduler, current, self.steps, generator=generator
+            )
+            out = ((imagined.squeeze(1) + 1.0) * 127.5).round().clamp(0, 255).to(torch.uint8)
+            out = out.to(tensor.device)
+        elif tensor.is_floating_point():
+            if tensor.ndim != 4 or tensor.shape[1] != self.net.image_channels:
+                raise ValueError(
+                    f"float frames must be (B, {self.net.image_channels}, H, W) in [-1, 1], "
+                    f"got shape {tuple(tensor.shape)}"
+                )
+            self._check_size(tensor.shape[-2:])
+            if tensor.numel() and (tensor.min() < -1.001 or tensor.max() > 1.001):
+                raise ValueError(
+                    f"float frames must lie in [-1, 1], got [{tensor.min().item():.3g}, "
+                    f"{tensor.max().item():.3g}] (uint8 frames go in as uint8)"
+                )
+            current = tensor.to(self.device, torch.float32)
+            imagined = sample_subgoal(
+                self.net, self._scheduler, current, self.steps, generator=generator
+            )
+            out = imagined.to(tensor.device, tensor.dtype)
+        else:
+            raise TypeError(
+                f"frames must be uint8 (B, H, W) or float (B, 1, H, W), got dtype {tensor.dtype}"
+            )
+        return out.numpy() if as_numpy else out
+
+    def _check_size(self, size: torch.Size) -> None:
+        if tuple(size) != (self.image_size, self.image_size):
+            raise ValueError(
+                f"frames are {size[0]}x{size[1]} but this model was trained on "
+                f"{self.image_size}x{self.image_size} frames; render at {self.image_size} px"
+            )
+
+
+def _config_path(weights_path: Path) -> Path:
+    return weights_path.with_suffix(".json")
+
+
+def _check_meta(meta: Any, source: Path) -> dict[str, Any]:
+    if not isinstance(meta, Mapping) or meta.get("format") != CHECKPOINT_FORMAT:
+        found = meta.get("format") if isinstance(meta, Mapping) else type(meta).__name__
+        raise ValueError(
+            f"{source} is not a subgoal-model checkpoint: expected format "
+            f"{CHECKPOINT_FORMAT!r}, found {found!r}"
+        )
+    return dict(meta)
+
+
+def _read_export(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    config_path = _config_path(path)
+    if not config_path.is_file():
+        raise FileNotFoundError(
+            f"{path} needs its config {config_path.name} beside it (written by save_weights)"
+        )
+    meta = _check_meta(json.loads(config_path.read_text()), config_path)
+    return meta, load_file(str(path))
+
+
+def _read_lightning_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    try:
+        # weights_only: SubgoalDDPM keeps only plain values in its checkpoints, so a
+        # file that needs arbitrary unpickling is not one of ours.
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError) as error:
+        raise ValueError(
+            f"{path} is not a subgoal-model checkpoint (torch.load failed: {error})"
+        ) from error
+    if not isinstance(checkpoint, Mapping) or CHECKPOINT_KEY not in checkpoint:
+        raise ValueError(
+            f"{path} is not a subgoal-model checkpoint: it has no {CHECKPOINT_KEY!r} entry "
+            f"(written by SubgoalDDPM during training)"
+        )
+    meta = _check_meta(checkpoint[CHECKPOINT_KEY], path)
+    state_dict = {
+        key[len(_EMA_PREFIX) :]: value
+        for key, value in checkpoint["state_dict"].items()
+        if key.startswith(_EMA_PREFIX)
+    }
+    return meta, state_dict

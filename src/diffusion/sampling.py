@@ -1,0 +1,94 @@
+"""Samplers: diffusers schedulers built from the training schedule, and the sampling loop.
+
+Training fixes one noise schedule (a ``DDPMScheduler`` config: T, betas, clipping,
+prediction type). Every sampler is built from that same config, so DDPM, DDIM and
+DPM-Solver++ walk the schedule the network was trained on and differ only in how
+many steps they take and how they step.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler
+from diffusers.schedulers.scheduling_utils import SchedulerMixin
+from diffusers.utils.torch_utils import randn_tensor
+from torch import nn
+
+SAMPLERS = ("ddpm", "ddim", "dpmsolver")
+
+
+def make_training_scheduler(
+    num_train_timesteps: int = 1000,
+    beta_start: float = 1e-4,
+    beta_end: float = 0.02,
+    beta_schedule: str = "linear",
+) -> DDPMScheduler:
+    """The paper's forward process; ``clip_sample`` keeps x0 estimates in [-1, 1]."""
+    return DDPMScheduler(
+        num_train_timesteps=num_train_timesteps,
+        beta_start=beta_start,
+        beta_end=beta_end,
+        beta_schedule=beta_schedule,
+        prediction_type="epsilon",
+        clip_sample=True,
+        clip_sample_range=1.0,
+    )
+
+
+def make_scheduler(sampler: str, training_config: Mapping[str, Any]) -> SchedulerMixin:
+    """A fresh scheduler for ``sampler`` on the schedule described by ``training_config``.
+
+    Schedulers keep per-run state (timesteps, DPM-Solver's history), so each caller that
+    samples gets its own instance.
+    """
+    # Naming the source class lets diffusers drop DDPM-only keys (clip_sample, ...)
+    # silently instead of warning about them on every call.
+    config = {"_class_name": DDPMScheduler.__name__, **training_config}
+    if sampler == "ddpm":
+        return DDPMScheduler.from_config(config)
+    if sampler == "ddim":
+        # "trailing" spacing starts at t = T-1 (pure noise, as trained); the default
+        # "leading" spacing starts at T - T/steps, which at 10 steps skips the noisiest
+        # tenth of the schedule and leaves visible noise in the result.
+        return DDIMScheduler.from_config(config, timestep_spacing="trailing")
+    if sampler == "dpmsolver":
+        # DPM-Solver has no clip_sample; thresholding with sample_max_value 1 clamps its
+        # x0 estimates to [-1, 1], the same thing clip_sample does for DDPM and DDIM.
+        return DPMSolverMultistepScheduler.from_config(
+            config,
+            algorithm_type="dpmsolver++",
+            solver_order=2,
+            timestep_spacing="trailing",
+            thresholding=True,
+            sample_max_value=1.0,
+        )
+    raise ValueError(f"unknown sampler {sampler!r}; choose one of {', '.join(SAMPLERS)}")
+
+
+def sample_subgoal(
+    net: nn.Module,
+    scheduler: SchedulerMixin,
+    current: torch.Tensor,
+    num_inference_steps: int,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """Imagine I_{t+k} for each frame of ``current`` (B, C, H, W) in [-1, 1].
+
+    ``net(noisy_future, t, current)`` predicts ε. The initial noise and any sampler
+    noise come from ``generator``, so a seeded generator gives the same images on every
+    call (a CPU generator also works for a model on another device).
+    """
+    if num_inference_steps < 1:
+        raise ValueError(f"num_inference_steps must be >= 1, got {num_inference_steps}")
+    scheduler.set_timesteps(num_inference_steps, device=current.device)
+    sample = randn_tensor(
+        current.shape, generator=generator, device=current.device, dtype=current.dtype
+    )
+    sample = sample * scheduler.init_noise_sigma
+    for t in scheduler.timesteps:
+        noise_pred = net(scheduler.scale_model_input(sample, t), t, current)
+        sample = scheduler.step(noise_pred, t, sample, generator=generator).prev_sample
+    return sample.clamp(-1.0, 1.0).to(current.dtype)

@@ -1,0 +1,109 @@
+"""The subgoal network: a UNet that predicts the noise in I_{t+k}, conditioned on I_t.
+
+The paper's network (base 32 channels, multipliers (1, 2, 3), GroupNorm 32, SiLU,
+dropout 0.1, sinusoidal time embedding of width 128, 8-head self-attention at the
+lowest resolution) is diffusers' ``UNet2DModel`` with the defaults below. This module
+owns the conditioning convention (noisy future ++ current frame on channels) so the
+LightningModule, the samplers and the predictor never repeat it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from diffusers import UNet2DModel
+from torch import nn
+
+
+class ConditionalUNet(nn.Module):
+    """ε-prediction UNet for ``image_channels``-channel frames of ``sample_size`` pixels.
+
+    ``config`` holds the constructor arguments as plain JSON-able values: checkpoints and
+    exported weights store it, and :meth:`from_config` rebuilds the same network.
+    ``attention_head_dim`` is diffusers' per-head width: 12 at 96 channels = 8 heads.
+    The paper does not say how many residual blocks a level has; one per level (1.8 M
+    parameters) is the network whose CPU speed ``DESIGN.md`` records.
+    """
+
+    def __init__(
+        self,
+        sample_size: int = 120,
+        image_channels: int = 1,
+        block_out_channels: Sequence[int] = (32, 64, 96),
+        down_block_types: Sequence[str] = ("DownBlock2D", "DownBlock2D", "AttnDownBlock2D"),
+        up_block_types: Sequence[str] = ("AttnUpBlock2D", "UpBlock2D", "UpBlock2D"),
+        layers_per_block: int = 1,
+        mid_block_attention: bool = True,
+        attention_head_dim: int = 12,
+        norm_num_groups: int = 32,
+        dropout: float = 0.1,
+        time_embedding_dim: int | None = 128,
+        act_fn: str = "silu",
+    ) -> None:
+        super().__init__()
+        downsamplings = len(block_out_channels) - 1
+        if sample_size % 2**downsamplings:
+            raise ValueError(
+                f"sample_size {sample_size} must be divisible by 2**{downsamplings} = "
+                f"{2**downsamplings}: the UNet halves the resolution {downsamplings} times"
+            )
+        bad_groups = [c for c in block_out_channels if c % norm_num_groups]
+        if bad_groups:
+            raise ValueError(
+                f"block_out_channels {list(block_out_channels)}: {bad_groups} not divisible by "
+                f"norm_num_groups={norm_num_groups}"
+            )
+        self.config: dict[str, Any] = {
+            "sample_size": sample_size,
+            "image_channels": image_channels,
+            "block_out_channels": list(block_out_channels),
+            "down_block_types": list(down_block_types),
+            "up_block_types": list(up_block_types),
+            "layers_per_block": layers_per_block,
+            "mid_block_attention": mid_block_attention,
+            "attention_head_dim": attention_head_dim,
+            "norm_num_groups": norm_num_groups,
+            "dropout": dropout,
+            "time_embedding_dim": time_embedding_dim,
+            "act_fn": act_fn,
+        }
+        self.unet = UNet2DModel(
+            sample_size=sample_size,
+            in_channels=2 * image_channels,
+            out_channels=image_channels,
+            block_out_channels=tuple(block_out_channels),
+            down_block_types=tuple(down_block_types),
+            up_block_types=tuple(up_block_types),
+            layers_per_block=layers_per_block,
+            add_attention=mid_block_attention,
+            attention_head_dim=attention_head_dim,
+            norm_num_groups=norm_num_groups,
+            dropout=dropout,
+            time_embedding_type="positional",
+            time_embedding_dim=time_embedding_dim,
+            act_fn=act_fn,
+        )
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> ConditionalUNet:
+        return cls(**config)
+
+    @property
+    def sample_size(self) -> int:
+        return self.config["sample_size"]
+
+    @property
+    def image_channels(self) -> int:
+        return self.config["image_channels"]
+
+    def enable_gradient_checkpointing(self) -> None:
+        """Recompute block activations in backward: less memory for about 30% more time."""
+        self.unet.enable_gradient_checkpointing()
+
+    def forward(
+        self, noisy_future: torch.Tensor, timestep: torch.Tensor | int, current: torch.Tensor
+    ) -> torch.Tensor:
+        """Predicted noise ε, shaped like ``noisy_future`` (B, C, H, W)."""
+        return self.unet(torch.cat([noisy_future, current], dim=1), timestep).sample

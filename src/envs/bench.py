@@ -1,0 +1,120 @@
+"""``python -m src.cli bench env``: DreamerKitchen-v0 against rendered FrankaKitchen-v1.
+
+The baseline is what any image-based agent pays anyway: FrankaKitchen-v1 stepping plus
+our renderer each step. DreamerKitchen-v0 adds imagination on top; the ratio says how
+much of the baseline rate is left (target ≥ 0.5). All rows run in one process, one
+after another, on the same random actions.
+"""
+
+from __future__ import annotations
+
+import time
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+from jsonargparse import ArgumentParser
+
+from src.envs import ENV_ID
+from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL, load_subgoal_predictor
+from src.envs.wrappers import make_dreamer_vec_env
+from src.kitchen.render import KitchenRenderer
+from src.utils.report import emit_report
+
+gym.register_envs(gymnasium_robotics)
+
+
+def _rate(step, steps: int) -> float:
+    step()  # warm-up: first render context, first model call
+    start = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return steps / (time.perf_counter() - start)
+
+
+def _single_env_rate(env, renderer, steps: int, seed: int) -> float:
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+
+    def step():
+        *_, terminated, truncated, _ = env.step(env.action_space.sample())
+        if renderer is not None:
+            renderer.render_env(env)
+        if terminated or truncated:
+            env.reset()
+
+    return _rate(step, steps)
+
+
+def _vec_env_rate(venv, steps: int) -> float:
+    venv.reset()
+    actions = np.stack([venv.action_space.sample() for _ in range(venv.num_envs)])
+    return venv.num_envs * _rate(lambda: venv.step(actions), max(steps // venv.num_envs, 1))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = ArgumentParser(prog="python -m src.cli bench env", description=__doc__)
+    parser.add_argument(
+        "--checkpoint", type=str | None, default=None, help="default: shipped model"
+    )
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--n_envs", type=int, default=4)
+    parser.add_argument("--sampler", type=str, default="ddim")
+    parser.add_argument("--sampler_steps", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+
+    predictor = load_subgoal_predictor(args.checkpoint, "cpu", args.sampler, args.sampler_steps)
+    size = predictor.image_size
+    rows = []
+
+    kitchen = gym.make("FrankaKitchen-v1", tasks_to_complete=["kettle"], disable_env_checker=True)
+    with KitchenRenderer(size, "fast") as renderer:
+        kitchen_sps = _single_env_rate(kitchen, renderer, args.steps, args.seed)
+    kitchen.close()
+    rows.append(
+        {"env": f"FrankaKitchen-v1 + render {size} px", "n_envs": 1, "steps_per_s": kitchen_sps}
+    )
+
+    results = {}
+    for interval in (DEFAULT_GOAL_INTERVAL, 1):
+        env = gym.make(
+            ENV_ID, predictor=predictor, goal_interval=interval, disable_env_checker=True
+        )
+        results[interval] = _single_env_rate(env, None, args.steps, args.seed)
+        env.close()
+        rows.append(
+            {
+                "env": f"{ENV_ID}, goal_interval {interval}",
+                "n_envs": 1,
+                "steps_per_s": results[interval],
+            }
+        )
+    venv = make_dreamer_vec_env(args.n_envs, {"predictor": predictor}, seed=args.seed)
+    vec_sps = _vec_env_rate(venv, args.steps)
+    venv.close()
+    rows.append(
+        {
+            "env": f"{ENV_ID}, goal_interval {DEFAULT_GOAL_INTERVAL}, batched",
+            "n_envs": args.n_envs,
+            "steps_per_s": vec_sps,
+        }
+    )
+    for row in rows:
+        row["ratio"] = row["steps_per_s"] / kitchen_sps
+
+    summary = {
+        "kitchen_sps": round(kitchen_sps, 2),
+        "dreamer_sps": round(results[DEFAULT_GOAL_INTERVAL], 2),
+        "ratio": round(results[DEFAULT_GOAL_INTERVAL] / kitchen_sps, 3),
+        "n_envs": args.n_envs,
+        "dreamer_vec_sps": round(vec_sps, 2),
+        "vec_ratio": round(vec_sps / kitchen_sps, 3),
+        "goal_interval": DEFAULT_GOAL_INTERVAL,
+        "interval1_sps": round(results[1], 2),
+        "interval1_ratio": round(results[1] / kitchen_sps, 3),
+        "image_size": size,
+        "sampler": f"{args.sampler}-{args.sampler_steps}",
+    }
+    emit_report(summary, rows, ["env", "n_envs", "steps_per_s", "ratio"])
+    return 0

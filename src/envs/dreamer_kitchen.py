@@ -1,0 +1,265 @@
+"""``DreamerKitchen-v0``: FrankaKitchen-v1 with its camera frame and an imagined subgoal.
+
+Each observation carries the current frame ``achieved_goal`` (I_t) and a subgoal frame
+``desired_goal`` (Î_t): what the diffusion model imagines the view will look like k
+steps ahead (``goal_source="diffusion"``), the current frame itself (``"current"``,
+the ablation without imagination), or nothing (``"none"``, state only). The dense
+reward is the paper's −‖I_{t+1} − Î_t‖₂ / √(H·W); the kitchen's sparse task reward and
+``is_success`` are always in ``info``, so every variant is scored on the same metric.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
+
+from src.envs.rewards import pixel_distance
+from src.kitchen.render import KitchenRenderer, get_preset
+from src.kitchen.state import OBS_DIM
+from src.kitchen.tasks import validate_tasks
+
+GOAL_SOURCES = ("diffusion", "current", "none")
+REWARD_TYPES = ("sparse", "pixel", "pixel+sparse")
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "subgoal_cpu.safetensors"
+# A new subgoal every k = 5 steps: the model imagines I_{t+5}, so the agent gets the
+# horizon the model was trained for to reach it.
+DEFAULT_GOAL_INTERVAL = 5
+DEFAULT_IMAGE_SIZE = 64
+
+
+class DreamerKitchenEnv(gym.Env):
+    """FrankaKitchen-v1 + current frame + imagined subgoal + pixel reward.
+
+    ``predictor`` (any object with ``image_size`` and ``predict(uint8 (B, H, W),
+    generator) → uint8 (B, H, W)``) replaces loading ``checkpoint``; with
+    ``external_imagination=True`` the env holds no model and a vectorised wrapper
+    supplies subgoals in one batch for all envs (see :meth:`goal_due`, :meth:`set_goal`).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 12}
+
+    def __init__(
+        self,
+        tasks_to_complete: Sequence[str] = ("kettle",),
+        goal_source: str = "diffusion",
+        goal_interval: int = DEFAULT_GOAL_INTERVAL,
+        reward_type: str = "pixel",
+        pixel_reward_scale: float = 1.0,
+        sparse_reward_scale: float = 1.0,
+        include_state: bool = True,
+        image_size: int | None = None,
+        render_preset: str = "fast",
+        checkpoint: str | None = None,
+        sampler: str = "ddim",
+        sampler_steps: int = 10,
+        device: str = "cpu",
+        robot_noise_ratio: float = 0.01,
+        object_noise_ratio: float = 0.0005,
+        terminate_on_tasks_completed: bool = True,
+        external_imagination: bool = False,
+        predictor: Any = None,
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__()
+        self.tasks = validate_tasks(tasks_to_complete)
+        if goal_source not in GOAL_SOURCES:
+            raise ValueError(f"goal_source must be one of {GOAL_SOURCES}, got {goal_source!r}")
+        if reward_type not in REWARD_TYPES:
+            raise ValueError(f"reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
+        if goal_source == "none" and reward_type != "sparse":
+            raise ValueError(
+                f"goal_source='none' has no subgoal frame to reward; use reward_type='sparse' "
+                f"(got {reward_type!r})"
+            )
+        if not isinstance(goal_interval, int) or goal_interval < 1:
+            raise ValueError(f"goal_interval must be an int ≥ 1, got {goal_interval!r}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        get_preset(render_preset)
+        self.goal_source = goal_source
+        self.goal_interval = goal_interval
+        self.reward_type = reward_type
+        self.pixel_reward_scale = float(pixel_reward_scale)
+        self.sparse_reward_scale = float(sparse_reward_scale)
+        self.include_state = include_state
+        self.render_mode = render_mode
+        self.external_imagination = external_imagination
+
+        self.predictor = None
+        if goal_source == "diffusion" and not external_imagination:
+            self.predictor = predictor or load_subgoal_predictor(
+                checkpoint, device, sampler, sampler_steps
+            )
+        model_size = getattr(self.predictor or predictor, "image_size", None)
+        if image_size is None:
+            image_size = model_size or DEFAULT_IMAGE_SIZE
+        if model_size is not None and image_size != model_size:
+            raise ValueError(
+                f"image_size={image_size} but the subgoal model imagines {model_size}x{model_size} "
+                f"frames; leave image_size unset or pass image_size={model_size}"
+            )
+        self.image_size = image_size
+
+        self.kitchen = KitchenEnv(
+            tasks_to_complete=list(self.tasks),
+            terminate_on_tasks_completed=terminate_on_tasks_completed,
+            robot_noise_ratio=robot_noise_ratio,
+            object_noise_ratio=object_noise_ratio,
+        )
+        self.action_space = self.kitchen.action_space
+        self.renderer = (
+            KitchenRenderer(image_size, render_preset) if goal_source != "none" else None
+        )
+
+        frame_space = spaces.Box(0, 255, shape=(1, image_size, image_size), dtype=np.uint8)
+        observation_spaces: dict[str, spaces.Space] = {}
+        if include_state or goal_source == "none":
+            observation_spaces["observation"] = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
+        if goal_source != "none":
+            observation_spaces["achieved_goal"] = frame_space
+            observation_spaces["desired_goal"] = frame_space
+        self.observation_space = spaces.Dict(observation_spaces)
+
+        self._frame: np.ndarray | None = None
+        self._goal: np.ndarray | None = None
+        self._steps_since_goal = 0
+        self._generator = torch.Generator()
+
+    # -- subgoals ----------------------------------------------------------------------
+
+    def goal_due(self) -> bool:
+        """Is a new subgoal owed now (at reset, then every ``goal_interval`` steps)?"""
+        return self.goal_source != "none" and (
+            self._goal is None or self._steps_since_goal >= self.goal_interval
+        )
+
+    def set_goal(self, goal: np.ndarray) -> None:
+        """Install a subgoal frame, uint8 (H, W) or (1, H, W), made outside the env."""
+        goal = np.asarray(goal, dtype=np.uint8).reshape(1, self.image_size, self.image_size)
+        self._goal = goal.copy()
+        self._steps_since_goal = 0
+
+    def _refresh_goal(self) -> None:
+        if not self.goal_due():
+            return
+        if self.goal_source == "current":
+            self.set_goal(self._frame)
+        elif not self.external_imagination:
+            imagined = self.predictor.predict(self._frame, generator=self._generator)
+            self.set_goal(imagined)
+
+    # -- Gymnasium API -----------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        # The kitchen's own noise and the diffusion noise both follow this env's seed:
+        # same seed, same episode.
+        kitchen_obs, _ = self.kitchen.reset(seed=int(self.np_random.integers(2**31)))
+        self._generator.manual_seed(int(self.np_random.integers(2**63)))
+        self._goal = None
+        self._steps_since_goal = 0
+        self._update_frame()
+        self._refresh_goal()
+        info = {"is_success": False, "tasks_to_complete": list(self.tasks)}
+        return self._observation(kitchen_obs), info
+
+    def step(self, action):
+        kitchen_obs, sparse_reward, terminated, truncated, kitchen_info = self.kitchen.step(action)
+        previous_goal = self._goal
+        self._update_frame()
+        self._steps_since_goal += 1
+        info = {
+            "is_success": len(kitchen_info["episode_task_completions"]) == len(self.tasks),
+            "sparse_reward": float(sparse_reward),
+            "tasks_completed": list(kitchen_info["episode_task_completions"]),
+        }
+        reward = 0.0
+        if self.reward_type != "pixel":
+            reward += self.sparse_reward_scale * float(sparse_reward)
+        if previous_goal is not None:
+            distance = float(pixel_distance(self._frame, previous_goal))
+            info["pixel_distance"] = distance
+            if self.reward_type != "sparse":
+                reward -= self.pixel_reward_scale * distance
+        self._refresh_goal()
+        return self._observation(kitchen_obs), reward, bool(terminated), bool(truncated), info
+
+    def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
+        """Reward for (batches of) frames, as :meth:`step` computes it: (B,) for
+        Stable-Baselines3's ``HerReplayBuffer``. The sparse term, which does not depend
+        on the goal frame, is taken from ``info["sparse_reward"]`` when given."""
+        achieved_goal = np.asarray(achieved_goal)
+        reward = np.zeros(achieved_goal.shape[:-3], np.float32)
+        if self.reward_type != "sparse":
+            reward -= self.pixel_reward_scale * pixel_distance(achieved_goal, desired_goal)
+        if self.reward_type != "pixel":
+            reward += self.sparse_reward_scale * _sparse_from_info(info, reward.shape)
+        return reward
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        panels = [self._frame[0]] if self.goal_source != "none" else []
+        if self._goal is not None:
+            panels.append(self._goal[0])
+        if not panels:
+            with KitchenRenderer(DEFAULT_IMAGE_SIZE, "fast") as renderer:
+                panels = [renderer.render_env(self.kitchen)]
+        gray = np.concatenate(panels, axis=1)
+        return np.repeat(gray[:, :, None], 3, axis=2)
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+        self.kitchen.close()
+
+    # -- helpers -----------------------------------------------------------------------
+
+    def _update_frame(self) -> None:
+        if self.renderer is not None:
+            self._frame = self.renderer.render_env(self.kitchen)[None]
+
+    def _observation(self, kitchen_obs: dict) -> dict[str, np.ndarray]:
+        observation = {}
+        if "observation" in self.observation_space.spaces:
+            observation["observation"] = np.array(kitchen_obs["observation"], dtype=np.float64)
+        if self.goal_source != "none":
+            observation["achieved_goal"] = self._frame.copy()
+            goal = self._goal if self._goal is not None else self._frame
+            observation["desired_goal"] = goal.copy()
+        return observation
+
+
+def _sparse_from_info(info, shape: tuple[int, ...]) -> np.ndarray:
+    if info is None:
+        return np.zeros(shape, np.float32)
+    if isinstance(info, dict):
+        return np.full(shape, info.get("sparse_reward", 0.0), np.float32)
+    values = [item.get("sparse_reward", 0.0) if item else 0.0 for item in np.ravel(info)]
+    return np.asarray(values, np.float32).reshape(shape)
+
+
+def load_subgoal_predictor(
+    checkpoint: str | None = None, device: str = "cpu", sampler: str = "ddim", steps: int = 10
+):
+    """The subgoal model at ``checkpoint`` (default: the shipped one), with a clear error
+    when it is not there."""
+    from src.diffusion.predictor import SubgoalPredictor
+
+    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    if not path.is_file():
+        hint = (
+            "the shipped default model is missing from checkpoints/; reinstall from a clone "
+            "that has it, or train one (python -m src.cli fit --config configs/diffusion/cpu.yaml)"
+            if checkpoint is None
+            else "pass checkpoint= a .ckpt from `fit` or a .safetensors export"
+        )
+        raise FileNotFoundError(f"no subgoal model at {path}: {hint}")
+    return SubgoalPredictor.from_checkpoint(path, device=device, sampler=sampler, steps=steps)

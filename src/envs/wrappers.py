@@ -1,0 +1,168 @@
+"""Wrappers around ``DreamerKitchen-v0``: the paper's flat MLP input, batched imagination."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+
+def _flat_goal_space(
+    observation_space: spaces.Dict, keys: Sequence[str]
+) -> tuple[list[str], spaces.Box]:
+    available = observation_space.spaces
+    present = [key for key in keys if key in available]
+    if not present:
+        raise ValueError(f"none of {list(keys)} is in the observation (it has {list(available)})")
+    size = sum(int(np.prod(available[key].shape)) for key in present)
+    return present, spaces.Box(-np.inf, np.inf, (size,), np.float32)
+
+
+def flatten_goal_observation(
+    observation: dict[str, np.ndarray], keys: Sequence[str], batched: bool = False
+) -> np.ndarray:
+    """The parts ``keys`` of an observation, concatenated flat (per row when ``batched``):
+    frames (uint8) mapped to [−1, 1] as the diffusion model sees them, states as they are."""
+    parts = []
+    for key in keys:
+        value = observation[key]
+        if value.dtype == np.uint8:
+            value = value.astype(np.float32) / 127.5 - 1.0
+        value = np.asarray(value, np.float32)
+        parts.append(value.reshape(len(value), -1) if batched else value.ravel())
+    return np.concatenate(parts, axis=-1)
+
+
+class FlattenGoalObservation(gym.ObservationWrapper):
+    """The paper's policy input for one env: the 59-dim state ++ the subgoal frame in
+    [−1, 1], flat. ``keys`` picks the parts, in order.
+
+    Not for envs whose subgoals :class:`BatchedImagination` supplies: those get their
+    subgoal after the per-env wrappers ran; use :class:`VecFlattenGoalObservation`.
+    """
+
+    def __init__(self, env: gym.Env, keys: Sequence[str] = ("observation", "desired_goal")) -> None:
+        super().__init__(env)
+        self.keys, self.observation_space = _flat_goal_space(env.observation_space, keys)
+
+    def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        return flatten_goal_observation(observation, self.keys)
+
+
+class VecFlattenGoalObservation(VecEnvWrapper):
+    """:class:`FlattenGoalObservation` for a whole VecEnv, stacked above
+    :class:`BatchedImagination` so the flat vector carries the batched subgoal.
+    Terminal observations in ``infos`` are flattened too: PPO bootstraps from them."""
+
+    def __init__(self, venv: VecEnv, keys: Sequence[str] = ("observation", "desired_goal")) -> None:
+        self.keys, space = _flat_goal_space(venv.observation_space, keys)
+        super().__init__(venv, observation_space=space)
+
+    def reset(self) -> np.ndarray:
+        return flatten_goal_observation(self.venv.reset(), self.keys, batched=True)
+
+    def step_wait(self):
+        observations, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if "terminal_observation" in info:
+                info["terminal_observation"] = flatten_goal_observation(
+                    info["terminal_observation"], self.keys
+                )
+        return (
+            flatten_goal_observation(observations, self.keys, batched=True),
+            rewards,
+            dones,
+            infos,
+        )
+
+
+class BatchedImagination(VecEnvWrapper):
+    """One subgoal model for all envs of a VecEnv: the subgoals that are due are imagined
+    in one batch, instead of n model copies competing for the same cores.
+
+    The wrapped envs are ``DreamerKitchen-v0`` made with ``external_imagination=True``;
+    after every reset and step this wrapper asks which envs owe a subgoal
+    (``goal_due``), predicts them from their current frames, and installs them
+    (``set_goal``) before the observation goes on to the agent.
+    """
+
+    def __init__(self, venv: VecEnv, predictor, seed: int = 0) -> None:
+        super().__init__(venv)
+        if not all(venv.get_attr("external_imagination")):
+            raise ValueError("BatchedImagination needs envs made with external_imagination=True")
+        self.predictor = predictor
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def seed(self, seed: int | None = None):
+        if seed is not None:
+            self.generator.manual_seed(seed)
+        return self.venv.seed(seed)
+
+    def _imagine(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        due = np.flatnonzero(self.venv.env_method("goal_due"))
+        if due.size:
+            frames = observations["achieved_goal"][due, 0]
+            goals = self.predictor.predict(np.ascontiguousarray(frames), generator=self.generator)
+            for index, goal in zip(due, goals, strict=True):
+                self.venv.env_method("set_goal", goal, indices=[int(index)])
+                observations["desired_goal"][index, 0] = goal
+        return observations
+
+    def reset(self):
+        return self._imagine(self.venv.reset())
+
+    def step_wait(self):
+        observations, rewards, dones, infos = self.venv.step_wait()
+        return self._imagine(observations), rewards, dones, infos
+
+
+def make_dreamer_vec_env(
+    n_envs: int = 1,
+    env_kwargs: dict | None = None,
+    seed: int = 0,
+    vec_env_cls: type[VecEnv] | None = None,
+    max_episode_steps: int | None = None,
+    wrapper_class=None,
+    monitor_dir: str | None = None,
+) -> VecEnv:
+    """n ``DreamerKitchen-v0`` envs as an SB3 VecEnv; with ``goal_source="diffusion"``
+    they share one subgoal model through :class:`BatchedImagination`."""
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from src.envs import make_dreamer_kitchen
+    from src.envs.dreamer_kitchen import load_subgoal_predictor
+
+    kwargs = dict(env_kwargs or {})
+    if max_episode_steps is not None:
+        kwargs["max_episode_steps"] = max_episode_steps
+    predictor = None
+    if kwargs.get("goal_source", "diffusion") == "diffusion":
+        predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(
+            kwargs.get("checkpoint"),
+            kwargs.get("device", "cpu"),
+            kwargs.get("sampler", "ddim"),
+            kwargs.get("sampler_steps", 10),
+        )
+        kwargs["external_imagination"] = True
+        kwargs.setdefault("image_size", predictor.image_size)
+        if kwargs["image_size"] != predictor.image_size:
+            raise ValueError(
+                f"image_size={kwargs['image_size']} but the subgoal model imagines "
+                f"{predictor.image_size} px frames"
+            )
+    venv = make_vec_env(
+        # A module-level factory, not the id: subprocess workers unpickle it by name,
+        # which imports src.envs and so registers the id there too.
+        make_dreamer_kitchen,
+        n_envs=n_envs,
+        seed=seed,
+        env_kwargs=kwargs,
+        vec_env_cls=vec_env_cls,
+        wrapper_class=wrapper_class,
+        monitor_dir=monitor_dir,
+    )
+    return BatchedImagination(venv, predictor, seed=seed) if predictor is not None else venv

@@ -1,0 +1,249 @@
+"""Typed experiment configs for ``python -m src.cli rl``: one YAML file per variant.
+
+A config is a tree of dataclasses parsed by jsonargparse: YAML values and command-line
+overrides (``--seed 3 --total_timesteps 200000 --output_dir runs/x --env.kwargs.checkpoint
+m.safetensors``) are type-checked, an unknown key is an error, and nothing is ever
+``eval``-ed. The env's own kwargs are checked against the env class's signature and
+annotations before any env is built, so a typo fails in a second, not after an hour.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from jsonargparse import ActionConfigFile, ArgumentParser
+
+from src.kitchen.tasks import validate_tasks
+
+FRANKA_KITCHEN_ID = "FrankaKitchen-v1"
+DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
+# The paper's multitask set; select it with
+# --env.tasks '[microwave, kettle, bottom burner, light switch]' --env.max_episode_steps 280
+PAPER_TASKS = ("microwave", "kettle", "bottom burner", "light switch")
+
+# Env kwargs that the config sets elsewhere, or that only the training code may set.
+_RESERVED_ENV_KWARGS = {
+    "tasks_to_complete": "set env.tasks instead",
+    "max_episode_steps": "set env.max_episode_steps instead",
+    "render_mode": "the evaluation env sets it",
+    "predictor": "pass env.kwargs.checkpoint (a file) instead",
+    "external_imagination": "make_dreamer_vec_env sets it",
+}
+
+
+@dataclass
+class EnvConfig:
+    """Which env, its tasks and kwargs, and how it is vectorised and normalised."""
+
+    id: Literal["FrankaKitchen-v1", "DreamerKitchen-v0"] = DREAMER_KITCHEN_ID
+    tasks: list[str] = field(default_factory=lambda: ["kettle"])
+    max_episode_steps: int = 50
+    # Keyword arguments of the env class (DreamerKitchenEnv or FrankaKitchen's KitchenEnv),
+    # checked against its signature; override one with --env.kwargs.NAME VALUE.
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    # "flat": the paper's MLP input, state ++ subgoal frame in [-1, 1] (FlattenGoalObservation);
+    # "dict": the raw Dict observation, for MultiInputPolicy and HER.
+    observation: Literal["flat", "dict"] = "flat"
+    n_envs: int = 1
+    vec_env: Literal["dummy", "subproc"] = "dummy"
+    normalize: bool = True
+
+
+@dataclass
+class PolicyConfig:
+    name: Literal["MlpPolicy", "MultiInputPolicy"] = "MlpPolicy"
+    # PPO needs the keys pi and vf, SAC pi and qf.
+    net_arch: dict[str, list[int]] = field(
+        default_factory=lambda: {"pi": [256, 256], "vf": [256, 256]}
+    )
+    activation: Literal["tanh", "relu"] = "tanh"
+    # "default": SB3's choice (NatureCNN on each image of a Dict, which needs frames of at
+    # least 36 px); "flatten": every key flattened into one vector, the paper's MLP input.
+    features_extractor: Literal["default", "flatten"] = "default"
+
+
+@dataclass
+class PPOConfig:
+    """Defaults are the paper's PPO hyperparameters (DESIGN.md)."""
+
+    learning_rate: float = 3e-4
+    n_steps: int = 2048
+    batch_size: int = 64
+    n_epochs: int = 10
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.01
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+
+
+@dataclass
+class SACConfig:
+    learning_rate: float = 3e-4
+    buffer_size: int = 1_000_000
+    learning_starts: int = 1000
+    batch_size: int = 256
+    tau: float = 0.005
+    gamma: float = 0.99
+    train_freq: int = 1
+    gradient_steps: int = 1
+    # A float, or "auto" / "auto_<initial value>" for SB3's learned temperature.
+    ent_coef: str | float = "auto"
+    her: bool = False
+    n_sampled_goal: int = 4
+    goal_selection_strategy: Literal["future", "final", "episode"] = "future"
+
+
+@dataclass
+class EvalConfig:
+    """Evaluation on a separate env, scored by the kitchen's sparse success."""
+
+    freq: int = 5000  # env steps
+    episodes: int = 10
+    deterministic: bool = True
+    gif_freq: int = 50_000  # env steps between rollout GIFs; 0 turns them off
+
+
+@dataclass
+class ExperimentConfig:
+    variant: str = "ppo_state"
+    algo: Literal["ppo", "sac"] = "ppo"
+    env: EnvConfig = field(default_factory=EnvConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    seed: int = 0
+    total_timesteps: int = 100_000
+    checkpoint_freq: int = 10_000  # env steps
+    # Default: runs/<variant>/seed<seed>
+    output_dir: str | None = None
+    # Continue from the run's latest checkpoint (model, VecNormalize statistics, step count)
+    # up to total_timesteps; the algorithm's hyperparameters come from the checkpoint.
+    resume: bool = False
+    progress_bar: bool = True
+    torch_threads: int = 1
+    device: str = "cpu"
+
+    @property
+    def run_dir(self) -> Path:
+        if self.output_dir is not None:
+            return Path(self.output_dir)
+        return Path("runs") / self.variant / f"seed{self.seed}"
+
+    @property
+    def algo_config(self) -> PPOConfig | SACConfig:
+        return self.ppo if self.algo == "ppo" else self.sac
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(
+        prog="python -m src.cli rl",
+        description="Train one SB3 agent from a YAML experiment config.",
+        exit_on_error=False,
+        # A misspelt key must fail, not expand to the nearest option.
+        allow_abbrev=False,
+    )
+    parser.add_argument("--config", action=ActionConfigFile, help="an experiment YAML file")
+    parser.add_class_arguments(ExperimentConfig)
+    return parser
+
+
+def parse_config(argv: list[str] | None) -> tuple[ExperimentConfig, str]:
+    """The validated config and its YAML dump; raises ``ValueError`` naming a bad key."""
+    parser = build_parser()
+    try:
+        namespace = parser.parse_args(argv)
+    except Exception as error:  # jsonargparse raises ArgumentError and its subclasses
+        raise ValueError(str(error)) from error
+    namespace.pop("config", None)
+    config = ExperimentConfig(**vars(parser.instantiate(namespace)))
+    validate(config)
+    return config, parser.dump(namespace, skip_none=False)
+
+
+def validate(config: ExperimentConfig) -> None:
+    """Checks that types alone cannot express; each error names its key."""
+    env = config.env
+    try:
+        validate_tasks(env.tasks)
+    except ValueError as error:
+        raise ValueError(f"env.tasks: {error}") from error
+    validate_env_kwargs(env.id, env.kwargs)
+    positive = {
+        "env.max_episode_steps": env.max_episode_steps,
+        "env.n_envs": env.n_envs,
+        "total_timesteps": config.total_timesteps,
+        "checkpoint_freq": config.checkpoint_freq,
+        "eval.freq": config.eval.freq,
+        "eval.episodes": config.eval.episodes,
+        "torch_threads": config.torch_threads,
+    }
+    for key, value in positive.items():
+        if value < 1:
+            raise ValueError(f"{key} must be ≥ 1, got {value}")
+    if config.eval.gif_freq < 0:
+        raise ValueError(f"eval.gif_freq must be ≥ 0 (0 = no GIFs), got {config.eval.gif_freq}")
+
+    head = "vf" if config.algo == "ppo" else "qf"
+    if set(config.policy.net_arch) != {"pi", head}:
+        raise ValueError(
+            f"policy.net_arch for {config.algo} needs exactly the keys pi and {head}, "
+            f"got {sorted(config.policy.net_arch)}"
+        )
+    dict_obs = env.id == DREAMER_KITCHEN_ID and env.observation == "dict"
+    if dict_obs != (config.policy.name == "MultiInputPolicy"):
+        raise ValueError(
+            f"policy.name {config.policy.name} does not fit env.observation {env.observation!r} "
+            f"on {env.id}: Dict observations need MultiInputPolicy, flat ones MlpPolicy"
+        )
+    if config.algo == "ppo":
+        if config.ppo.batch_size > config.ppo.n_steps * env.n_envs:
+            raise ValueError(
+                f"ppo.batch_size {config.ppo.batch_size} exceeds a rollout of "
+                f"ppo.n_steps × env.n_envs = {config.ppo.n_steps * env.n_envs} steps"
+            )
+    else:
+        ent_coef = config.sac.ent_coef
+        if isinstance(ent_coef, str) and not (ent_coef == "auto" or ent_coef.startswith("auto_")):
+            raise ValueError(
+                f"sac.ent_coef must be a float, 'auto' or 'auto_<x>', got {ent_coef!r}"
+            )
+        if config.sac.her and not dict_obs:
+            raise ValueError(
+                "sac.her needs the goal-conditioned Dict observation: "
+                f"env.id {DREAMER_KITCHEN_ID} with env.observation 'dict'"
+            )
+
+
+def env_class(env_id: str) -> type:
+    if env_id == DREAMER_KITCHEN_ID:
+        from src.envs.dreamer_kitchen import DreamerKitchenEnv
+
+        return DreamerKitchenEnv
+    from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
+
+    return KitchenEnv
+
+
+def validate_env_kwargs(env_id: str, kwargs: dict[str, Any]) -> None:
+    """Each kwarg must be a parameter of the env class, of the annotated type."""
+    cls = env_class(env_id)
+    parser = ArgumentParser(exit_on_error=False)
+    parser.add_class_arguments(cls, skip=set(_RESERVED_ENV_KWARGS))
+    for key, value in kwargs.items():
+        if key in _RESERVED_ENV_KWARGS:
+            raise ValueError(f"env.kwargs.{key} is not allowed: {_RESERVED_ENV_KWARGS[key]}")
+        try:
+            parser.parse_object({key: value})
+        except Exception as error:  # jsonargparse's ArgumentError, with its own wording
+            raise ValueError(f"env.kwargs.{key} for {cls.__name__}: {error}") from error
+    if env_id == DREAMER_KITCHEN_ID:
+        from src.envs.dreamer_kitchen import GOAL_SOURCES, REWARD_TYPES
+
+        for key, allowed in (("goal_source", GOAL_SOURCES), ("reward_type", REWARD_TYPES)):
+            if key in kwargs and kwargs[key] not in allowed:
+                raise ValueError(f"env.kwargs.{key} must be one of {allowed}, got {kwargs[key]!r}")

@@ -1,0 +1,289 @@
+"""``python -m src.cli rl --config configs/rl/<variant>.yaml``: one training run.
+
+Read :func:`main` top to bottom: parse and check the config, build the training and
+evaluation envs, build (or resume) the agent, attach the callbacks, learn. A run lands in
+``runs/<variant>/seed<k>/``: TensorBoard events, ``config.yaml``, ``checkpoints/`` and
+``gifs/``, so ``tensorboard --logdir runs`` shows the variants side by side.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import gymnasium as gym
+import gymnasium_robotics
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3 import PPO, SAC, HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    SubprocVecEnv,
+    VecEnv,
+    VecNormalize,
+)
+
+from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL
+from src.envs.wrappers import VecFlattenGoalObservation, make_dreamer_vec_env
+from src.kitchen.render import KitchenRenderer
+from src.rl.callbacks import (
+    CheckpointCallback,
+    HyperparameterCallback,
+    RolloutGifCallback,
+    RunClock,
+    SuccessEvalCallback,
+    load_latest_checkpoint,
+)
+from src.rl.config import FRANKA_KITCHEN_ID, ExperimentConfig, parse_config
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
+# Evaluation episodes start from states the training envs never reset to.
+EVAL_SEED_OFFSET = 10_000
+GIF_RENDER_SIZE = 64
+
+
+class KitchenStateObservation(gym.Wrapper):
+    """FrankaKitchen-v1 as a state-only task: the 59-dim ``observation`` alone, and in
+    ``info`` the names DreamerKitchen-v0 uses — ``is_success`` (every requested task
+    done, by the kitchen's own test) and ``sparse_reward`` — so one evaluation scores
+    every variant. ``render`` uses the project's renderer: FrankaKitchen's own
+    ``rgb_array`` renders at ≈1.4 frames/s on a CPU (DESIGN.md)."""
+
+    def __init__(self, env: gym.Env, tasks: Sequence[str]) -> None:
+        super().__init__(env)
+        self.tasks = set(tasks)
+        self.observation_space = env.observation_space["observation"]
+        self._renderer: KitchenRenderer | None = None
+
+    def reset(self, **kwargs):
+        observation, info = self.env.reset(**kwargs)
+        return observation["observation"], {**info, "is_success": False}
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        done_tasks = set(info["episode_task_completions"])
+        info = {**info, "is_success": self.tasks <= done_tasks, "sparse_reward": float(reward)}
+        return observation["observation"], reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = KitchenRenderer(GIF_RENDER_SIZE, "fast")
+        gray = self._renderer.render_env(self.env)
+        return np.repeat(gray[:, :, None], 3, axis=2)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+        super().close()
+
+
+def make_franka_kitchen(
+    tasks: Sequence[str], max_episode_steps: int, **kwargs
+) -> KitchenStateObservation:
+    """A module-level factory, so subprocess workers can unpickle it and register the
+    robotics envs themselves."""
+    gym.register_envs(gymnasium_robotics)
+    env = gym.make(
+        FRANKA_KITCHEN_ID,
+        tasks_to_complete=list(tasks),
+        max_episode_steps=max_episode_steps,
+        **kwargs,
+    )
+    return KitchenStateObservation(env, tasks)
+
+
+class FlattenDictExtractor(BaseFeaturesExtractor):
+    """Every key of a Dict observation flattened into one vector: the paper's MLP input
+    for a Dict policy (HER needs Dict observations). SB3 has already scaled uint8 frames
+    to [0, 1]. Unlike NatureCNN, it works at any frame size."""
+
+    def __init__(self, observation_space: spaces.Dict) -> None:
+        super().__init__(observation_space, features_dim=spaces.flatdim(observation_space))
+        self.keys = list(observation_space.spaces)
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.cat([torch.flatten(observations[key], 1) for key in self.keys], dim=1)
+
+
+def make_env(
+    config: ExperimentConfig,
+    n_envs: int,
+    seed: int,
+    evaluation: bool,
+    vec_normalize_path: Path | None = None,
+) -> VecEnv:
+    """The vectorised env of ``config``: n envs, then VecNormalize when configured.
+
+    The evaluation env renders frames (for its image and GIFs), is never a subprocess
+    env, and leaves its normalisation statistics to the training env's."""
+    env = config.env
+    vec_env_cls = SubprocVecEnv if env.vec_env == "subproc" and not evaluation else DummyVecEnv
+    if env.id == FRANKA_KITCHEN_ID:
+        venv = make_vec_env(
+            make_franka_kitchen,
+            n_envs=n_envs,
+            seed=seed,
+            env_kwargs={
+                "tasks": env.tasks,
+                "max_episode_steps": env.max_episode_steps,
+                **env.kwargs,
+            },
+            vec_env_cls=vec_env_cls,
+        )
+    else:
+        kwargs = {"tasks_to_complete": env.tasks, **env.kwargs}
+        if evaluation:
+            kwargs["render_mode"] = "rgb_array"
+        venv = make_dreamer_vec_env(
+            n_envs,
+            kwargs,
+            seed=seed,
+            vec_env_cls=vec_env_cls,
+            max_episode_steps=env.max_episode_steps,
+        )
+        if env.observation == "flat":
+            venv = VecFlattenGoalObservation(venv)
+    if not env.normalize:
+        return venv
+    if vec_normalize_path is not None:
+        return VecNormalize.load(str(vec_normalize_path), venv)
+    norm_obs_keys = None
+    if isinstance(venv.observation_space, spaces.Dict):
+        # Frames stay uint8 for SB3's image handling; only the state is normalised.
+        norm_obs_keys = [
+            key for key, space in venv.observation_space.spaces.items() if space.dtype != np.uint8
+        ]
+    return VecNormalize(
+        venv,
+        training=not evaluation,
+        norm_obs=norm_obs_keys != [],
+        norm_reward=not evaluation,
+        norm_obs_keys=norm_obs_keys or None,
+        gamma=config.algo_config.gamma,
+    )
+
+
+def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
+    policy_kwargs: dict = {
+        "net_arch": config.policy.net_arch,
+        "activation_fn": ACTIVATIONS[config.policy.activation],
+    }
+    if config.policy.features_extractor == "flatten":
+        policy_kwargs["features_extractor_class"] = FlattenDictExtractor
+    common = {
+        "policy_kwargs": policy_kwargs,
+        "seed": config.seed,
+        "device": config.device,
+        "verbose": 1,
+    }
+    if config.algo == "ppo":
+        return PPO(config.policy.name, venv, **dataclasses.asdict(config.ppo), **common)
+    sac = dataclasses.asdict(config.sac)
+    her = {key: sac.pop(key) for key in ("her", "n_sampled_goal", "goal_selection_strategy")}
+    if her["her"]:
+        common["replay_buffer_class"] = HerReplayBuffer
+        common["replay_buffer_kwargs"] = {
+            "n_sampled_goal": her["n_sampled_goal"],
+            "goal_selection_strategy": her["goal_selection_strategy"],
+        }
+    return SAC(config.policy.name, venv, **sac, **common)
+
+
+def goal_interval_of(config: ExperimentConfig) -> int | None:
+    """Steps between subgoals for an env with goal frames, else None."""
+    kwargs = config.env.kwargs
+    if config.env.id == FRANKA_KITCHEN_ID or kwargs.get("goal_source") == "none":
+        return None
+    return kwargs.get("goal_interval", DEFAULT_GOAL_INTERVAL)
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        config, config_yaml = parse_config(argv)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    torch.set_num_threads(config.torch_threads)
+    run_dir = config.run_dir
+    checkpoint = load_latest_checkpoint(run_dir)
+    if checkpoint is not None and not config.resume:
+        print(
+            f"error: {run_dir} already holds a run (step {checkpoint['step']}); pass --resume true "
+            "to continue it or --output_dir for a new one",
+            file=sys.stderr,
+        )
+        return 2
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(config_yaml)
+
+    set_random_seed(config.seed)
+    train_env = make_env(
+        config,
+        config.env.n_envs,
+        config.seed,
+        evaluation=False,
+        vec_normalize_path=checkpoint.get("vecnormalize") if checkpoint else None,
+    )
+    eval_seed = config.seed + EVAL_SEED_OFFSET
+    eval_env = make_env(config, 1, eval_seed, evaluation=True)
+
+    if checkpoint is None:
+        model = build_model(config, train_env)
+    else:
+        model = ALGORITHMS[config.algo].load(
+            checkpoint["model"], env=train_env, device=config.device
+        )
+        if config.algo == "sac":
+            # The replay buffer is not checkpointed (at full size it is many GB): refill
+            # learning_starts fresh steps before updating again.
+            model.learning_starts = model.num_timesteps + config.sac.learning_starts
+        print(f"resuming {run_dir} from step {model.num_timesteps}")
+    model.set_logger(configure(str(run_dir), ["stdout", "tensorboard"]))
+
+    clock = RunClock(checkpoint["elapsed_s"] if checkpoint else 0.0)
+    callbacks = [
+        HyperparameterCallback(dataclasses.asdict(config)),
+        SuccessEvalCallback(
+            eval_env,
+            config.eval.freq,
+            config.eval.episodes,
+            eval_seed,
+            clock,
+            goal_interval=goal_interval_of(config),
+            deterministic=config.eval.deterministic,
+        ),
+        CheckpointCallback(run_dir, config.checkpoint_freq, clock),
+    ]
+    if config.eval.gif_freq:
+        callbacks.append(
+            RolloutGifCallback(
+                eval_env,
+                config.eval.gif_freq,
+                run_dir / "gifs",
+                eval_seed,
+                deterministic=config.eval.deterministic,
+            )
+        )
+
+    remaining = config.total_timesteps - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=CallbackList(callbacks),
+            progress_bar=config.progress_bar,
+            reset_num_timesteps=checkpoint is None,
+        )
+    train_env.close()
+    eval_env.close()
+    print(f"{run_dir}: {model.num_timesteps} env steps, {clock.elapsed():.0f} s of training")
+    return 0

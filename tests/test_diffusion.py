@@ -1,0 +1,397 @@
+"""The diffusion stage: network, DDPM LightningModule, LightningCLI, samplers, predictor,
+sampler benchmark. Data comes from a synthetic moving-square data module, so these
+tests need no dataset and take about 20 s on two CPU cores."""
+
+from __future__ import annotations
+
+import functools
+import json
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import pytest
+import torch
+from torch.utils.data import DataLoader, TensorDataset
+
+from src.diffusion.bench_sampler import main as bench_main
+from src.diffusion.cli import AtomicCheckpointIO, make_cli
+from src.diffusion.cli import main as cli_main
+from src.diffusion.module import SubgoalDDPM
+from src.diffusion.predictor import SubgoalPredictor
+from src.diffusion.sampling import SAMPLERS, make_scheduler, make_training_scheduler, sample_subgoal
+from src.diffusion.unet import ConditionalUNet
+
+TINY_CONFIG = str(Path(__file__).resolve().parents[1] / "configs" / "diffusion" / "tiny.yaml")
+DATA = f"{__name__}.MovingSquaresDataModule"
+TINY_NET = dict(
+    sample_size=32,
+    block_out_channels=(16, 32),
+    down_block_types=("DownBlock2D", "AttnDownBlock2D"),
+    up_block_types=("AttnUpBlock2D", "UpBlock2D"),
+    attention_head_dim=8,
+    norm_num_groups=8,
+    dropout=0.0,
+    time_embedding_dim=64,
+)
+
+
+class MovingSquaresDataModule(pl.LightningDataModule):
+    """Pairs of frames where a bright square moves 4 px right between I_t and I_{t+k}.
+
+    Takes the same keyword arguments as ``FramePairDataModule`` (the dataset ones are
+    ignored), so both the CLI config and ``bench sampler`` can swap it in.
+    """
+
+    def __init__(
+        self,
+        dataset_id: str = "synthetic",
+        k: int = 5,
+        num_episodes: int | None = None,
+        image_size: int = 32,
+        render_preset: str = "fast",
+        tasks: list[str] | None = None,
+        val_fraction: float = 0.2,
+        split_seed: int = 0,
+        batch_size: int = 4,
+        cache_dir: str = "",
+        num_pairs: int = 16,
+        nan: bool = False,
+    ) -> None:
+        super().__init__()
+        self.image_size = image_size
+        self.batch_size = batch_size
+        self.num_pairs = num_pairs
+        self.nan = nan
+
+    def setup(self, stage: str | None = None) -> None:
+        size, n = self.image_size, self.num_pairs
+        current = torch.full((n, 1, size, size), -1.0)
+        future = current.clone()
+        for i in range(n):
+            x, y = (3 * i) % (size - 12), (5 * i) % (size - 8)
+            current[i, :, y : y + 8, x : x + 8] = 1.0
+            future[i, :, y : y + 8, x + 4 : x + 12] = 1.0
+        if self.nan:
+            current[:] = float("nan")
+        self.pairs = TensorDataset(current, future)
+
+    def train_dataloader(self) -> DataLoader:
+        return DataLoader(self.pairs, batch_size=self.batch_size, shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return DataLoader(self.pairs, batch_size=self.batch_size)
+
+    test_dataloader = val_dataloader
+    predict_dataloader = val_dataloader
+
+
+@pytest.fixture(autouse=True, scope="module")
+def cpu_only():
+    """Lightning's ``auto`` and the predictor's ``auto`` must both pick the CPU.
+
+    One intra-op thread: these networks are too small to gain from more, and on a
+    shared 2-core machine a second spinning thread makes every step several times slower.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(torch.cuda, "is_available", lambda: False)
+        patch.setattr(torch.backends.mps, "is_available", lambda: False)
+        yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """``fit`` of the tiny preset for 8 steps (2 epochs) in its own directory."""
+    root = tmp_path_factory.mktemp("tiny_run")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(root)
+        assert (
+            cli_main(["fit", "--config", TINY_CONFIG, "--data", DATA, "--trainer.max_steps", "8"])
+            == 0
+        )
+    return root
+
+
+def _load(path: Path) -> dict:
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+# -- network and samplers -------------------------------------------------------------
+
+
+def test_default_network_is_the_papers():
+    net = ConditionalUNet()
+    assert 1.7e6 < sum(p.numel() for p in net.parameters()) < 1.9e6
+    assert net.unet.config.in_channels == 2 and net.unet.config.out_channels == 1
+    lowest = net.unet.down_blocks[-1]
+    assert lowest.attentions[0].heads == 8
+    assert [m.num_groups for m in net.modules() if isinstance(m, torch.nn.GroupNorm)][0] == 32
+
+
+def test_network_rejects_a_size_it_cannot_halve():
+    with pytest.raises(ValueError, match="divisible by 2\\*\\*2"):
+        ConditionalUNet(sample_size=30)
+
+
+@pytest.mark.parametrize("sampler", SAMPLERS)
+def test_samplers_are_deterministic_and_in_range(sampler):
+    torch.manual_seed(0)
+    net = ConditionalUNet(**TINY_NET).eval()
+    current = torch.rand(2, 1, 32, 32) * 2 - 1
+    config = make_training_scheduler().config
+
+    def draw(seed):
+        generator = torch.Generator().manual_seed(seed)
+        with torch.no_grad():
+            return sample_subgoal(net, make_scheduler(sampler, config), current, 3, generator)
+
+    first, again, other = draw(1), draw(1), draw(2)
+    assert first.shape == current.shape
+    assert torch.isfinite(first).all() and first.abs().max() <= 1.0
+    assert torch.equal(first, again)
+    assert not torch.equal(first, other)
+
+
+# -- the LightningModule --------------------------------------------------------------
+
+
+def test_overfit_loss_falls_by_a_clear_factor():
+    pl.seed_everything(0)
+    model = SubgoalDDPM(
+        ConditionalUNet(**TINY_NET), optimizer=functools.partial(torch.optim.AdamW, lr=3e-3)
+    )
+    losses = []
+
+    class Record(pl.Callback):
+        def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+            losses.append(outputs["loss"].item())
+
+    trainer = pl.Trainer(
+        accelerator="cpu",
+        max_steps=100,
+        limit_val_batches=0,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[Record()],
+    )
+    trainer.fit(model, MovingSquaresDataModule(num_pairs=4, batch_size=4))
+    start, end = np.mean(losses[:5]), np.mean(losses[-20:])
+    assert end < start / 4, (start, end)
+    assert int(model.ema.num_updates) == 100
+
+
+def test_gradient_checkpointing_gives_the_same_gradients():
+    torch.manual_seed(0)
+    plain = SubgoalDDPM(ConditionalUNet(**TINY_NET))
+    checkpointed = SubgoalDDPM(ConditionalUNet(**TINY_NET), gradient_checkpointing=True)
+    checkpointed.load_state_dict(plain.state_dict())
+    data = MovingSquaresDataModule()
+    data.setup()
+    batch = next(iter(data.val_dataloader()))
+    grads = []
+    for model in (plain, checkpointed):
+        model.train()
+        torch.manual_seed(1)
+        model.model_step(batch, model.net).backward()
+        grads.append(torch.cat([p.grad.flatten() for p in model.net.parameters()]))
+    assert checkpointed.net.unet.is_gradient_checkpointing
+    torch.testing.assert_close(grads[0], grads[1])
+
+
+def test_nan_loss_fails_clearly():
+    data = MovingSquaresDataModule(nan=True)
+    data.setup()
+    model = SubgoalDDPM(ConditionalUNet(**TINY_NET))
+    with pytest.raises(FloatingPointError, match="training loss is nan"):
+        model.training_step(next(iter(data.train_dataloader())), 0)
+
+
+def test_image_size_mismatch_fails_clearly():
+    data = MovingSquaresDataModule(image_size=16)
+    data.setup()
+    model = SubgoalDDPM(ConditionalUNet(**TINY_NET))
+    with pytest.raises(ValueError, match="image_size and model.net.sample_size"):
+        model.training_step(next(iter(data.train_dataloader())), 0)
+
+
+# -- LightningCLI: fit, checkpoints, resume, print_config -----------------------------
+
+
+def test_fit_tiny_writes_checkpoints_metrics_and_images(tiny_run):
+    checkpoints = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints"
+    last = _load(checkpoints / "last.ckpt")
+    assert last["global_step"] == 8 and last["epoch"] == 1
+    assert int(last["state_dict"]["ema.num_updates"]) == 8
+    assert last["subgoal_model"]["net"]["sample_size"] == 32
+    assert len(list(checkpoints.glob("epoch=*-psnr=*.ckpt"))) == 1  # best on val/psnr
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (events,) = (tiny_run / "runs" / "diffusion" / "tiny").glob("version_0/events.*")
+    accumulator = EventAccumulator(str(events))
+    accumulator.Reload()
+    tags = accumulator.Tags()
+    for metric in ("train/loss", "val/loss", "val/psnr", "val/ssim", "val/mse"):
+        assert metric in tags["scalars"]
+    assert "val/current_imagined_true" in tags["images"]
+
+
+def test_resume_from_last_continues_step_count(tmp_path, monkeypatch):
+    # A run of its own: ModelCheckpoint only picks up its state in the same directory.
+    monkeypatch.chdir(tmp_path)
+    args = ["fit", "--config", TINY_CONFIG, "--data", DATA]
+    assert cli_main([*args, "--trainer.max_steps", "4"]) == 0
+    last = Path("runs/diffusion/tiny/checkpoints/last.ckpt")
+    assert _load(last)["global_step"] == 4
+    assert cli_main([*args, "--trainer.max_steps", "8", "--ckpt_path", "last"]) == 0
+    after = _load(last)
+    assert after["global_step"] == 8 and after["epoch"] == 1
+    assert int(after["state_dict"]["ema.num_updates"]) == 8
+    adam_steps = {int(s["step"]) for s in after["optimizer_states"][0]["state"].values()}
+    assert adam_steps == {8}
+    assert not list(last.parent.glob("last-v*.ckpt"))  # resumed in place, no second "last"
+
+
+@pytest.mark.parametrize("subcommand", ["validate", "test", "predict"])
+def test_evaluation_subcommands_run_from_a_checkpoint(tiny_run, subcommand, monkeypatch):
+    monkeypatch.chdir(tiny_run)
+    checkpoint = "runs/diffusion/tiny/checkpoints/last.ckpt"
+    args = [subcommand, "--config", TINY_CONFIG, "--data", DATA, "--ckpt_path", checkpoint]
+    assert cli_main(args) == 0
+
+
+def test_print_config_round_trips(tmp_path, capsys):
+    def printed(config: str) -> str:
+        with pytest.raises(SystemExit) as exit_info:
+            cli_main(["fit", "--config", config, "--data", DATA, "--print_config"])
+        assert exit_info.value.code in (0, None)
+        return capsys.readouterr().out
+
+    first = printed(TINY_CONFIG)
+    assert "AtomicCheckpointIO" in first and "ConditionalUNet" in first
+    (tmp_path / "printed.yaml").write_text(first)
+    assert printed(str(tmp_path / "printed.yaml")) == first
+
+
+def test_cli_trainer_uses_atomic_checkpoints_and_trains_in_bf16(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    args = ["--config", TINY_CONFIG, "--data", DATA, "--trainer.precision", "bf16-mixed"]
+    cli = make_cli([*args, "--trainer.max_steps", "4", "--trainer.logger", "false"], run=False)
+    assert isinstance(cli.trainer.strategy.checkpoint_io, AtomicCheckpointIO)
+    cli.trainer.fit(cli.model, cli.datamodule)
+    assert cli.trainer.global_step == 4  # one epoch, then validation
+    assert torch.isfinite(cli.trainer.callback_metrics["val/psnr"])
+
+
+def test_checkpoints_are_written_atomically(tmp_path):
+    io = AtomicCheckpointIO()
+    target = tmp_path / "last.ckpt"
+    io.save_checkpoint({"step": 1}, target)
+
+    class Unpicklable:
+        def __reduce__(self):
+            raise RuntimeError("disk full")
+
+    with pytest.raises(RuntimeError, match="disk full"):
+        io.save_checkpoint({"step": 2, "bad": Unpicklable()}, target)
+    assert _load(target) == {"step": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["last.ckpt"]
+
+
+# -- SubgoalPredictor -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def predictor(tiny_run):
+    path = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
+    return SubgoalPredictor.from_checkpoint(path, device="auto", sampler="ddim", steps=3)
+
+
+def test_predictor_uint8_in_uint8_out(predictor):
+    assert predictor.image_size == 32 and predictor.device.type == "cpu"
+    frames = np.random.default_rng(0).integers(0, 256, (3, 32, 32), dtype=np.uint8)
+    out = predictor.predict(frames, generator=torch.Generator().manual_seed(0))
+    assert isinstance(out, np.ndarray) and out.dtype == np.uint8 and out.shape == (3, 32, 32)
+    again = predictor.predict(frames, generator=torch.Generator().manual_seed(0))
+    np.testing.assert_array_equal(out, again)
+    torch_out = predictor.predict(torch.from_numpy(frames), torch.Generator().manual_seed(0))
+    assert torch_out.dtype == torch.uint8
+    np.testing.assert_array_equal(torch_out.numpy(), out)
+
+
+def test_predictor_float_in_float_out(predictor):
+    frames = torch.rand(2, 1, 32, 32) * 2 - 1
+    out = predictor.predict(frames, generator=torch.Generator().manual_seed(3))
+    assert out.shape == (2, 1, 32, 32) and out.dtype == torch.float32
+    assert out.min() >= -1 and out.max() <= 1
+    assert torch.equal(out, predictor.predict(frames, generator=torch.Generator().manual_seed(3)))
+    assert not torch.equal(out, predictor.predict(frames, torch.Generator().manual_seed(4)))
+
+
+def test_predictor_rejects_wrong_frames(predictor):
+    with pytest.raises(ValueError, match="frames are 64x64 but this model was trained on 32x32"):
+        predictor.predict(np.zeros((1, 64, 64), dtype=np.uint8))
+    with pytest.raises(ValueError, match=r"in \[-1, 1\]"):
+        predictor.predict(torch.full((1, 1, 32, 32), 255.0))
+    with pytest.raises(ValueError, match=r"\(B, H, W\)"):
+        predictor.predict(np.zeros((1, 1, 32, 32), dtype=np.uint8))
+
+
+def test_predictor_rejects_other_checkpoints(tmp_path):
+    other = tmp_path / "other.ckpt"
+    torch.save({"state_dict": {}, "epoch": 0}, other)
+    with pytest.raises(ValueError, match="not a subgoal-model checkpoint"):
+        SubgoalPredictor.from_checkpoint(other)
+    garbage = tmp_path / "garbage.ckpt"
+    garbage.write_bytes(b"not a checkpoint at all")
+    with pytest.raises(ValueError, match="not a subgoal-model checkpoint"):
+        SubgoalPredictor.from_checkpoint(garbage)
+
+
+def test_weights_only_export_round_trips(predictor, tmp_path):
+    path = predictor.save_weights(tmp_path / "subgoal.safetensors")
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["net"]["sample_size"] == 32
+    loaded = SubgoalPredictor.from_checkpoint(path, sampler="ddim", steps=3)
+    frames = np.full((2, 32, 32), 40, dtype=np.uint8)
+    np.testing.assert_array_equal(
+        loaded.predict(frames, torch.Generator().manual_seed(5)),
+        predictor.predict(frames, torch.Generator().manual_seed(5)),
+    )
+    path.with_suffix(".json").unlink()
+    with pytest.raises(FileNotFoundError, match="subgoal.json"):
+        SubgoalPredictor.from_checkpoint(path)
+
+
+# -- bench sampler --------------------------------------------------------------------
+
+
+def test_bench_sampler_prints_table_then_json(tiny_run, capsys):
+    checkpoint = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
+    args = ["--checkpoint", str(checkpoint), "--datamodule", DATA, "--dataset", "synthetic"]
+    args += ["--pairs", "8", "--ddpm-pairs", "4", "--ddpm-steps", "8", "--steps", "2", "4"]
+    args += ["--default-steps", "4", "--timing-repeats", "1"]
+    assert bench_main(args) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0].startswith("| sampler")
+    report = json.loads(lines[-1])
+    assert report["default"] == {"sampler": "ddim", "steps": 4}
+    keys = {"sampler", "steps", "psnr", "psnr_moving", "ssim", "mse", "ms_b1", "ms_b8"}
+    rows = report["rows"]
+    assert all(keys <= row.keys() for row in rows)
+    assert [(r["sampler"], r["steps"]) for r in rows] == [
+        ("copy", 0),
+        ("ddpm", 8),
+        ("ddim", 2),
+        ("ddim", 4),
+        ("dpmsolver", 2),
+        ("dpmsolver", 4),
+    ]
+    assert rows[1]["pairs"] == 4 and rows[2]["pairs"] == 8
+    assert rows[0]["psnr_moving"] < rows[0]["psnr"]  # copying is wrong where things move
+    assert report["targets"]["compute_ratio_vs_ddpm"] == 2.0

@@ -1,0 +1,234 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
+from src.diffusion.predictor import SubgoalPredictor
+from src.diffusion.sampling import make_training_scheduler
+from src.diffusion.unet import ConditionalUNet
+from src.envs.rewards import pixel_distance, pixel_distance_reward
+
+SIZE = 32
+
+
+@pytest.fixture(scope="module")
+def tiny_predictor():
+    """An untrained 32 px model: enough to exercise the env's imagination plumbing."""
+    torch.manual_seed(0)
+    net = ConditionalUNet(
+        sample_size=SIZE,
+        block_out_channels=(16, 32),
+        down_block_types=("DownBlock2D", "AttnDownBlock2D"),
+        up_block_types=("AttnUpBlock2D", "UpBlock2D"),
+        attention_head_dim=8,
+        norm_num_groups=8,
+        dropout=0.0,
+        time_embedding_dim=64,
+    )
+    config = dict(make_training_scheduler().config)
+    return SubgoalPredictor(net, config, device="cpu", sampler="ddim", steps=2)
+
+
+def _make(predictor=None, **kwargs):
+    kwargs.setdefault("image_size", SIZE)
+    return gym.make("DreamerKitchen-v0", predictor=predictor, max_episode_steps=20, **kwargs)
+
+
+def test_pixel_distance_on_float_not_uint8():
+    dark = np.full((1, 4, 4), 3, np.uint8)
+    bright = np.full((1, 4, 4), 5, np.uint8)
+    # uint8 subtraction would give 254 for 3 − 5; the distance must be symmetric and small.
+    assert pixel_distance(dark, bright) == pytest.approx(2 / 127.5)
+    assert pixel_distance(bright, dark) == pytest.approx(2 / 127.5)
+
+
+def test_pixel_reward_extremes():
+    black = np.zeros((1, 8, 8), np.uint8)
+    white = np.full((1, 8, 8), 255, np.uint8)
+    assert pixel_distance_reward(black, black) == 0
+    assert pixel_distance_reward(black, white) == pytest.approx(-2.0)
+    middle = np.full((1, 8, 8), 128, np.uint8)
+    assert pixel_distance_reward(black, white) < pixel_distance_reward(black, middle) < 0
+
+
+def test_pixel_distance_batches_and_rejects_bad_input():
+    frames = np.random.default_rng(0).integers(0, 256, (5, 1, 8, 8), dtype=np.uint8)
+    batched = pixel_distance(frames, frames[::-1])
+    assert batched.shape == (5,)
+    np.testing.assert_allclose(
+        batched, [pixel_distance(a, b) for a, b in zip(frames, frames[::-1], strict=True)]
+    )
+    with pytest.raises(TypeError):
+        pixel_distance(frames.astype(np.float32), frames.astype(np.float32))
+    with pytest.raises(ValueError):
+        pixel_distance(frames, frames[:, :, :4])
+
+
+@pytest.mark.parametrize(
+    "goal_source,reward_type",
+    [
+        ("diffusion", "pixel"),
+        ("diffusion", "pixel+sparse"),
+        ("current", "pixel"),
+        ("current", "sparse"),
+        ("none", "sparse"),
+    ],
+)
+def test_variants_step_and_pass_the_checker(tiny_predictor, goal_source, reward_type):
+    env = _make(tiny_predictor, goal_source=goal_source, reward_type=reward_type)
+    check_env(env.unwrapped, skip_render_check=True)
+    observation, info = env.reset(seed=0)
+    assert env.observation_space.contains(observation)
+    observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert env.observation_space.contains(observation)
+    assert {"is_success", "sparse_reward"} <= set(info)
+    if goal_source == "none":
+        assert set(observation) == {"observation"}
+    else:
+        assert observation["achieved_goal"].shape == (1, SIZE, SIZE)
+        assert observation["desired_goal"].dtype == np.uint8
+        assert "pixel_distance" in info
+    env.close()
+
+
+def test_step_reward_equals_compute_reward(tiny_predictor):
+    env = _make(
+        tiny_predictor, goal_interval=3, reward_type="pixel+sparse", sparse_reward_scale=2.0
+    )
+    observation, _ = env.reset(seed=1)
+    for _ in range(7):
+        goal = observation["desired_goal"]
+        observation, reward, _, _, info = env.step(env.action_space.sample())
+        expected = env.unwrapped.compute_reward(observation["achieved_goal"], goal, info)
+        assert reward == pytest.approx(float(expected), abs=1e-6)
+    batch = env.unwrapped.compute_reward(
+        np.stack([observation["achieved_goal"]] * 4),
+        np.stack([observation["desired_goal"]] * 4),
+        [info] * 4,
+    )
+    assert batch.shape == (4,)
+
+
+def test_her_batched_call_shape(tiny_predictor):
+    env = _make(tiny_predictor, goal_source="current")
+    frames = np.random.default_rng(0).integers(0, 256, (6, 1, SIZE, SIZE), dtype=np.uint8)
+    rewards = env.unwrapped.compute_reward(frames, frames[::-1], [{}] * 6)
+    assert rewards.shape == (6,) and rewards.dtype == np.float32
+    assert rewards[0] == pytest.approx(-float(pixel_distance(frames[0], frames[-1])))
+
+
+def test_goal_interval(tiny_predictor):
+    env = _make(tiny_predictor, goal_source="current", goal_interval=3)
+    observation, _ = env.reset(seed=2)
+    goals = [observation["desired_goal"]]
+    frames = [observation["achieved_goal"]]
+    for _ in range(6):
+        observation, *_ = env.step(env.action_space.sample())
+        goals.append(observation["desired_goal"])
+        frames.append(observation["achieved_goal"])
+    # "current" goals are the frame at the last refresh: steps 0, 3, 6.
+    for t, goal in enumerate(goals):
+        np.testing.assert_array_equal(goal, frames[t - t % 3])
+
+
+def test_same_seed_same_episode(tiny_predictor):
+    def rollout(seed):
+        env = _make(tiny_predictor, goal_interval=2)
+        env.action_space.seed(0)
+        observation, _ = env.reset(seed=seed)
+        out = [observation["desired_goal"]]
+        for _ in range(4):
+            observation, reward, *_ = env.step(env.action_space.sample())
+            out += [observation["desired_goal"], np.float32(reward)]
+        return out
+
+    first, again, other = rollout(5), rollout(5), rollout(6)
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert any(not np.array_equal(a, b) for a, b in zip(first, other, strict=True))
+
+
+def test_image_only_observation(tiny_predictor):
+    env = _make(tiny_predictor, include_state=False)
+    observation, _ = env.reset(seed=0)
+    assert set(observation) == {"achieved_goal", "desired_goal"}
+
+
+def test_wrong_size_and_bad_kwargs(tiny_predictor):
+    with pytest.raises(ValueError, match="32x32"):
+        _make(tiny_predictor, image_size=64)
+    with pytest.raises(ValueError, match="goal_source"):
+        _make(tiny_predictor, goal_source="dream")
+    with pytest.raises(ValueError, match="reward_type='sparse'"):
+        _make(tiny_predictor, goal_source="none", reward_type="pixel")
+    with pytest.raises(ValueError, match="unknown kitchen task"):
+        _make(tiny_predictor, tasks_to_complete=["dishes"])
+    with pytest.raises(FileNotFoundError, match="no subgoal model"):
+        _make(None, checkpoint="/nonexistent/model.safetensors")
+
+
+class CountingPredictor:
+    """Delegates to a real predictor and records the batch size of every call."""
+
+    def __init__(self, predictor):
+        self.predictor = predictor
+        self.image_size = predictor.image_size
+        self.batches = []
+
+    def predict(self, frames, generator=None):
+        self.batches.append(len(frames))
+        return self.predictor.predict(frames, generator=generator)
+
+
+def test_vec_env_imagines_in_one_batch(tiny_predictor):
+    from src.envs.wrappers import make_dreamer_vec_env
+
+    counting = CountingPredictor(tiny_predictor)
+    venv = make_dreamer_vec_env(
+        n_envs=3,
+        env_kwargs={"predictor": counting, "goal_interval": 2},
+        seed=0,
+        max_episode_steps=20,
+    )
+    observations = venv.reset()
+    assert counting.batches == [3]
+    for _ in range(4):
+        observations, rewards, dones, infos = venv.step(np.stack([venv.action_space.sample()] * 3))
+        assert rewards.shape == (3,)
+    # A new subgoal every 2 steps for all three envs at once: after steps 2 and 4.
+    assert counting.batches == [3, 3, 3]
+    installed = venv.get_attr("_goal")
+    for index in range(3):
+        np.testing.assert_array_equal(observations["desired_goal"][index], installed[index])
+    venv.close()
+
+
+def test_flatten_goal_observation(tiny_predictor):
+    from src.envs.wrappers import FlattenGoalObservation
+
+    env = FlattenGoalObservation(_make(tiny_predictor))
+    observation, _ = env.reset(seed=0)
+    assert observation.shape == (59 + SIZE * SIZE,) and observation.dtype == np.float32
+    assert env.observation_space.contains(observation)
+    assert observation[59:].min() >= -1 and observation[59:].max() <= 1
+
+
+def test_subprocess_vec_env_shares_one_predictor(tiny_predictor):
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from src.envs.wrappers import VecFlattenGoalObservation, make_dreamer_vec_env
+
+    venv = make_dreamer_vec_env(
+        n_envs=2, env_kwargs={"predictor": tiny_predictor}, seed=0, vec_env_cls=SubprocVecEnv,
+        max_episode_steps=10,
+    )  # fmt: skip
+    flat = VecFlattenGoalObservation(venv)
+    observations = flat.reset()
+    assert observations.shape == (2, 59 + SIZE * SIZE)
+    goals = venv.get_attr("_goal")
+    np.testing.assert_allclose(
+        observations[:, 59:], np.stack(goals).reshape(2, -1) / 127.5 - 1, atol=1e-6
+    )
+    flat.close()

@@ -59,6 +59,7 @@ class MovingSquaresDataModule(pl.LightningDataModule):
         nan: bool = False,
     ) -> None:
         super().__init__()
+        self.save_hyperparameters()  # as FramePairDataModule does: checkpoints record it
         self.image_size = image_size
         self.batch_size = batch_size
         self.num_pairs = num_pairs
@@ -395,3 +396,21 @@ def test_bench_sampler_prints_table_then_json(tiny_run, capsys):
     assert rows[1]["pairs"] == 4 and rows[2]["pairs"] == 8
     assert rows[0]["psnr_moving"] < rows[0]["psnr"]  # copying is wrong where things move
     assert report["targets"]["compute_ratio_vs_ddpm"] == 2.0
+
+
+def test_checkpoint_records_its_training_data(tiny_run, tmp_path, capsys):
+    checkpoint = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
+    predictor = SubgoalPredictor.from_checkpoint(checkpoint)
+    assert predictor.data_config["image_size"] == 32
+    assert set(predictor.data_config) <= {
+        "dataset_id", "k", "num_episodes", "image_size", "render_preset", "tasks",
+        "val_fraction", "split_seed",
+    }  # fmt: skip
+    exported = SubgoalPredictor.from_checkpoint(predictor.save_weights(tmp_path / "w.safetensors"))
+    assert exported.data_config == predictor.data_config
+    # bench sampler scores the model's own validation split unless told otherwise.
+    args = ["--checkpoint", str(checkpoint), "--datamodule", DATA, "--pairs", "4"]
+    args += ["--ddpm-pairs", "2", "--ddpm-steps", "4", "--steps", "2", "--default-steps", "2"]
+    assert bench_main([*args, "--timing-repeats", "1"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["dataset"] == predictor.data_config["dataset_id"]

@@ -165,6 +165,12 @@ def test_wrong_size_and_bad_kwargs(tiny_predictor):
         _make(tiny_predictor, goal_source="none", reward_type="pixel")
     with pytest.raises(ValueError, match="unknown kitchen task"):
         _make(tiny_predictor, tasks_to_complete=["dishes"])
+    trained_on_full = SubgoalPredictor(
+        tiny_predictor.net, tiny_predictor.noise_scheduler_config, device="cpu", steps=2,
+        data_config={"render_preset": "full", "image_size": SIZE},
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="render_preset='full'"):
+        _make(trained_on_full)
     with pytest.raises(FileNotFoundError, match="no subgoal model"):
         _make(None, checkpoint="/nonexistent/model.safetensors")
 

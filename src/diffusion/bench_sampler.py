@@ -30,18 +30,37 @@ TIMING_BATCH = 8
 COLUMNS = ("sampler", "steps", "pairs", "psnr", "psnr_moving", "ssim", "mse", "ms_b1", "ms_b8")
 
 
+# Used when neither the command line nor the checkpoint says (FramePairDataModule's).
+DATA_DEFAULTS = {
+    "dataset_id": "dreamer/kitchen-expert-v0",
+    "k": 5,
+    "num_episodes": 5,
+    "tasks": None,
+    "val_fraction": 0.2,
+    "split_seed": 0,
+    "render_preset": "fast",
+}
+UNSET = object()
+
+
+def _episode_count(value: str) -> int | None:
+    return None if value.lower() in ("all", "null", "none") else int(value)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m src.cli bench sampler", description=__doc__.split("\n\n")[0]
     )
     parser.add_argument("--checkpoint", required=True, help=".ckpt or .safetensors export")
-    parser.add_argument("--dataset", default="dreamer/kitchen-expert-v0", help="Minari id")
-    parser.add_argument("--k", type=int, default=5, help="frames between I_t and I_{t+k}")
-    parser.add_argument("--num-episodes", type=int, default=5)
-    parser.add_argument("--tasks", nargs="*", default=None)
-    parser.add_argument("--val-fraction", type=float, default=0.2)
-    parser.add_argument("--split-seed", type=int, default=0)
-    parser.add_argument("--render-preset", default="fast")
+    # Data settings default to those recorded in the checkpoint (the model's own
+    # training data and split), so "validation episodes" means the ones it never saw.
+    parser.add_argument("--dataset", default=UNSET, help="Minari id (default: the model's)")
+    parser.add_argument("--k", type=int, default=UNSET, help="frames between I_t and I_{t+k}")
+    parser.add_argument("--num-episodes", type=_episode_count, default=UNSET, help="N or 'all'")
+    parser.add_argument("--tasks", nargs="*", default=UNSET)
+    parser.add_argument("--val-fraction", type=float, default=UNSET)
+    parser.add_argument("--split-seed", type=int, default=UNSET)
+    parser.add_argument("--render-preset", default=UNSET)
     parser.add_argument("--cache-dir", default=".cache/frame_pairs")
     parser.add_argument(
         "--datamodule",
@@ -222,17 +241,26 @@ def run_benchmark(
 def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     predictor = SubgoalPredictor.from_checkpoint(args.checkpoint, device=args.device)
+    given = {
+        "dataset_id": args.dataset,
+        "k": args.k,
+        "num_episodes": args.num_episodes,
+        "tasks": args.tasks,
+        "val_fraction": args.val_fraction,
+        "split_seed": args.split_seed,
+        "render_preset": args.render_preset,
+    }
+    data = {
+        key: given[key]
+        if given[key] is not UNSET
+        else predictor.data_config.get(key, DATA_DEFAULTS[key])
+        for key in DATA_DEFAULTS
+    }
     current, future = load_validation_pairs(
         args.datamodule,
         predictor.image_size,
         args.pairs,
-        dataset_id=args.dataset,
-        k=args.k,
-        num_episodes=args.num_episodes,
-        tasks=args.tasks,
-        val_fraction=args.val_fraction,
-        split_seed=args.split_seed,
-        render_preset=args.render_preset,
+        **data,
         cache_dir=args.cache_dir,
         batch_size=TIMING_BATCH,
     )
@@ -256,7 +284,8 @@ def main(argv: list[str]) -> int:
         "rows": rows,
         "targets": targets,
         "checkpoint": str(args.checkpoint),
-        "dataset": args.dataset,
+        "dataset": data["dataset_id"],
+        "num_episodes": data["num_episodes"],
         "image_size": predictor.image_size,
         "moving_threshold": args.moving_threshold,
         "moving_fraction": moving_fraction.item(),

@@ -29,6 +29,17 @@ from src.utils.io import atomic_path
 CHECKPOINT_KEY = "subgoal_model"
 CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
+# The data-module settings that define the frames and the validation split.
+DATA_CONFIG_KEYS = (
+    "dataset_id",
+    "k",
+    "num_episodes",
+    "image_size",
+    "render_preset",
+    "tasks",
+    "val_fraction",
+    "split_seed",
+)
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
@@ -57,10 +68,14 @@ class SubgoalPredictor:
         device: str | torch.device = "auto",
         sampler: str = "ddim",
         steps: int = 10,
+        data_config: Mapping[str, Any] | None = None,
     ) -> None:
         self.device = resolve_device(device)
         self.net = net.to(self.device).eval().requires_grad_(False)
         self.noise_scheduler_config = dict(noise_scheduler_config)
+        # The frame pairs the model was trained on (dataset, k, render preset, split), so
+        # a benchmark scores the same validation episodes and an env renders alike.
+        self.data_config = dict(data_config or {})
         self.set_sampler(sampler, steps)
 
     @property
@@ -95,7 +110,14 @@ class SubgoalPredictor:
             meta, state_dict = _read_lightning_checkpoint(path)
         net = ConditionalUNet.from_config(meta["net"])
         net.load_state_dict(state_dict)
-        return cls(net, meta["noise_scheduler"], device=device, sampler=sampler, steps=steps)
+        return cls(
+            net,
+            meta["noise_scheduler"],
+            device=device,
+            sampler=sampler,
+            steps=steps,
+            data_config=meta.get("data"),
+        )
 
     def save_weights(self, path: str | Path) -> Path:
         """Write the weights to ``path`` (.safetensors) and the config to ``path``.json."""
@@ -107,6 +129,7 @@ class SubgoalPredictor:
             "format": CHECKPOINT_FORMAT,
             "net": self.net.config,
             "noise_scheduler": self.noise_scheduler_config,
+            "data": self.data_config,
         }
         with atomic_path(path, suffix=".safetensors") as tmp:
             save_file(state_dict, str(tmp))
@@ -206,6 +229,8 @@ def _read_lightning_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, to
             f"(written by SubgoalDDPM during training)"
         )
     meta = _check_meta(checkpoint[CHECKPOINT_KEY], path)
+    datamodule = checkpoint.get("datamodule_hyper_parameters") or {}
+    meta["data"] = {key: datamodule[key] for key in DATA_CONFIG_KEYS if key in datamodule}
     state_dict = {
         key[len(_EMA_PREFIX) :]: value
         for key, value in checkpoint["state_dict"].items()

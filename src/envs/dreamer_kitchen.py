@@ -106,6 +106,12 @@ class DreamerKitchenEnv(gym.Env):
                 f"frames; leave image_size unset or pass image_size={model_size}"
             )
         self.image_size = image_size
+        model_preset = getattr(self.predictor or predictor, "data_config", {}).get("render_preset")
+        if model_preset is not None and model_preset != render_preset:
+            raise ValueError(
+                f"render_preset={render_preset!r} but the subgoal model was trained on "
+                f"{model_preset!r} frames; pass render_preset={model_preset!r}"
+            )
 
         self.kitchen = KitchenEnv(
             tasks_to_complete=list(self.tasks),

@@ -2,6 +2,8 @@
 
 1. Record the scripted-expert Minari dataset (skipped when it already exists).
 2. Render and cache its frame pairs; write a preview PNG of pairs.
+3. Roll out ``DreamerKitchen-v0`` with the shipped subgoal model, the scripted expert
+   at the controls, and save a GIF of current | imagined frames.
 """
 
 from __future__ import annotations
@@ -9,7 +11,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import gymnasium as gym
+import imageio.v3 as iio
 import minari
+import numpy as np
 from jsonargparse import ArgumentParser
 
 from src.data.cli import build_parser as build_pairs_parser
@@ -17,6 +22,35 @@ from src.data.frame_pairs import FramePairSpec, load_or_build_frame_pairs
 from src.data.preview import save_pair_preview
 from src.kitchen.collect import CollectConfig, collect_dataset
 from src.kitchen.collect import build_parser as build_collect_parser
+from src.kitchen.expert import KitchenExpert
+from src.utils.io import atomic_path
+
+GIF_SCALE = 3  # 64 px frames are small on a screen
+
+
+def rollout_gif(path: Path, checkpoint: str | None, steps: int, seed: int) -> dict:
+    """Drive DreamerKitchen-v0 with the scripted expert and record what it sees and what
+    the model imagines; returns a summary of the episode."""
+    from src.envs import ENV_ID
+
+    env = gym.make(ENV_ID, checkpoint=checkpoint, max_episode_steps=steps)
+    # The expert reads the kitchen's sim to plan and acts through DreamerKitchen's step.
+    expert = KitchenExpert(env.unwrapped.kitchen, env.unwrapped.tasks)
+    observation, _ = env.reset(seed=seed)
+    expert.reset(rng=np.random.default_rng(seed))
+    panels, distances, info = [], [], {"is_success": False}
+    for _ in range(steps):
+        panels.append(np.hstack([observation["achieved_goal"][0], observation["desired_goal"][0]]))
+        observation, _, terminated, truncated, info = env.step(expert.act())
+        distances.append(info["pixel_distance"])
+        if terminated or truncated:
+            break
+    env.close()
+    frames = [np.kron(p, np.ones((GIF_SCALE, GIF_SCALE), np.uint8)) for p in panels]
+    with atomic_path(path, suffix=".gif") as tmp:
+        iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=100, loop=0)
+    return {"steps": len(distances), "success": bool(info["is_success"]),
+            "mean_pixel_distance": float(np.mean(distances))}  # fmt: skip
 
 
 def _step(number: int, text: str) -> float:
@@ -29,6 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--collect_config", type=str, default="configs/data/kitchen_expert.yaml")
     parser.add_argument("--pairs_config", type=str, default="configs/data/frame_pairs.yaml")
     parser.add_argument("--out", type=str, default="outputs/quickstart")
+    parser.add_argument("--checkpoint", type=str | None, default=None, help="default: shipped")
+    parser.add_argument("--rollout_steps", type=int, default=80)
     args = parser.parse_args(argv)
     out = Path(args.out)
     start = time.perf_counter()
@@ -54,6 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"    {len(pairs)} pairs from {len(pairs.episode_ids)} episodes in "
         f"{time.perf_counter() - t:.0f} s\n    cache   {cache}\n    preview {preview}"
+    )
+
+    t = _step(3, "DreamerKitchen-v0 rollout (expert at the controls): current | imagined")
+    summary = rollout_gif(out / "rollout.gif", args.checkpoint, args.rollout_steps, seed=0)
+    print(
+        f"    {summary['steps']} steps, tasks {'done' if summary['success'] else 'not done'}, "
+        f"mean pixel distance to the subgoal {summary['mean_pixel_distance']:.3f}, "
+        f"in {time.perf_counter() - t:.0f} s\n    gif     {out / 'rollout.gif'}"
     )
 
     print(f"\nquickstart done in {time.perf_counter() - start:.0f} s; outputs in {out}/")

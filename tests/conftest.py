@@ -60,3 +60,41 @@ def record_random_kitchen_dataset(dataset_id: str, episodes: int, steps: int, se
 def random_kitchen_dataset(minari_store):
     """4 random-action episodes of 12 steps (13 states each) under ``test/kitchen-random-v0``."""
     return record_random_kitchen_dataset("test/kitchen-random-v0", episodes=4, steps=12)
+
+
+def untrained_predictor(size: int = 32, steps: int = 2):
+    """An untrained, small subgoal model: enough to exercise imagination end to end."""
+    import torch
+
+    from src.diffusion.predictor import SubgoalPredictor
+    from src.diffusion.sampling import make_training_scheduler
+    from src.diffusion.unet import ConditionalUNet
+
+    torch.manual_seed(0)
+    net = ConditionalUNet(
+        sample_size=size,
+        block_out_channels=(16, 32),
+        down_block_types=("DownBlock2D", "AttnDownBlock2D"),
+        up_block_types=("AttnUpBlock2D", "UpBlock2D"),
+        attention_head_dim=8,
+        norm_num_groups=8,
+        dropout=0.0,
+        time_embedding_dim=64,
+    )
+    return SubgoalPredictor(net, dict(make_training_scheduler().config), "cpu", steps=steps)
+
+
+@pytest.fixture(scope="session")
+def tiny_predictor():
+    """A 32 px untrained model, 2 DDIM steps."""
+    return untrained_predictor(32)
+
+
+@pytest.fixture(scope="session")
+def tiny_models(tmp_path_factory):
+    """Weights-only exports of untrained models at 32 and 64 px (1 sampler step), by size."""
+    directory = tmp_path_factory.mktemp("models")
+    return {
+        size: untrained_predictor(size, steps=1).save_weights(directory / f"tiny{size}.safetensors")
+        for size in (32, 64)
+    }

@@ -414,3 +414,29 @@ def test_checkpoint_records_its_training_data(tiny_run, tmp_path, capsys):
     assert bench_main([*args, "--timing-repeats", "1"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert report["dataset"] == predictor.data_config["dataset_id"]
+
+
+def test_residual_target_round_trips_and_is_recorded(tmp_path):
+    from src.diffusion.sampling import diffusion_target, frame_from_sample
+
+    current = torch.rand(3, 1, 8, 8) * 2 - 1
+    future = torch.rand(3, 1, 8, 8) * 2 - 1
+    for target in ("frame", "residual"):
+        x0 = diffusion_target(current, future, target)
+        assert x0.abs().max() <= 1
+        torch.testing.assert_close(frame_from_sample(current, x0, target), future)
+    # "Nothing moves" is the zero residual: the copy-current frame.
+    torch.testing.assert_close(
+        frame_from_sample(current, torch.zeros_like(current), "residual"), current
+    )
+    with pytest.raises(ValueError, match="prediction_target"):
+        diffusion_target(current, future, "velocity")
+
+    model = SubgoalDDPM(ConditionalUNet(**TINY_NET), prediction_target="residual")
+    checkpoint = {"state_dict": model.state_dict()}
+    model.on_save_checkpoint(checkpoint)
+    torch.save(checkpoint, tmp_path / "residual.ckpt")
+    predictor = SubgoalPredictor.from_checkpoint(tmp_path / "residual.ckpt", device="cpu")
+    assert predictor.prediction_target == "residual"
+    exported = SubgoalPredictor.from_checkpoint(predictor.save_weights(tmp_path / "r.safetensors"))
+    assert exported.prediction_target == "residual"

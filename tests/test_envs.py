@@ -1,34 +1,13 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch
 from gymnasium.utils.env_checker import check_env
 
 import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
 from src.diffusion.predictor import SubgoalPredictor
-from src.diffusion.sampling import make_training_scheduler
-from src.diffusion.unet import ConditionalUNet
 from src.envs.rewards import pixel_distance, pixel_distance_reward
 
 SIZE = 32
-
-
-@pytest.fixture(scope="module")
-def tiny_predictor():
-    """An untrained 32 px model: enough to exercise the env's imagination plumbing."""
-    torch.manual_seed(0)
-    net = ConditionalUNet(
-        sample_size=SIZE,
-        block_out_channels=(16, 32),
-        down_block_types=("DownBlock2D", "AttnDownBlock2D"),
-        up_block_types=("AttnUpBlock2D", "UpBlock2D"),
-        attention_head_dim=8,
-        norm_num_groups=8,
-        dropout=0.0,
-        time_embedding_dim=64,
-    )
-    config = dict(make_training_scheduler().config)
-    return SubgoalPredictor(net, config, device="cpu", sampler="ddim", steps=2)
 
 
 def _make(predictor=None, **kwargs):

@@ -54,7 +54,7 @@ def test_datamodule_trains_on_collected_expert_data(expert_dataset, tmp_path):
     assert np.isin(dm.pairs.pair_episode, dm.val_episodes).sum() == len(dm.val_dataset)
 
 
-def test_quickstart_end_to_end(minari_store, tmp_path, capsys):
+def test_quickstart_end_to_end(minari_store, tiny_models, tmp_path, capsys):
     from src.cli import main
 
     pairs_config = tmp_path / "pairs.yaml"
@@ -64,8 +64,13 @@ def test_quickstart_end_to_end(minari_store, tmp_path, capsys):
     argv = [
         "quickstart", "--collect_config", "configs/data/quickstart.yaml",
         "--pairs_config", str(pairs_config), "--out", str(tmp_path / "out"),
+        "--checkpoint", str(tiny_models[32]), "--rollout_steps", "12",
     ]  # fmt: skip
     assert main(argv) == 0
     assert (tmp_path / "out" / "pairs.png").read_bytes().startswith(b"\x89PNG")
+    import imageio.v3 as iio
+
+    gif = iio.imread(tmp_path / "out" / "rollout.gif", index=None)
+    assert gif.shape[0] == 12 and gif.shape[1:3] == (32 * 3, 64 * 3)  # current | imagined
     assert main(argv) == 0  # a second run reuses the dataset and the cache
     assert "already in the local Minari store" in capsys.readouterr().out

@@ -6,12 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
-import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from src.diffusion.predictor import SubgoalPredictor
-from src.diffusion.sampling import make_training_scheduler
-from src.diffusion.unet import ConditionalUNet
 from src.rl.config import PAPER_TASKS, parse_config
 from src.rl.train import main
 
@@ -38,31 +34,6 @@ TINY_ALGO = {
     "ppo": ["--ppo.n_steps", "16", "--ppo.batch_size", "16", "--ppo.n_epochs", "1"],
     "sac": ["--sac.learning_starts", "8", "--sac.buffer_size", "200", "--sac.batch_size", "8"],
 }
-
-
-def _save_tiny_model(path: Path, size: int) -> Path:
-    """An untrained model: enough to exercise imagination, with 1 sampler step."""
-    torch.manual_seed(0)
-    net = ConditionalUNet(
-        sample_size=size,
-        block_out_channels=(16, 32),
-        down_block_types=("DownBlock2D", "AttnDownBlock2D"),
-        up_block_types=("AttnUpBlock2D", "UpBlock2D"),
-        attention_head_dim=8,
-        norm_num_groups=8,
-        dropout=0.0,
-        time_embedding_dim=64,
-    )
-    config = dict(make_training_scheduler().config)
-    return SubgoalPredictor(net, config, device="cpu", steps=1).save_weights(path)
-
-
-@pytest.fixture(scope="module")
-def tiny_models(tmp_path_factory) -> dict[int, Path]:
-    directory = tmp_path_factory.mktemp("models")
-    return {
-        size: _save_tiny_model(directory / f"tiny{size}.safetensors", size) for size in (32, 64)
-    }
 
 
 def _overrides(variant: str, tiny_models: dict[int, Path]) -> list[str]:

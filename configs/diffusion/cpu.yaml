@@ -68,6 +68,11 @@ model:
     init_args:
       lr: 2.0e-4
   ema_decay: 0.999
+  # Diffuse the change from I_t, not I_{t+k} itself: at CPU budgets (≈15 epochs) a
+  # frame-target DDPM still paints the static kitchen badly (val PSNR 16.8 dB after 2
+  # epochs, against 23.8 dB for copy-current), while a residual model starts from
+  # "nothing moves" and spends its capacity on the ≈6% of pixels that move.
+  prediction_target: residual
   eval_sampler: ddim
   eval_steps: 10
   eval_samples: 16

@@ -23,7 +23,14 @@ from torchmetrics import MeanSquaredError, MetricCollection
 from torchmetrics.image import PeakSignalNoiseRatio, StructuralSimilarityIndexMeasure
 
 from src.diffusion.predictor import CHECKPOINT_FORMAT, CHECKPOINT_KEY
-from src.diffusion.sampling import SAMPLERS, make_scheduler, make_training_scheduler, sample_subgoal
+from src.diffusion.sampling import (
+    SAMPLERS,
+    check_prediction_target,
+    diffusion_target,
+    make_scheduler,
+    make_training_scheduler,
+    sample_subgoal,
+)
 from src.diffusion.unet import ConditionalUNet
 
 
@@ -92,8 +99,10 @@ class SubgoalDDPM(pl.LightningModule):
         image_every_n_epochs: int = 5,
         image_samples: int = 8,
         eval_seed: int = 0,
+        prediction_target: str = "frame",
     ) -> None:
         super().__init__()
+        check_prediction_target(prediction_target)
         if eval_sampler not in SAMPLERS:
             raise ValueError(f"eval_sampler must be one of {SAMPLERS}, got {eval_sampler!r}")
         if eval_samples < 1:
@@ -147,7 +156,8 @@ class SubgoalDDPM(pl.LightningModule):
             generator=generator,
             device=future.device,
         )
-        noisy = self.noise_scheduler.add_noise(future, noise, timesteps)
+        target = diffusion_target(current, future, self.hparams.prediction_target)
+        noisy = self.noise_scheduler.add_noise(target, noise, timesteps)
         noise_pred = net(noisy, timesteps, current)
         return F.mse_loss(noise_pred.float(), noise.float())
 
@@ -211,7 +221,14 @@ class SubgoalDDPM(pl.LightningModule):
             sampler or self.hparams.eval_sampler, self.noise_scheduler.config
         )
         steps = steps or self.hparams.eval_steps
-        return sample_subgoal(self.ema, scheduler, current, steps, generator=generator)
+        return sample_subgoal(
+            self.ema,
+            scheduler,
+            current,
+            steps,
+            generator=generator,
+            prediction_target=self.hparams.prediction_target,
+        )
 
     def on_validation_epoch_start(self) -> None:
         self._eval_scored = 0
@@ -280,6 +297,7 @@ class SubgoalDDPM(pl.LightningModule):
             "format": CHECKPOINT_FORMAT,
             "net": self.net.config,
             "noise_scheduler": dict(self.noise_scheduler.config),
+            "prediction_target": self.hparams.prediction_target,
         }
 
 

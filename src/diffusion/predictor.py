@@ -19,7 +19,12 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from src.diffusion.sampling import SAMPLERS, make_scheduler, sample_subgoal
+from src.diffusion.sampling import (
+    SAMPLERS,
+    check_prediction_target,
+    make_scheduler,
+    sample_subgoal,
+)
 from src.diffusion.unet import ConditionalUNet
 from src.utils.io import atomic_path
 
@@ -69,6 +74,7 @@ class SubgoalPredictor:
         sampler: str = "ddim",
         steps: int = 10,
         data_config: Mapping[str, Any] | None = None,
+        prediction_target: str = "frame",
     ) -> None:
         self.device = resolve_device(device)
         self.net = net.to(self.device).eval().requires_grad_(False)
@@ -76,6 +82,7 @@ class SubgoalPredictor:
         # The frame pairs the model was trained on (dataset, k, render preset, split), so
         # a benchmark scores the same validation episodes and an env renders alike.
         self.data_config = dict(data_config or {})
+        self.prediction_target = check_prediction_target(prediction_target)
         self.set_sampler(sampler, steps)
 
     @property
@@ -117,6 +124,8 @@ class SubgoalPredictor:
             sampler=sampler,
             steps=steps,
             data_config=meta.get("data"),
+            # Checkpoints from before the option existed diffused the frame itself.
+            prediction_target=meta.get("prediction_target", "frame"),
         )
 
     def save_weights(self, path: str | Path) -> Path:
@@ -130,6 +139,7 @@ class SubgoalPredictor:
             "net": self.net.config,
             "noise_scheduler": self.noise_scheduler_config,
             "data": self.data_config,
+            "prediction_target": self.prediction_target,
         }
         with atomic_path(path, suffix=".safetensors") as tmp:
             save_file(state_dict, str(tmp))
@@ -154,9 +164,7 @@ class SubgoalPredictor:
                 raise ValueError(f"uint8 frames must be (B, H, W), got shape {tuple(tensor.shape)}")
             self._check_size(tensor.shape[-2:])
             current = tensor.to(self.device, torch.float32).unsqueeze(1) / 127.5 - 1.0
-            imagined = sample_subgoal(
-                self.net, self._scheduler, current, self.steps, generator=generator
-            )
+            imagined = self._imagine(current, generator)
             out = ((imagined.squeeze(1) + 1.0) * 127.5).round().clamp(0, 255).to(torch.uint8)
             out = out.to(tensor.device)
         elif tensor.is_floating_point():
@@ -172,15 +180,22 @@ class SubgoalPredictor:
                     f"{tensor.max().item():.3g}] (uint8 frames go in as uint8)"
                 )
             current = tensor.to(self.device, torch.float32)
-            imagined = sample_subgoal(
-                self.net, self._scheduler, current, self.steps, generator=generator
-            )
-            out = imagined.to(tensor.device, tensor.dtype)
+            out = self._imagine(current, generator).to(tensor.device, tensor.dtype)
         else:
             raise TypeError(
                 f"frames must be uint8 (B, H, W) or float (B, 1, H, W), got dtype {tensor.dtype}"
             )
         return out.numpy() if as_numpy else out
+
+    def _imagine(self, current: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+        return sample_subgoal(
+            self.net,
+            self._scheduler,
+            current,
+            self.steps,
+            generator=generator,
+            prediction_target=self.prediction_target,
+        )
 
     def _check_size(self, size: torch.Size) -> None:
         if tuple(size) != (self.image_size, self.image_size):

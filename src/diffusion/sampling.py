@@ -18,6 +18,29 @@ from diffusers.utils.torch_utils import randn_tensor
 from torch import nn
 
 SAMPLERS = ("ddpm", "ddim", "dpmsolver")
+# What the diffusion process generates: the future frame itself (the paper), or the
+# change from the current frame, halved into [-1, 1]. With "residual", a model that
+# has learnt nothing yet imagines "nothing moves" (copy-current) instead of noise, and
+# its capacity goes to the few pixels that do move (about 6% at k = 5 here).
+PREDICTION_TARGETS = ("frame", "residual")
+
+
+def check_prediction_target(target: str) -> str:
+    if target not in PREDICTION_TARGETS:
+        raise ValueError(f"prediction_target must be one of {PREDICTION_TARGETS}, got {target!r}")
+    return target
+
+
+def diffusion_target(current: torch.Tensor, future: torch.Tensor, target: str) -> torch.Tensor:
+    """The clean sample x0 the diffusion model learns to generate, in [-1, 1]."""
+    return future if check_prediction_target(target) == "frame" else (future - current) / 2.0
+
+
+def frame_from_sample(current: torch.Tensor, sample: torch.Tensor, target: str) -> torch.Tensor:
+    """The imagined frame in [-1, 1] from a generated x0 (inverse of :func:`diffusion_target`)."""
+    if check_prediction_target(target) == "frame":
+        return sample.clamp(-1.0, 1.0)
+    return (current + 2.0 * sample.clamp(-1.0, 1.0)).clamp(-1.0, 1.0)
 
 
 def make_training_scheduler(
@@ -74,6 +97,7 @@ def sample_subgoal(
     current: torch.Tensor,
     num_inference_steps: int,
     generator: torch.Generator | None = None,
+    prediction_target: str = "frame",
 ) -> torch.Tensor:
     """Imagine I_{t+k} for each frame of ``current`` (B, C, H, W) in [-1, 1].
 
@@ -91,4 +115,4 @@ def sample_subgoal(
     for t in scheduler.timesteps:
         noise_pred = net(scheduler.scale_model_input(sample, t), t, current)
         sample = scheduler.step(noise_pred, t, sample, generator=generator).prev_sample
-    return sample.clamp(-1.0, 1.0).to(current.dtype)
+    return frame_from_sample(current, sample, prediction_target).to(current.dtype)

@@ -7,15 +7,14 @@
 # - Trained on the pixel reward only, evaluated like every variant on the kitchen's
 #   sparse success (eval/success_rate).
 # - Hyperparameters: the paper's PPO (DESIGN.md), VecNormalize on.
-# - 50-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 50).
-# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
-#   --env.max_episode_steps 280.
+# - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: ppo_dreamer
 algo: ppo
 env:
   id: DreamerKitchen-v0
   tasks: [kettle]
-  max_episode_steps: 50
+  max_episode_steps: 280
   kwargs:
     goal_source: diffusion
     goal_interval: 5

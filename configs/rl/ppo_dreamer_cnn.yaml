@@ -8,14 +8,13 @@
 # frames stay uint8 and SB3 scales them to [0, 1].
 #
 # - Env, reward and PPO hyperparameters: as ppo_dreamer.yaml.
-# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
-#   --env.max_episode_steps 280.
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: ppo_dreamer_cnn
 algo: ppo
 env:
   id: DreamerKitchen-v0
   tasks: [kettle]
-  max_episode_steps: 50
+  max_episode_steps: 280
   kwargs:
     goal_source: diffusion
     goal_interval: 5

@@ -6,16 +6,15 @@
 # task reward: a pixel reward towards the current frame would only reward standing still.
 #
 # - Hyperparameters: the paper's PPO (DESIGN.md), VecNormalize on.
-# - 50-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 50).
+# - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Frames at 64 px, the default subgoal model's size, so inputs match ppo_dreamer.
-# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
-#   --env.max_episode_steps 280.
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: ppo_image
 algo: ppo
 env:
   id: DreamerKitchen-v0
   tasks: [kettle]
-  max_episode_steps: 50
+  max_episode_steps: 280
   kwargs:
     goal_source: current
     reward_type: sparse

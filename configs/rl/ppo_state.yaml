@@ -1,14 +1,13 @@
 # The paper's baseline: PPO on FrankaKitchen-v1's 59-dim state, sparse task reward.
 #
 # - Hyperparameters: the paper's PPO (DESIGN.md), VecNormalize on.
-# - 50-step episodes, not FrankaKitchen's 280: the kettle is reached within ~20 steps
-#   from the start pose, and short episodes reset often, so the agent sees the start
-#   state (where the kettle task is easy) 5.6x as often. Measured (DESIGN.md): 10/10
-#   eval success from 20k steps with 50-step episodes; with 280 the curve first hits
-#   10/10 at 65k and dips to 0/10 on the way. Every kettle variant uses 50, so the
-#   curves compare.
+# - FrankaKitchen's 280-step episodes. Measured here (seed 0, 1 core): with 280, eval
+#   success 0/10 up to 60k steps, first 8/10 at 95k (PPO_STATE_RESULT); with 50-step
+#   episodes (DESIGN.md's 10/10 from 20k), 0/10 at every evaluation up to 100k on
+#   seeds 0 and 1: random actions move the kettle enough in only ≈0.5% of 50-step
+#   episodes. Every kettle variant uses 280, so the curves compare.
 # - Four-task set (the paper's multitask): --env.tasks '[microwave, kettle, bottom burner,
-#   light switch]' --env.max_episode_steps 280 (four tasks need the longer episode).
+#   light switch]'.
 # - Kettle success is loose (‖kettle qpos − goal‖ < 0.3 from ≈0.41 at reset): a ≈0.1 m
 #   shift counts. Read success curves with that in mind.
 variant: ppo_state
@@ -16,7 +15,7 @@ algo: ppo
 env:
   id: FrankaKitchen-v1
   tasks: [kettle]
-  max_episode_steps: 50
+  max_episode_steps: 280
   n_envs: 1
   vec_env: dummy
   normalize: true

@@ -11,15 +11,14 @@
 #   = 8664 B, so 17.3 kB, and 1e6 transitions ≈ 17.3 GB. With a 120 px model a
 #   transition is 58.5 kB: use --sac.buffer_size 400000 (≈ 23.4 GB).
 # - No VecNormalize: see sac_state.yaml.
-# - 50-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 50).
-# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
-#   --env.max_episode_steps 280.
+# - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: sac_her_dreamer
 algo: sac
 env:
   id: DreamerKitchen-v0
   tasks: [kettle]
-  max_episode_steps: 50
+  max_episode_steps: 280
   kwargs:
     goal_source: diffusion
     goal_interval: 5

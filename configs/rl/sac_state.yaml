@@ -5,15 +5,14 @@
 #   No VecNormalize (the replay buffer would hold observations normalised by
 #   statistics that keep moving).
 # - Replay: 1e6 transitions x 2 x 59 float64 ≈ 0.9 GB.
-# - 50-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 50).
-# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'
-#   --env.max_episode_steps 280.
+# - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
+# - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: sac_state
 algo: sac
 env:
   id: FrankaKitchen-v1
   tasks: [kettle]
-  max_episode_steps: 50
+  max_episode_steps: 280
   n_envs: 1
   vec_env: dummy
   normalize: false

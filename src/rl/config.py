@@ -20,7 +20,7 @@ from src.kitchen.tasks import validate_tasks
 FRANKA_KITCHEN_ID = "FrankaKitchen-v1"
 DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
 # The paper's multitask set; select it with
-# --env.tasks '[microwave, kettle, bottom burner, light switch]' --env.max_episode_steps 280
+# --env.tasks "[microwave, kettle, bottom burner, light switch]"
 PAPER_TASKS = ("microwave", "kettle", "bottom burner", "light switch")
 
 # Env kwargs that the config sets elsewhere, or that only the training code may set.
@@ -39,7 +39,7 @@ class EnvConfig:
 
     id: Literal["FrankaKitchen-v1", "DreamerKitchen-v0"] = DREAMER_KITCHEN_ID
     tasks: list[str] = field(default_factory=lambda: ["kettle"])
-    max_episode_steps: int = 50
+    max_episode_steps: int = 280
     # Keyword arguments of the env class (DreamerKitchenEnv or FrankaKitchen's KitchenEnv),
     # checked against its signature; override one with --env.kwargs.NAME VALUE.
     kwargs: dict[str, Any] = field(default_factory=dict)

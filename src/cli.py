@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "quickstart": ("src.quickstart", "main", "the main job, end to end"),
     "collect": ("src.kitchen.collect", "main", "record scripted-expert episodes to Minari"),
     "pairs": ("src.data.cli", "main", "build the frame-pair cache and a preview PNG"),
+    "export": ("src.diffusion.export", "main", "EMA weights of a checkpoint as .safetensors"),
     "rl": ("src.rl.train", "main", "train an SB3 agent from configs/rl/<variant>.yaml"),
     "compare": ("src.rl.compare", "main", "learning curves and a table from TensorBoard runs"),
 }

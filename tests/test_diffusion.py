@@ -440,3 +440,18 @@ def test_residual_target_round_trips_and_is_recorded(tmp_path):
     assert predictor.prediction_target == "residual"
     exported = SubgoalPredictor.from_checkpoint(predictor.save_weights(tmp_path / "r.safetensors"))
     assert exported.prediction_target == "residual"
+
+
+def test_export_command_writes_weights_the_env_can_load(tiny_run, tmp_path):
+    from src.cli import main as project_main
+
+    checkpoint = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
+    out = tmp_path / "model.safetensors"
+    assert project_main(["export", "--checkpoint", str(checkpoint), "--out", str(out)]) == 0
+    exported = SubgoalPredictor.from_checkpoint(out)
+    original = SubgoalPredictor.from_checkpoint(checkpoint)
+    frames = np.full((1, 32, 32), 90, dtype=np.uint8)
+    np.testing.assert_array_equal(
+        exported.predict(frames, torch.Generator().manual_seed(1)),
+        original.predict(frames, torch.Generator().manual_seed(1)),
+    )

@@ -2,7 +2,8 @@
 #
 # - Hyperparameters: the paper's PPO (DESIGN.md), VecNormalize on.
 # - FrankaKitchen's 280-step episodes. Measured here (seed 0, 1 core): with 280, eval
-#   success 0/10 up to 60k steps, first 8/10 at 95k (PPO_STATE_RESULT); with 50-step
+#   success 0/10 up to 60k steps, 8/10 at 100k, first ≥ 0.9 at 120k, 10/10 from
+#   130k to 160k (≈700 s of training to 120k); with 50-step
 #   episodes (DESIGN.md's 10/10 from 20k), 0/10 at every evaluation up to 100k on
 #   seeds 0 and 1: random actions move the kettle enough in only ≈0.5% of 50-step
 #   episodes. Every kettle variant uses 280, so the curves compare.

@@ -455,3 +455,17 @@ def test_export_command_writes_weights_the_env_can_load(tiny_run, tmp_path):
         exported.predict(frames, torch.Generator().manual_seed(1)),
         original.predict(frames, torch.Generator().manual_seed(1)),
     )
+
+
+def test_bf16_predictor_is_deterministic_and_close_to_fp32(tiny_run):
+    path = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
+    fp32 = SubgoalPredictor.from_checkpoint(path, device="cpu", steps=3)
+    bf16 = SubgoalPredictor.from_checkpoint(path, device="cpu", steps=3, precision="bf16")
+    frames = torch.rand(2, 1, 32, 32) * 2 - 1
+    first = bf16.predict(frames, torch.Generator().manual_seed(3))
+    assert first.dtype == torch.float32
+    torch.testing.assert_close(first, bf16.predict(frames, torch.Generator().manual_seed(3)))
+    reference = fp32.predict(frames, torch.Generator().manual_seed(3))
+    assert (first - reference).abs().mean() < 0.05
+    with pytest.raises(ValueError, match="precision"):
+        SubgoalPredictor.from_checkpoint(path, device="cpu", precision="fp8")

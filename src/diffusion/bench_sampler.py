@@ -78,6 +78,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--timing-repeats", type=int, default=3, help="batch-1 timing runs")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto")
+    parser.add_argument("--precision", default="32", choices=["32", "bf16"])
     return parser
 
 
@@ -240,7 +241,9 @@ def run_benchmark(
 
 def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
-    predictor = SubgoalPredictor.from_checkpoint(args.checkpoint, device=args.device)
+    predictor = SubgoalPredictor.from_checkpoint(
+        args.checkpoint, device=args.device, precision=args.precision
+    )
     given = {
         "dataset_id": args.dataset,
         "k": args.k,
@@ -287,6 +290,7 @@ def main(argv: list[str]) -> int:
         "dataset": data["dataset_id"],
         "num_episodes": data["num_episodes"],
         "image_size": predictor.image_size,
+        "precision": args.precision,
         "moving_threshold": args.moving_threshold,
         "moving_fraction": moving_fraction.item(),
         "device": str(predictor.device),

@@ -113,6 +113,7 @@ def sample_subgoal(
     )
     sample = sample * scheduler.init_noise_sigma
     for t in scheduler.timesteps:
-        noise_pred = net(scheduler.scale_model_input(sample, t), t, current)
+        # Under autocast the network answers in bfloat16; the update stays in float32.
+        noise_pred = net(scheduler.scale_model_input(sample, t), t, current).to(sample.dtype)
         sample = scheduler.step(noise_pred, t, sample, generator=generator).prev_sample
     return frame_from_sample(current, sample, prediction_target).to(current.dtype)

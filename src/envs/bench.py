@@ -13,10 +13,17 @@ import time
 import gymnasium as gym
 import gymnasium_robotics
 import numpy as np
+import torch
 from jsonargparse import ArgumentParser
 
 from src.envs import ENV_ID
-from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL, load_subgoal_predictor
+from src.envs.dreamer_kitchen import (
+    DEFAULT_GOAL_INTERVAL,
+    DEFAULT_PRECISION,
+    DEFAULT_SAMPLER,
+    DEFAULT_SAMPLER_STEPS,
+    load_subgoal_predictor,
+)
 from src.envs.wrappers import make_dreamer_vec_env
 from src.kitchen.render import KitchenRenderer
 from src.utils.report import emit_report
@@ -59,12 +66,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--n_envs", type=int, default=4)
-    parser.add_argument("--sampler", type=str, default="ddim")
-    parser.add_argument("--sampler_steps", type=int, default=10)
+    parser.add_argument("--sampler", type=str, default=DEFAULT_SAMPLER)
+    parser.add_argument("--sampler_steps", type=int, default=DEFAULT_SAMPLER_STEPS)
+    parser.add_argument("--precision", type=str, default=DEFAULT_PRECISION)
     parser.add_argument("--seed", type=int, default=0)
+    # One thread, as the RL runs use: on 2 shared cores, a second torch thread that waits
+    # on a busy core made single predictions up to 30x slower here.
+    parser.add_argument("--torch_threads", type=int, default=1)
     args = parser.parse_args(argv)
+    torch.set_num_threads(args.torch_threads)
 
-    predictor = load_subgoal_predictor(args.checkpoint, "cpu", args.sampler, args.sampler_steps)
+    predictor = load_subgoal_predictor(
+        args.checkpoint, "cpu", args.sampler, args.sampler_steps, args.precision
+    )
     size = predictor.image_size
     rows = []
 
@@ -115,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         "interval1_ratio": round(results[1] / kitchen_sps, 3),
         "image_size": size,
         "sampler": f"{args.sampler}-{args.sampler_steps}",
+        "precision": args.precision,
+        "torch_threads": args.torch_threads,
     }
     emit_report(summary, rows, ["env", "n_envs", "steps_per_s", "ratio"])
     return 0

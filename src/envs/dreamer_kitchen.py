@@ -32,6 +32,19 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "subg
 # horizon the model was trained for to reach it.
 DEFAULT_GOAL_INTERVAL = 5
 DEFAULT_IMAGE_SIZE = 64
+# How subgoals are imagined unless the caller says otherwise (chosen with bench sampler
+# and bench env; see the README).
+DEFAULT_SAMPLER = "ddim"
+DEFAULT_SAMPLER_STEPS = 10
+DEFAULT_PRECISION = "bf16"
+# make() kwargs of this env → arguments of load_subgoal_predictor.
+PREDICTOR_KWARGS = {
+    "checkpoint": "checkpoint",
+    "device": "device",
+    "sampler": "sampler",
+    "sampler_steps": "steps",
+    "sampler_precision": "precision",
+}
 
 
 class DreamerKitchenEnv(gym.Env):
@@ -57,8 +70,9 @@ class DreamerKitchenEnv(gym.Env):
         image_size: int | None = None,
         render_preset: str = "fast",
         checkpoint: str | None = None,
-        sampler: str = "ddim",
-        sampler_steps: int = 10,
+        sampler: str = DEFAULT_SAMPLER,
+        sampler_steps: int = DEFAULT_SAMPLER_STEPS,
+        sampler_precision: str = DEFAULT_PRECISION,
         device: str = "cpu",
         robot_noise_ratio: float = 0.01,
         object_noise_ratio: float = 0.0005,
@@ -95,7 +109,7 @@ class DreamerKitchenEnv(gym.Env):
         self.predictor = None
         if goal_source == "diffusion" and not external_imagination:
             self.predictor = predictor or load_subgoal_predictor(
-                checkpoint, device, sampler, sampler_steps
+                checkpoint, device, sampler, sampler_steps, sampler_precision
             )
         model_size = getattr(self.predictor or predictor, "image_size", None)
         if image_size is None:
@@ -253,7 +267,11 @@ def _sparse_from_info(info, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def load_subgoal_predictor(
-    checkpoint: str | None = None, device: str = "cpu", sampler: str = "ddim", steps: int = 10
+    checkpoint: str | None = None,
+    device: str = "cpu",
+    sampler: str = DEFAULT_SAMPLER,
+    steps: int = DEFAULT_SAMPLER_STEPS,
+    precision: str = DEFAULT_PRECISION,
 ):
     """The subgoal model at ``checkpoint`` (default: the shipped one), with a clear error
     when it is not there."""
@@ -268,4 +286,6 @@ def load_subgoal_predictor(
             else "pass checkpoint= a .ckpt from `fit` or a .safetensors export"
         )
         raise FileNotFoundError(f"no subgoal model at {path}: {hint}")
-    return SubgoalPredictor.from_checkpoint(path, device=device, sampler=sampler, steps=steps)
+    return SubgoalPredictor.from_checkpoint(
+        path, device=device, sampler=sampler, steps=steps, precision=precision
+    )

@@ -134,7 +134,7 @@ def make_dreamer_vec_env(
     from stable_baselines3.common.env_util import make_vec_env
 
     from src.envs import make_dreamer_kitchen
-    from src.envs.dreamer_kitchen import load_subgoal_predictor
+    from src.envs.dreamer_kitchen import PREDICTOR_KWARGS, load_subgoal_predictor
 
     kwargs = dict(env_kwargs or {})
     if max_episode_steps is not None:
@@ -142,10 +142,7 @@ def make_dreamer_vec_env(
     predictor = None
     if kwargs.get("goal_source", "diffusion") == "diffusion":
         predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(
-            kwargs.get("checkpoint"),
-            kwargs.get("device", "cpu"),
-            kwargs.get("sampler", "ddim"),
-            kwargs.get("sampler_steps", 10),
+            **{arg: kwargs[key] for key, arg in PREDICTOR_KWARGS.items() if key in kwargs}
         )
         kwargs["external_imagination"] = True
         kwargs.setdefault("image_size", predictor.image_size)

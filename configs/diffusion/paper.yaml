@@ -29,7 +29,17 @@ trainer:
         monitor: val/psnr
         mode: max
         save_top_k: 1
-        save_last: true
+    # Lightning 2.6 refreshes the best callback's last.ckpt only when a new best is
+    # saved; this one rewrites last.ckpt every epoch, so --ckpt_path last resumes from
+    # the latest epoch.
+    - class_path: lightning.pytorch.callbacks.ModelCheckpoint
+      init_args:
+        dirpath: runs/diffusion/paper/checkpoints
+        filename: last
+        monitor: null
+        save_top_k: 1
+        save_on_train_epoch_end: true
+        enable_version_counter: false
     - class_path: lightning.pytorch.callbacks.LearningRateMonitor
       init_args:
         logging_interval: epoch

@@ -469,3 +469,18 @@ def test_bf16_predictor_is_deterministic_and_close_to_fp32(tiny_run):
     assert (first - reference).abs().mean() < 0.05
     with pytest.raises(ValueError, match="precision"):
         SubgoalPredictor.from_checkpoint(path, device="cpu", precision="fp8")
+
+
+def test_sample_prediction_type_trains_on_x0_and_travels_to_the_predictor(tmp_path):
+    model = SubgoalDDPM(ConditionalUNet(**TINY_NET), prediction_type="sample")
+    current = torch.rand(2, 1, 32, 32) * 2 - 1
+    future = current.clone()
+    generator = torch.Generator().manual_seed(0)
+    assert torch.isfinite(model.model_step((current, future), model.net, generator=generator))
+    checkpoint = {"state_dict": model.state_dict()}
+    model.on_save_checkpoint(checkpoint)
+    torch.save(checkpoint, tmp_path / "x0.ckpt")
+    predictor = SubgoalPredictor.from_checkpoint(tmp_path / "x0.ckpt", device="cpu", steps=2)
+    assert predictor.noise_scheduler_config["prediction_type"] == "sample"
+    with pytest.raises(ValueError, match="prediction_type"):
+        SubgoalDDPM(ConditionalUNet(**TINY_NET), prediction_type="velocity")

@@ -217,3 +217,32 @@ def test_subprocess_vec_env_shares_one_predictor(tiny_predictor):
         observations[:, 59:], np.stack(goals).reshape(2, -1) / 127.5 - 1, atol=1e-6
     )
     flat.close()
+
+
+def test_make_with_no_kwargs_uses_the_shipped_model():
+    from src.envs.dreamer_kitchen import DEFAULT_CHECKPOINT
+
+    assert DEFAULT_CHECKPOINT.is_file(), "the default subgoal model must ship in checkpoints/"
+    env = gym.make("DreamerKitchen-v0")
+    observation, _ = env.reset(seed=0)
+    size = env.unwrapped.predictor.image_size
+    assert observation["desired_goal"].shape == (1, size, size)
+    assert env.spec.max_episode_steps == 280 and env.unwrapped.tasks == ["kettle"]
+    observation, reward, *_ = env.step(env.action_space.sample())
+    assert -2.0 <= reward <= 0.0
+    env.close()
+
+
+def test_module_syntax_makes_the_env_without_an_import():
+    import subprocess
+    import sys
+
+    code = (
+        "import gymnasium as gym; "
+        "env = gym.make('src.envs:DreamerKitchen-v0', goal_source='current', image_size=32); "
+        "print(env.reset(seed=0)[0]['achieved_goal'].shape)"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
+    assert result.stdout.strip().endswith("(1, 32, 32)")

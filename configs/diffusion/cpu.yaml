@@ -83,6 +83,10 @@ model:
   # epochs, against 23.8 dB for copy-current), while a residual model starts from
   # "nothing moves" and spends its capacity on the ≈6% of pixels that move.
   prediction_target: residual
+  # Predict x0 (the residual) rather than ε: static pixels are then an output of 0, not
+  # an exact 1/σ_t rescaling of the input, and an hour-long run samples clean frames
+  # (with ε, the residual model's frames were still speckled after 6 epochs).
+  prediction_type: sample
   eval_sampler: ddim
   eval_steps: 10
   eval_samples: 16

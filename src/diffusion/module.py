@@ -100,6 +100,7 @@ class SubgoalDDPM(pl.LightningModule):
         image_samples: int = 8,
         eval_seed: int = 0,
         prediction_target: str = "frame",
+        prediction_type: str = "epsilon",
     ) -> None:
         super().__init__()
         check_prediction_target(prediction_target)
@@ -117,7 +118,7 @@ class SubgoalDDPM(pl.LightningModule):
             self.net.enable_gradient_checkpointing()
         self.ema = ExponentialMovingAverage(net, decay=ema_decay)
         self.noise_scheduler = make_training_scheduler(
-            num_train_timesteps, beta_start, beta_end, beta_schedule
+            num_train_timesteps, beta_start, beta_end, beta_schedule, prediction_type
         )
         self.optimizer_factory = optimizer
         self.lr_scheduler_factory = lr_scheduler
@@ -144,7 +145,8 @@ class SubgoalDDPM(pl.LightningModule):
         net: nn.Module,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """ε-MSE of ``net`` on one batch, at uniformly drawn diffusion times."""
+        """MSE of ``net``'s ε (or x0, with ``prediction_type="sample"``) on one batch, at
+        uniformly drawn diffusion times."""
         current, future = self._check_batch(batch)
         noise = torch.randn(
             future.shape, generator=generator, device=future.device, dtype=future.dtype
@@ -158,8 +160,9 @@ class SubgoalDDPM(pl.LightningModule):
         )
         target = diffusion_target(current, future, self.hparams.prediction_target)
         noisy = self.noise_scheduler.add_noise(target, noise, timesteps)
-        noise_pred = net(noisy, timesteps, current)
-        return F.mse_loss(noise_pred.float(), noise.float())
+        prediction = net(noisy, timesteps, current)
+        wanted = noise if self.hparams.prediction_type == "epsilon" else target
+        return F.mse_loss(prediction.float(), wanted.float())
 
     def _check_batch(
         self, batch: tuple[torch.Tensor, torch.Tensor]

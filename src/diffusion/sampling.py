@@ -43,19 +43,31 @@ def frame_from_sample(current: torch.Tensor, sample: torch.Tensor, target: str) 
     return (current + 2.0 * sample.clamp(-1.0, 1.0)).clamp(-1.0, 1.0)
 
 
+# What the network outputs: the noise ε (the paper), or the clean sample x0 itself.
+PREDICTION_TYPES = ("epsilon", "sample")
+
+
 def make_training_scheduler(
     num_train_timesteps: int = 1000,
     beta_start: float = 1e-4,
     beta_end: float = 0.02,
     beta_schedule: str = "linear",
+    prediction_type: str = "epsilon",
 ) -> DDPMScheduler:
-    """The paper's forward process; ``clip_sample`` keeps x0 estimates in [-1, 1]."""
+    """The paper's forward process; ``clip_sample`` keeps x0 estimates in [-1, 1].
+
+    ``prediction_type`` travels in the scheduler's config, so every sampler built from
+    it (:func:`make_scheduler`) reads the network's output the same way."""
+    if prediction_type not in PREDICTION_TYPES:
+        raise ValueError(
+            f"prediction_type must be one of {PREDICTION_TYPES}, got {prediction_type!r}"
+        )
     return DDPMScheduler(
         num_train_timesteps=num_train_timesteps,
         beta_start=beta_start,
         beta_end=beta_end,
         beta_schedule=beta_schedule,
-        prediction_type="epsilon",
+        prediction_type=prediction_type,
         clip_sample=True,
         clip_sample_range=1.0,
     )
@@ -101,9 +113,10 @@ def sample_subgoal(
 ) -> torch.Tensor:
     """Imagine I_{t+k} for each frame of ``current`` (B, C, H, W) in [-1, 1].
 
-    ``net(noisy_future, t, current)`` predicts ε. The initial noise and any sampler
-    noise come from ``generator``, so a seeded generator gives the same images on every
-    call (a CPU generator also works for a model on another device).
+    ``net(noisy_future, t, current)`` predicts ε or x0, as the scheduler's config says.
+    The initial noise and any sampler noise come from ``generator``, so a seeded
+    generator gives the same images on every call (a CPU generator also works for a
+    model on another device).
     """
     if num_inference_steps < 1:
         raise ValueError(f"num_inference_steps must be >= 1, got {num_inference_steps}")
@@ -114,6 +127,6 @@ def sample_subgoal(
     sample = sample * scheduler.init_noise_sigma
     for t in scheduler.timesteps:
         # Under autocast the network answers in bfloat16; the update stays in float32.
-        noise_pred = net(scheduler.scale_model_input(sample, t), t, current).to(sample.dtype)
-        sample = scheduler.step(noise_pred, t, sample, generator=generator).prev_sample
+        output = net(scheduler.scale_model_input(sample, t), t, current).to(sample.dtype)
+        sample = scheduler.step(output, t, sample, generator=generator).prev_sample
     return frame_from_sample(current, sample, prediction_target).to(current.dtype)

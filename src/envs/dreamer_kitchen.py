@@ -200,14 +200,12 @@ class DreamerKitchenEnv(gym.Env):
             "sparse_reward": float(sparse_reward),
             "tasks_completed": list(kitchen_info["episode_task_completions"]),
         }
-        reward = 0.0
-        if self.reward_type != "pixel":
-            reward += self.sparse_reward_scale * float(sparse_reward)
         if previous_goal is not None:
-            distance = float(pixel_distance(self._frame, previous_goal))
-            info["pixel_distance"] = distance
-            if self.reward_type != "sparse":
-                reward -= self.pixel_reward_scale * distance
+            info["pixel_distance"] = float(pixel_distance(self._frame, previous_goal))
+            # One code path for the reward: what HER recomputes is what the agent got.
+            reward = float(self.compute_reward(self._frame, previous_goal, info))
+        else:
+            reward = self.sparse_reward_scale * float(sparse_reward) * (self.reward_type != "pixel")
         self._refresh_goal()
         return self._observation(kitchen_obs), reward, bool(terminated), bool(truncated), info
 

@@ -2,6 +2,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
 from src.diffusion.predictor import SubgoalPredictor
@@ -58,6 +59,8 @@ def test_pixel_distance_batches_and_rejects_bad_input():
 def test_variants_step_and_pass_the_checker(tiny_predictor, goal_source, reward_type):
     env = _make(tiny_predictor, goal_source=goal_source, reward_type=reward_type)
     check_env(env.unwrapped, skip_render_check=True)
+    if goal_source != "none":  # SB3 takes any env with compute_reward for a goal env
+        sb3_check_env(env.unwrapped, warn=False)
     observation, info = env.reset(seed=0)
     assert env.observation_space.contains(observation)
     observation, reward, terminated, truncated, info = env.step(env.action_space.sample())

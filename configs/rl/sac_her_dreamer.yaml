@@ -24,7 +24,7 @@ env:
     goal_interval: 5
     reward_type: pixel
     sampler: ddim
-    sampler_steps: 10
+    sampler_steps: 5
   observation: dict
   n_envs: 1
   vec_env: dummy

@@ -35,7 +35,7 @@ DEFAULT_IMAGE_SIZE = 64
 # How subgoals are imagined unless the caller says otherwise (chosen with bench sampler
 # and bench env; see the README).
 DEFAULT_SAMPLER = "ddim"
-DEFAULT_SAMPLER_STEPS = 10
+DEFAULT_SAMPLER_STEPS = 5
 DEFAULT_PRECISION = "bf16"
 # make() kwargs of this env → arguments of load_subgoal_predictor.
 PREDICTOR_KWARGS = {

@@ -62,6 +62,19 @@ def random_kitchen_dataset(minari_store):
     return record_random_kitchen_dataset("test/kitchen-random-v0", episodes=4, steps=12)
 
 
+# A 0.2 M-parameter UNet of the paper's shape: two levels, attention at the lowest.
+TINY_NET = dict(
+    sample_size=32,
+    block_out_channels=(16, 32),
+    down_block_types=("DownBlock2D", "AttnDownBlock2D"),
+    up_block_types=("AttnUpBlock2D", "UpBlock2D"),
+    attention_head_dim=8,
+    norm_num_groups=8,
+    dropout=0.0,
+    time_embedding_dim=64,
+)
+
+
 def untrained_predictor(size: int = 32, steps: int = 2):
     """An untrained, small subgoal model: enough to exercise imagination end to end."""
     import torch
@@ -71,16 +84,7 @@ def untrained_predictor(size: int = 32, steps: int = 2):
     from src.diffusion.unet import ConditionalUNet
 
     torch.manual_seed(0)
-    net = ConditionalUNet(
-        sample_size=size,
-        block_out_channels=(16, 32),
-        down_block_types=("DownBlock2D", "AttnDownBlock2D"),
-        up_block_types=("AttnUpBlock2D", "UpBlock2D"),
-        attention_head_dim=8,
-        norm_num_groups=8,
-        dropout=0.0,
-        time_embedding_dim=64,
-    )
+    net = ConditionalUNet(**{**TINY_NET, "sample_size": size})
     return SubgoalPredictor(net, dict(make_training_scheduler().config), "cpu", steps=steps)
 
 

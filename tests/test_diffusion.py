@@ -12,6 +12,7 @@ import lightning.pytorch as pl
 import numpy as np
 import pytest
 import torch
+from conftest import TINY_NET
 from torch.utils.data import DataLoader, TensorDataset
 
 from src.diffusion.bench_sampler import main as bench_main
@@ -24,16 +25,6 @@ from src.diffusion.unet import ConditionalUNet
 
 TINY_CONFIG = str(Path(__file__).resolve().parents[1] / "configs" / "diffusion" / "tiny.yaml")
 DATA = f"{__name__}.MovingSquaresDataModule"
-TINY_NET = dict(
-    sample_size=32,
-    block_out_channels=(16, 32),
-    down_block_types=("DownBlock2D", "AttnDownBlock2D"),
-    up_block_types=("AttnUpBlock2D", "UpBlock2D"),
-    attention_head_dim=8,
-    norm_num_groups=8,
-    dropout=0.0,
-    time_embedding_dim=64,
-)
 
 
 class MovingSquaresDataModule(pl.LightningDataModule):

@@ -78,14 +78,14 @@ model:
     init_args:
       lr: 2.0e-4
   ema_decay: 0.999
-  # Diffuse the change from I_t, not I_{t+k} itself: at CPU budgets (≈15 epochs) a
-  # frame-target DDPM still paints the static kitchen badly (val PSNR 16.8 dB after 2
-  # epochs, against 23.8 dB for copy-current), while a residual model starts from
-  # "nothing moves" and spends its capacity on the ≈6% of pixels that move.
+  # Diffuse the change from I_t, not I_{t+k} itself: at CPU budgets a frame-target
+  # DDPM still paints the static kitchen badly (val PSNR 16.8 dB after 2 epochs,
+  # against 19.96 dB for copy-current on the same 16 val pairs), while a residual
+  # model starts from "nothing moves" and spends its capacity on the pixels that move.
   prediction_target: residual
   # Predict x0 (the residual) rather than ε: static pixels are then an output of 0, not
-  # an exact 1/σ_t rescaling of the input, and an hour-long run samples clean frames
-  # (with ε, the residual model's frames were still speckled after 6 epochs).
+  # an exact 1/σ_t rescaling of the input; the shipped 36-minute run samples clean frames
+  # (27.4 dB val PSNR; with ε, the residual model was still speckled after 6 epochs).
   prediction_type: sample
   eval_sampler: ddim
   eval_steps: 10

@@ -151,6 +151,7 @@ class DreamerKitchenEnv(gym.Env):
         self._goal: np.ndarray | None = None
         self._steps_since_goal = 0
         self._generator = torch.Generator()
+        self._view_renderer: KitchenRenderer | None = None
 
     # -- subgoals ----------------------------------------------------------------------
 
@@ -228,14 +229,17 @@ class DreamerKitchenEnv(gym.Env):
         if self._goal is not None:
             panels.append(self._goal[0])
         if not panels:
-            with KitchenRenderer(DEFAULT_IMAGE_SIZE, "fast") as renderer:
-                panels = [renderer.render_env(self.kitchen)]
+            # State-only envs render nothing per step; a view renderer is made once, here.
+            if self._view_renderer is None:
+                self._view_renderer = KitchenRenderer(DEFAULT_IMAGE_SIZE, "fast")
+            panels = [self._view_renderer.render_env(self.kitchen)]
         gray = np.concatenate(panels, axis=1)
         return np.repeat(gray[:, :, None], 3, axis=2)
 
     def close(self) -> None:
-        if self.renderer is not None:
-            self.renderer.close()
+        for renderer in (self.renderer, self._view_renderer):
+            if renderer is not None:
+                renderer.close()
         self.kitchen.close()
 
     # -- helpers -----------------------------------------------------------------------

@@ -10,6 +10,8 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from src.utils.frames import frames_to_unit_range
+
 
 def _flat_goal_space(
     observation_space: spaces.Dict, keys: Sequence[str]
@@ -31,7 +33,7 @@ def flatten_goal_observation(
     for key in keys:
         value = observation[key]
         if value.dtype == np.uint8:
-            value = value.astype(np.float32) / 127.5 - 1.0
+            value = frames_to_unit_range(value)  # adds a channel axis; flattened below
         value = np.asarray(value, np.float32)
         parts.append(value.reshape(len(value), -1) if batched else value.ravel())
     return np.concatenate(parts, axis=-1)

@@ -1,8 +1,8 @@
 """Frame conventions shared by every stage.
 
 Frames are stored and exchanged as grayscale uint8 (…, H, W); the diffusion model and
-the pixel reward work on float32 (…, 1, H, W) in [−1, 1]. These two functions are the
-only conversion between the forms, so every stage maps 0 → −1 and 255 → +1 the same way.
+the pixel reward work on float32 (…, 1, H, W) in [−1, 1]: 0 → −1, 255 → +1. These are
+the NumPy forms; the data loader and the predictor apply the same map to torch tensors.
 """
 
 from __future__ import annotations

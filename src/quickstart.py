@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     if collect.dataset_id in minari.list_local_datasets():
         print("    already in the local Minari store: kept as it is")
     else:
-        dataset = collect_dataset(collect)
+        dataset, _ = collect_dataset(collect)
         print(
             f"    wrote {dataset.total_episodes} episodes, {dataset.total_steps} steps "
             f"in {time.perf_counter() - t:.0f} s"

@@ -9,6 +9,7 @@ import pytest
 
 from src.kitchen import collect as collect_module
 from src.kitchen.collect import CollectConfig, DatasetExistsError, collect_dataset, main
+from src.kitchen.tasks import NO_TASK, TASKS, first_completion_steps
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -33,7 +34,7 @@ def _visible_entries(root):
 
 
 def test_collect_writes_a_kitchen_dataset(minari_root):
-    dataset = collect_dataset(_tiny(author="Test Author", description="tiny test set"))
+    dataset, _ = collect_dataset(_tiny(author="Test Author", description="tiny test set"))
     reloaded = minari.load_dataset(DATASET_ID)
     assert reloaded.total_episodes == 2
     assert reloaded.storage.metadata["author"] == {"Test Author"}
@@ -71,7 +72,7 @@ def test_second_collect_refuses_without_overwrite(minari_root, capsys):
     assert DATASET_ID in capsys.readouterr().err
     assert minari.load_dataset(DATASET_ID).total_steps == before
 
-    replaced = collect_dataset(_tiny(episodes=2, overwrite=True))
+    replaced, _ = collect_dataset(_tiny(episodes=2, overwrite=True))
     assert replaced.total_episodes == 2
     assert minari.load_dataset(DATASET_ID).total_episodes == 2
 
@@ -110,8 +111,10 @@ def test_config_file_and_print_config(minari_root, tmp_path, capsys):
 
 
 def test_bad_config_is_rejected():
-    with pytest.raises(ValueError, match="does not solve"):
+    with pytest.raises(ValueError, match="cannot solve"):
         CollectConfig(tasks=["hinge cabinet"])
+    with pytest.raises(ValueError, match="tasks_per_episode"):
+        CollectConfig(tasks=["kettle", "microwave"], tasks_per_episode=(1, 3))
     with pytest.raises(ValueError, match="unknown kitchen task"):
         CollectConfig(tasks=["toaster"])
 
@@ -121,3 +124,32 @@ def test_overwrite_flag_on_the_command_line(minari_root):
     assert main([*args, "--episodes", "1"]) == 0
     assert main([*args, "--episodes", "2", "--overwrite"]) == 0
     assert minari.load_dataset(DATASET_ID).total_episodes == 2
+
+
+def test_episodes_draw_task_subsets_and_label_the_task_in_progress(minari_root):
+    config = _tiny(
+        tasks=["kettle", "microwave", "light switch"],
+        shuffle_tasks=True,
+        tasks_per_episode=(1, 2),
+        episodes=4,
+        max_steps=250,
+    )
+    dataset, coverage = collect_dataset(config)
+    orders = [config.episode_order(np.random.default_rng(s)) for s in range(20)]
+    assert {len(order) for order in orders} == {1, 2}
+    assert len({tuple(order) for order in orders}) > 3  # subsets and orders vary
+    vocabulary = list(TASKS)
+    metadata = list(dataset.storage.get_episode_metadata(range(dataset.total_episodes)))
+    for episode, meta in zip(dataset.iterate_episodes(), metadata, strict=True):
+        labels = np.asarray(meta["task_in_progress"])
+        assert list(meta["task_vocabulary"]) == vocabulary
+        assert labels.shape == (len(episode.actions) + 1,)
+        completions = first_completion_steps(episode.observations["observation"], vocabulary)
+        assert completions  # the expert does its tasks
+        # Before each completion the label names that task; the last state has none.
+        for task, step in completions.items():
+            assert labels[step - 1] == vocabulary.index(task)
+        assert labels[-1] == NO_TASK
+        # Episodes end at their last completion: no idle frames after it.
+        assert max(completions.values()) == len(labels) - 1
+    assert sum(c["from_reset"] for c in coverage.values()) == dataset.total_episodes

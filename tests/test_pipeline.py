@@ -25,7 +25,7 @@ def expert_dataset(minari_store):
         max_steps=200,
         progress=False,
     )
-    return collect_dataset(config)
+    return collect_dataset(config)[0]
 
 
 def test_datamodule_trains_on_collected_expert_data(expert_dataset, tmp_path):

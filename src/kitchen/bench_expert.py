@@ -15,8 +15,7 @@ import gymnasium as gym
 import gymnasium_robotics
 import numpy as np
 
-from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert, run_episode
-from src.kitchen.tasks import validate_tasks
+from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert, run_episode, validate_solvable
 from src.utils.report import emit_report
 
 
@@ -53,12 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds < 1:
         parser.error("--seeds must be at least 1")
     try:
-        tasks = validate_tasks(args.tasks)
+        tasks = validate_solvable(args.tasks)
     except ValueError as error:
         parser.error(str(error))
-    unsolvable = [t for t in tasks if t not in SOLVABLE_TASKS]
-    if unsolvable:
-        parser.error(f"the expert does not solve {unsolvable}; choose from {list(SOLVABLE_TASKS)}")
 
     start = time.perf_counter()
     results = benchmark(tasks, args.seeds, args.max_steps)

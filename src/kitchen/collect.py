@@ -27,18 +27,28 @@ import gymnasium_robotics
 import minari
 import numpy as np
 from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentParser
+from minari.data_collector.callbacks import EpisodeMetadataCallback
 from minari.namespace import NAMESPACE_METADATA_FILENAME
 from minari.storage.datasets_root_dir import get_dataset_path
 from tqdm import tqdm
 
-from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert, run_episode
-from src.kitchen.tasks import validate_tasks
+from src.kitchen.expert import (
+    SOLVABLE_TASKS,
+    EpisodeResult,
+    KitchenExpert,
+    run_episode,
+    validate_solvable,
+)
+from src.kitchen.tasks import TASKS, tasks_in_progress
 
 DEFAULT_DESCRIPTION = (
     "Scripted-expert episodes of FrankaKitchen-v1 (src.kitchen.expert): Cartesian "
     "waypoints relative to each task's site, damped least-squares IK, joint-velocity "
     "actions through env.step only. Per-episode randomness in approach, speed, pauses "
-    "and how far each object is moved. Each episode terminates when its last task is done."
+    "and how far each object is moved, and in which tasks are done in which order. Each "
+    "episode ends at the step its last task is completed. Episode metadata "
+    "task_in_progress labels every state with the index into task_vocabulary of the task "
+    "completed next (-1: none left), read from the states with the kitchen's own test."
 )
 
 
@@ -48,8 +58,10 @@ class CollectConfig:
 
     Args:
         dataset_id: Minari dataset id, ``namespace/name-vN``.
-        tasks: kitchen tasks solved in each episode, in this order unless shuffled.
-        shuffle_tasks: draw a new task order per episode.
+        tasks: the kitchen tasks episodes draw from (the env's ``tasks_to_complete``).
+        shuffle_tasks: draw a new task order per episode (else the order of ``tasks``).
+        tasks_per_episode: ``[min, max]``: each episode does a subset of ``tasks`` of a
+            size drawn uniformly from this range; null: every task in every episode.
         episodes: number of episodes.
         seed: episode ``i`` resets the env and seeds the expert with ``seed + i``.
         max_steps: step limit per episode (the env truncates there).
@@ -63,12 +75,13 @@ class CollectConfig:
         progress: show a progress bar.
     """
 
-    dataset_id: str = "dreamer/kitchen-expert-v0"
-    tasks: list[str] = field(
-        default_factory=lambda: ["microwave", "kettle", "bottom burner", "light switch"]
-    )
+    dataset_id: str = "dreamer/kitchen-expert-v1"
+    tasks: list[str] = field(default_factory=lambda: list(SOLVABLE_TASKS))
     shuffle_tasks: bool = False
-    episodes: int = 11
+    # The default dataset's plan (subsets of 1-4 tasks, shuffled) is in
+    # configs/data/kitchen_expert.yaml; these defaults record every task, in order.
+    tasks_per_episode: tuple[int, int] | None = None
+    episodes: int = 60
     seed: int = 0
     max_steps: int = 500
     robot_noise_ratio: float = 0.01
@@ -81,15 +94,29 @@ class CollectConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        self.tasks = validate_tasks(self.tasks)
-        unsolvable = [t for t in self.tasks if t not in SOLVABLE_TASKS]
-        if unsolvable:
-            raise ValueError(
-                f"the scripted expert does not solve {unsolvable}; tasks must come from "
-                f"{list(SOLVABLE_TASKS)}"
-            )
+        self.tasks = validate_solvable(self.tasks)
         if self.episodes < 1 or self.max_steps < 1:
             raise ValueError(f"episodes and max_steps must be positive, got {self}")
+        if self.tasks_per_episode is not None:
+            low, high = self.tasks_per_episode = tuple(self.tasks_per_episode)
+            if not 1 <= low <= high <= len(self.tasks):
+                raise ValueError(
+                    f"tasks_per_episode must be [min, max] with 1 ≤ min ≤ max ≤ "
+                    f"{len(self.tasks)} (the number of tasks), got {list(self.tasks_per_episode)}"
+                )
+
+    def episode_order(self, rng: np.random.Generator) -> list[str]:
+        """The tasks of one episode, in the order the expert does them: a subset of
+        ``tasks`` of a size drawn from ``tasks_per_episode`` (all of them when unset),
+        shuffled when ``shuffle_tasks``."""
+        count = len(self.tasks)
+        if self.tasks_per_episode is not None:
+            low, high = self.tasks_per_episode
+            count = int(rng.integers(low, high + 1))
+        if self.shuffle_tasks:
+            return [str(task) for task in rng.permutation(self.tasks)[:count]]
+        chosen = set(rng.choice(len(self.tasks), size=count, replace=False).tolist())
+        return [task for i, task in enumerate(self.tasks) if i in chosen]
 
 
 class DatasetExistsError(FileExistsError):
@@ -151,8 +178,11 @@ def _install(staged: Path, staging_root: Path, root: Path, dataset_id: str) -> N
             shutil.rmtree(old, ignore_errors=True)
 
 
-def collect_dataset(config: CollectConfig) -> minari.MinariDataset:
-    """Record ``config.episodes`` expert episodes and return the new local dataset."""
+def collect_dataset(
+    config: CollectConfig,
+) -> tuple[minari.MinariDataset, dict[str, dict[str, int]]]:
+    """Record ``config.episodes`` expert episodes; return the new local dataset and its
+    :func:`task_coverage`."""
     root = Path(get_dataset_path())
     final = root / config.dataset_id
     if final.exists() and not config.overwrite:
@@ -166,9 +196,11 @@ def collect_dataset(config: CollectConfig) -> minari.MinariDataset:
             # Minari warns about each optional metadata field left empty (eval_env,
             # author_email, ...); every other warning still shows.
             warnings.filterwarnings("ignore", message=r"`\w+` is set to None", category=UserWarning)
-            env = minari.DataCollector(make_env(config))
+            env = minari.DataCollector(
+                make_env(config), episode_metadata_callback=TaskInProgressMetadata
+            )
             try:
-                _record(env, config)
+                results = _record(env, config)
                 env.create_dataset(
                     dataset_id=config.dataset_id,
                     algorithm_name="scripted expert (src.kitchen.expert.KitchenExpert)",
@@ -183,21 +215,60 @@ def collect_dataset(config: CollectConfig) -> minari.MinariDataset:
         _install(staging / config.dataset_id, staging, root, config.dataset_id)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    return minari.load_dataset(config.dataset_id)
+    return minari.load_dataset(config.dataset_id), task_coverage(results)
 
 
-def _record(env: minari.DataCollector, config: CollectConfig) -> None:
+class TaskInProgressMetadata(EpisodeMetadataCallback):
+    """Per-episode metadata that Minari stores with each episode: Minari's reward
+    statistics, plus ``task_in_progress`` (one int per stored state: the index into
+    ``task_vocabulary`` of the task completed next, −1 after the last one;
+    :func:`~src.kitchen.tasks.tasks_in_progress`) and ``task_vocabulary``.
+
+    Read back with ``dataset.storage.get_episode_metadata([i])``."""
+
+    def __call__(self, episode: dict) -> dict:
+        observations = episode["observations"]["observation"]
+        return {
+            **super().__call__(episode),
+            "task_in_progress": tasks_in_progress(observations, TASKS),
+            "task_vocabulary": list(TASKS),
+        }
+
+
+def _record(env: minari.DataCollector, config: CollectConfig) -> list[EpisodeResult]:
     rng = np.random.default_rng(config.seed)
-    expert = KitchenExpert(env, config.tasks, rng, shuffle=config.shuffle_tasks)
-    solved = 0
+    expert = KitchenExpert(env, config.tasks, rng)
+    results, solved = [], 0
     bar = tqdm(total=config.episodes, desc="collect", unit="episode", disable=not config.progress)
     with bar:
         for episode in range(config.episodes):
-            # The expert holds still once done; the env terminates at the last task.
-            result = run_episode(env, expert, config.seed + episode, stop_when_done=False)
-            solved += len(result.completions) == len(config.tasks)
+            # Ends at the step the episode's last task is completed: the env's own
+            # termination when the episode does all of its tasks, no idle frames else.
+            result = run_episode(
+                env,
+                expert,
+                config.seed + episode,
+                stop_when_done=False,
+                order=config.episode_order(rng),
+                stop_when_completed=True,
+            )
+            results.append(result)
+            solved += set(result.order) <= set(result.completions)
             bar.update()
             bar.set_postfix(steps=result.steps, all_tasks=f"{solved}/{episode + 1}")
+    return results
+
+
+def task_coverage(results: list[EpisodeResult]) -> dict[str, dict[str, int]]:
+    """Per task: in how many episodes it was completed first (from the reset state) and
+    in how many after other tasks were done."""
+    coverage = {}
+    for result in results:
+        done = sorted(result.completions, key=result.completions.get)
+        for position, task in enumerate(done):
+            counts = coverage.setdefault(task, {"from_reset": 0, "after_others": 0})
+            counts["from_reset" if position == 0 else "after_others"] += 1
+    return coverage
 
 
 def build_parser() -> ArgumentParser:
@@ -227,7 +298,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(error))
     start = time.perf_counter()
     try:
-        dataset = collect_dataset(config)
+        dataset, coverage = collect_dataset(config)
     except DatasetExistsError as error:
         parser.error(str(error))
     print(
@@ -235,4 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{dataset.total_steps} steps in {time.perf_counter() - start:.0f} s "
         f"(tasks: {', '.join(config.tasks)})"
     )
+    print("episodes completing each task first (from the reset state) / after other tasks:")
+    for task in config.tasks:
+        counts = coverage.get(task, {"from_reset": 0, "after_others": 0})
+        print(f"  {task:<14} {counts['from_reset']:>3} / {counts['after_others']:>3}")
     return 0

@@ -184,6 +184,17 @@ class _Style:
         )
 
 
+def validate_solvable(tasks: Sequence[str]) -> list[str]:
+    """The tasks as a list, if they are kitchen tasks the scripted expert solves."""
+    tasks = validate_tasks(tasks)
+    unsolvable = [t for t in tasks if t not in SOLVABLE_TASKS]
+    if unsolvable:
+        raise ValueError(
+            f"the scripted expert cannot solve {unsolvable}; it solves {list(SOLVABLE_TASKS)}"
+        )
+    return tasks
+
+
 class KitchenExpert:
     """Solves ``tasks`` one after another in FrankaKitchen-v1.
 
@@ -200,12 +211,7 @@ class KitchenExpert:
         *,
         shuffle: bool = False,
     ):
-        self.tasks = validate_tasks(tasks)
-        unsolvable = [t for t in self.tasks if t not in SOLVABLE_TASKS]
-        if unsolvable:
-            raise ValueError(
-                f"the scripted expert cannot solve {unsolvable}; it solves {list(SOLVABLE_TASKS)}"
-            )
+        self.tasks = validate_solvable(tasks)
         self.shuffle = shuffle
         self.rng = rng if rng is not None else np.random.default_rng()
         self._arm = _ArmController(env)
@@ -232,15 +238,25 @@ class KitchenExpert:
         """The task whose motion is being played, None before the first and when done."""
         return None if self.done else self._current
 
-    def reset(self, obs: dict | None = None, rng: np.random.Generator | None = None) -> None:
+    def reset(
+        self,
+        obs: dict | None = None,
+        rng: np.random.Generator | None = None,
+        order: Sequence[str] | None = None,
+    ) -> None:
         """Start a new episode (``obs`` is accepted for the usual policy signature; the
-        plan reads the sim). A new ``rng`` replaces the one given at construction."""
+        plan reads the sim). A new ``rng`` replaces the one given at construction;
+        ``order`` (solvable tasks, e.g. a subset drawn per episode) replaces the
+        configured tasks and their shuffling for this episode."""
         if rng is not None:
             self.rng = rng
         self._style = _Style.draw(self.rng)
-        self.order = (
-            [str(t) for t in self.rng.permutation(self.tasks)] if self.shuffle else list(self.tasks)
-        )
+        if order is not None:
+            self.order = validate_solvable(order)
+        elif self.shuffle:
+            self.order = [str(t) for t in self.rng.permutation(self.tasks)]
+        else:
+            self.order = list(self.tasks)
         self._queue = list(self.order)
         self._home = self._arm.data.qpos[ARM].copy()
         self._waypoints = []
@@ -473,11 +489,12 @@ class KitchenExpert:
 @dataclass
 class EpisodeResult:
     """One expert episode: the step (1-based, the env.step call) at which each task was
-    first completed, and how many steps ran."""
+    first completed, how many steps ran, and the tasks the expert set out to do."""
 
     seed: int
     steps: int
     completions: dict[str, int] = field(default_factory=dict)
+    order: list[str] = field(default_factory=list)
 
     def solved(self, task: str) -> bool:
         return task in self.completions
@@ -490,18 +507,24 @@ def run_episode(
     max_steps: int | None = None,
     *,
     stop_when_done: bool = True,
+    order: Sequence[str] | None = None,
+    stop_when_completed: bool = False,
 ) -> EpisodeResult:
     """Play one seeded episode and report when each task got done (by the env's own
     ``step_task_completions``). It ends when the env terminates or truncates, after
-    ``max_steps``, or, with ``stop_when_done``, once the expert has played every task."""
+    ``max_steps``, with ``stop_when_done`` once the expert has played every task, and
+    with ``stop_when_completed`` at the step where the last of the expert's tasks is
+    completed (what the env's own termination does when they are all its tasks).
+    ``order`` is passed to :meth:`KitchenExpert.reset`."""
     obs, _ = env.reset(seed=seed)
-    expert.reset(obs, rng=np.random.default_rng(seed))
-    result = EpisodeResult(seed=seed, steps=0)
+    expert.reset(obs, rng=np.random.default_rng(seed), order=order)
+    result = EpisodeResult(seed=seed, steps=0, order=list(expert.order))
     while max_steps is None or result.steps < max_steps:
         obs, _, terminated, truncated, info = env.step(expert.act(obs))
         result.steps += 1
         for task in info.get("step_task_completions", ()):
             result.completions.setdefault(task, result.steps)
-        if terminated or truncated or (stop_when_done and expert.done):
+        completed = stop_when_completed and set(expert.order) <= set(result.completions)
+        if terminated or truncated or completed or (stop_when_done and expert.done):
             break
     return result

@@ -64,3 +64,24 @@ def last_completion_step(
     first completions), or None when no task in ``tasks`` (default: all) is ever done."""
     steps = first_completion_steps(observations, TASKS if tasks is None else tasks)
     return max(steps.values()) if steps else None
+
+
+# The label of a state after which no task of the episode is left to complete.
+NO_TASK = -1
+
+
+def tasks_in_progress(observations: np.ndarray, tasks: Sequence[str] = TASKS) -> np.ndarray:
+    """For an episode's observations (T, 59): the task in progress at each step, as an
+    index into ``tasks`` — the task whose first completion comes next after that step —
+    or :data:`NO_TASK` where none of ``tasks`` is completed later in the episode.
+
+    Read from the states with the kitchen's own test, so it labels any kitchen episode
+    (the expert's or D4RL's) the same way, whatever order its tasks were done in.
+    """
+    tasks = validate_tasks(tasks)
+    labels = np.full(len(observations), NO_TASK, np.int64)
+    completions = first_completion_steps(observations, tasks)
+    # Latest completion first, so each earlier one overwrites the steps before it.
+    for task, step in sorted(completions.items(), key=lambda item: -item[1]):
+        labels[:step] = tasks.index(task)
+    return labels

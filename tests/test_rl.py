@@ -5,17 +5,30 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
+from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from src.kitchen.state import OBS_DIM
+from src.rl.callbacks import (
+    EVALUATION_COLUMNS,
+    EVALUATIONS_CSV,
+    read_evaluations,
+    save_normalization,
+)
 from src.rl.config import PAPER_TASKS, parse_config
-from src.rl.train import main
+from src.rl.train import main, make_env
+from src.utils.frames import frames_to_unit_range
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "rl"
 VARIANTS = (
     "ppo_state",
     "ppo_image",
     "ppo_dreamer",
+    "ppo_dreamer_input",
+    "ppo_dreamer_reward",
+    "ppo_dreamer_sparse",
     "ppo_dreamer_cnn",
     "sac_state",
     "sac_her_dreamer",
@@ -77,6 +90,9 @@ def test_shipped_config_trains_and_logs_eval_metrics(variant, tiny_models, tmp_p
         assert image.width == 3 * image.height
     assert json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"] == 32
     assert (run_dir / "gifs" / "step_000000032.gif").is_file()
+    rows = read_evaluations(run_dir / EVALUATIONS_CSV)
+    assert [row["step"] for row in rows] == [16, 32]
+    assert set(rows[0]) == set(EVALUATION_COLUMNS)
     assert parse_config(["--config", str(run_dir / "config.yaml")])[0].variant == variant
 
 
@@ -90,13 +106,78 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
 
     steps = [event.step for event in _events(run_dir).Scalars("eval/success_rate")]
     assert steps == [16, 32, 48, 64]
+    assert [row["step"] for row in read_evaluations(run_dir / EVALUATIONS_CSV)] == steps
     checkpoint = json.loads((run_dir / "checkpoints" / "latest.json").read_text())
     assert checkpoint["step"] == 64
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == [
         "latest.json",
         "model_000000064.zip",
-        "vecnormalize_000000064.pkl",
+        "normalization_000000064.npz",
     ]
+
+
+def test_resumed_evaluations_csv_drops_rows_past_the_checkpoint(tiny_models, tmp_path):
+    run_dir = tmp_path / "run"
+    args = [*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]
+    assert main(args) == 0
+    # As if killed after an evaluation at 40 that the checkpoint at 32 never saw; the
+    # resumed run evaluates at 48 only.
+    csv_path = run_dir / EVALUATIONS_CSV
+    csv_path.write_text(csv_path.read_text() + "40,0.5,0.5,8,1.0\n")
+    assert main([*args, "--total_timesteps", "48", "--resume", "true"]) == 0
+    assert [row["step"] for row in read_evaluations(csv_path)] == [16, 32, 48]
+
+
+def test_flat_input_normalises_the_state_and_keeps_frames_in_unit_range():
+    config, _ = parse_config(
+        ["--config", str(CONFIGS / "ppo_image.yaml"), "--env.kwargs.image_size", "32"]
+    )
+    venv = make_env(config, 1, seed=0, evaluation=False)
+    vec_normalize = unwrap_vec_normalize(venv)
+    assert list(vec_normalize.obs_rms) == ["observation"]  # not one statistic per pixel
+    venv.reset()
+    for _ in range(20):
+        flat, *_ = venv.step(np.stack([venv.action_space.sample()]))
+    raw = vec_normalize.get_original_obs()
+    rms = vec_normalize.obs_rms["observation"]
+    state = np.clip((raw["observation"] - rms.mean) / np.sqrt(rms.var + 1e-8), -10, 10)
+    np.testing.assert_allclose(flat[:, :OBS_DIM], state, rtol=1e-5, atol=1e-5)
+    frame = flat[:, OBS_DIM:]
+    assert frame.shape == (1, 32 * 32) and frame.min() >= -1 and frame.max() <= 1
+    np.testing.assert_array_equal(frame, frames_to_unit_range(raw["achieved_goal"]).reshape(1, -1))
+    venv.close()
+
+
+def test_resume_restores_normalisation_statistics_without_pickle(tmp_path):
+    config, _ = parse_config(["--config", str(CONFIGS / "ppo_state.yaml")])
+    venv = make_env(config, 1, seed=0, evaluation=False)
+    venv.reset()
+    for _ in range(5):
+        venv.step(np.stack([venv.action_space.sample()]))
+    path = tmp_path / "normalization.npz"
+    save_normalization(venv, path)
+    np.load(path, allow_pickle=False).close()  # plain arrays only
+    restored = make_env(config, 1, seed=1, evaluation=True, normalization_path=path)
+    np.testing.assert_array_equal(restored.obs_rms.mean, venv.obs_rms.mean)
+    np.testing.assert_array_equal(restored.obs_rms.var, venv.obs_rms.var)
+    assert restored.ret_rms.count == venv.ret_rms.count
+    # Statistics of another layout (here: the state variant's) are refused by name.
+    image, _ = parse_config(["--config", str(CONFIGS / "ppo_image.yaml")])
+    with pytest.raises(ValueError, match="obs.observation"):
+        make_env(image, 1, seed=0, evaluation=True, normalization_path=path)
+    for env in (venv, restored):
+        env.close()
+
+
+def test_a_pickled_checkpoint_of_an_older_version_is_refused(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "checkpoints" / "latest.json").write_text(
+        json.dumps({"step": 8, "model": "m.zip", "vecnormalize": "v.pkl"})
+    )
+    args = ["--config", str(CONFIGS / "ppo_state.yaml"), "--output_dir", str(run_dir)]
+    assert main([*args, "--resume", "true"]) == 2
+    assert "older version" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -110,6 +191,16 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
         (["--env.tasks", "[kettle, oven]"], "env.tasks"),
         (["--policy.net_arch", "{pi: [64], qf: [64]}"], "policy.net_arch"),
         (["--env.vec_env", "forkserver"], "env.vec_env"),
+        (["--env.observation_keys", "[observation, subgoal]"], "observation_keys"),
+        (["--env.observation_keys", "[observation, observation]"], "env.observation_keys"),
+        (
+            ["--env.kwargs.goal_source", "none", "--env.kwargs.reward_type", "sparse"],
+            "env.observation_keys",
+        ),
+        (
+            ["--env.observation", "dict", "--policy.name", "MultiInputPolicy"],
+            "env.observation_keys",
+        ),
     ],
 )
 def test_bad_config_fails_before_training_naming_the_key(args, key, tmp_path, capsys):
@@ -180,3 +271,20 @@ def test_state_variant_trains_in_subprocess_envs(tiny_models, tmp_path):
     assert main([*args, "--env.n_envs", "2", "--env.vec_env", "subproc", "--ppo.n_steps", "8"]) == 0
     steps = [event.step for event in _events(run_dir).Scalars("eval/success_rate")]
     assert steps == [16, 32]
+
+
+def _worst_case_eval_fraction(config, total_timesteps: int) -> float:
+    """Evaluation env steps ÷ training env steps when no episode ends early."""
+    chunk = config.ppo.n_steps * config.env.n_envs if config.algo == "ppo" else 1
+    trained = -(-total_timesteps // chunk) * chunk  # learn() finishes its last rollout
+    evaluations = trained // config.eval.freq + (trained % config.eval.freq != 0)
+    gifs = trained // config.eval.gif_freq if config.eval.gif_freq else 0
+    episode = config.env.max_episode_steps
+    return (evaluations * config.eval.episodes + gifs) * episode / trained
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_shipped_evaluation_costs_at_most_a_fifth_of_training(variant):
+    config, _ = parse_config(["--config", str(CONFIGS / f"{variant}.yaml")])
+    for total in (config.total_timesteps, 150_000):
+        assert _worst_case_eval_fraction(config, total) <= 0.20, total

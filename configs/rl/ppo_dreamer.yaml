@@ -6,7 +6,9 @@
 #   horizon the model was trained to imagine (pairs k = 5).
 # - Trained on the pixel reward only, evaluated like every variant on the kitchen's
 #   sparse success (eval/success_rate).
-# - Hyperparameters: the paper's PPO (DESIGN.md), VecNormalize on.
+# - Hyperparameters: the paper's PPO (DESIGN.md); VecNormalize on the state only, the
+#   subgoal frame enters the flat input in [-1, 1].
+# - Ablations that take it apart: ppo_dreamer_input, ppo_dreamer_reward, ppo_dreamer_sparse.
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: ppo_dreamer
@@ -22,6 +24,7 @@ env:
     sampler: ddim
     sampler_steps: 5
   observation: flat
+  observation_keys: [observation, desired_goal]
   n_envs: 1
   vec_env: dummy
   normalize: true
@@ -37,9 +40,14 @@ ppo:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.01
+# Evaluation: 10 episodes every 16,384 env steps (8 PPO rollouts of 2,048: evaluations fall
+# on rollout boundaries, on one grid for every variant). Its cost in the worst case, where
+# no episode ends early: 10 × 280 = 2,800 steps per 16,384 = 17.1 %; with the evaluation at
+# the end and a GIF episode every 65,536 steps, 100k steps (100,352 in whole rollouts) pay
+# 7 × 2,800 + 280 = 19.8 %, 150k (151,552) pay 10 × 2,800 + 2 × 280 = 18.8 %: ≤ 20 %.
 eval:
-  freq: 5000
+  freq: 16384
   episodes: 10
-  gif_freq: 20000
+  gif_freq: 65536
 total_timesteps: 100000
 checkpoint_freq: 10000

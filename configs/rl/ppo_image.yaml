@@ -1,11 +1,13 @@
 # Ablation without imagination: PPO on the state ++ the *current* frame, sparse reward.
 #
 # The same MLP input shape as ppo_dreamer (state ++ one frame in [-1, 1]), but the frame
-# is I_t itself (goal_source current), so any gain of ppo_dreamer over this run comes
-# from the imagined subgoal, not from seeing pixels. The reward is the kitchen's sparse
-# task reward: a pixel reward towards the current frame would only reward standing still.
+# is I_t itself, the current view at every step (observation_keys: achieved_goal; no
+# model, goal_source current), so any gain of ppo_dreamer_input over this run comes from
+# the imagined subgoal, not from seeing pixels. The reward is the kitchen's sparse task
+# reward: a pixel reward towards the current frame would only reward standing still.
 #
-# - Hyperparameters: the paper's PPO (DESIGN.md), VecNormalize on.
+# - Hyperparameters: the paper's PPO (DESIGN.md); VecNormalize on the state only, the
+#   frame enters the flat input in [-1, 1].
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Frames at 64 px, the default subgoal model's size, so inputs match ppo_dreamer.
 # - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
@@ -20,6 +22,7 @@ env:
     reward_type: sparse
     image_size: 64
   observation: flat
+  observation_keys: [observation, achieved_goal]
   n_envs: 1
   vec_env: dummy
   normalize: true
@@ -35,9 +38,14 @@ ppo:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.01
+# Evaluation: 10 episodes every 16,384 env steps (8 PPO rollouts of 2,048: evaluations fall
+# on rollout boundaries, on one grid for every variant). Its cost in the worst case, where
+# no episode ends early: 10 × 280 = 2,800 steps per 16,384 = 17.1 %; with the evaluation at
+# the end and a GIF episode every 65,536 steps, 100k steps (100,352 in whole rollouts) pay
+# 7 × 2,800 + 280 = 19.8 %, 150k (151,552) pay 10 × 2,800 + 2 × 280 = 18.8 %: ≤ 20 %.
 eval:
-  freq: 5000
+  freq: 16384
   episodes: 10
-  gif_freq: 50000
+  gif_freq: 65536
 total_timesteps: 100000
 checkpoint_freq: 10000

@@ -47,9 +47,14 @@ sac:
   her: true
   n_sampled_goal: 4
   goal_selection_strategy: future
+# Evaluation: 10 episodes every 16,384 env steps (8 PPO rollouts of 2,048: evaluations fall
+# on rollout boundaries, on one grid for every variant). Its cost in the worst case, where
+# no episode ends early: 10 × 280 = 2,800 steps per 16,384 = 17.1 %; with the evaluation at
+# the end and a GIF episode every 65,536 steps, 100k steps (100,352 in whole rollouts) pay
+# 7 × 2,800 + 280 = 19.8 %, 150k (151,552) pay 10 × 2,800 + 2 × 280 = 18.8 %: ≤ 20 %.
 eval:
-  freq: 5000
+  freq: 16384
   episodes: 10
-  gif_freq: 20000
+  gif_freq: 65536
 total_timesteps: 100000
 checkpoint_freq: 10000

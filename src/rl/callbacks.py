@@ -9,9 +9,11 @@ any n_envs and survives a resume.
 
 from __future__ import annotations
 
+import csv
 import json
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -20,12 +22,16 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
-from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from src.utils.io import atomic_path
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST_CHECKPOINT = "latest.json"
+# Every evaluation of a run, one row each (see SuccessEvalCallback): what compare reads
+# and what a study commits.
+EVALUATIONS_CSV = "evaluations.csv"
 # Text and images go to TensorBoard only; the stdout table is for scalars.
 TENSORBOARD_ONLY = ("stdout", "log", "json", "csv")
 
@@ -67,6 +73,63 @@ def _render(env: VecEnv) -> np.ndarray:
     return np.asarray(env.env_method("render", indices=[0])[0])
 
 
+@dataclass
+class Episodes:
+    """What :func:`play_episodes` saw: one entry per episode, and the recorded frames."""
+
+    successes: list[float] = field(default_factory=list)
+    sparse_returns: list[float] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+    frames: list[np.ndarray] = field(default_factory=list)
+
+
+def play_episodes(
+    model: BaseAlgorithm,
+    env: VecEnv,
+    episodes: int,
+    seed: int,
+    deterministic: bool = True,
+    record: Callable[[int, int], bool] = lambda episode, step: False,
+) -> Episodes:
+    """``episodes`` episodes of ``model`` on the first env of ``env``, reseeded with
+    ``seed`` (so every call starts from the same states). Scored by the kitchen's own
+    ``is_success`` and ``sparse_reward`` in ``info``; ``record(episode, step)`` says which
+    views to keep (step 0 is the view after reset)."""
+    played = Episodes()
+    env.seed(seed)
+    observation = env.reset()
+    if record(0, 0):
+        played.frames.append(_render(env))
+    episode_return, length = 0.0, 0
+    while len(played.successes) < episodes:
+        action, _ = model.predict(observation, deterministic=deterministic)
+        observation, _, dones, infos = env.step(action)
+        episode_return += float(infos[0].get("sparse_reward", 0.0))
+        length += 1
+        if dones[0]:  # the env has reset; its view belongs to the next episode
+            played.successes.append(float(infos[0]["is_success"]))
+            played.sparse_returns.append(episode_return)
+            played.lengths.append(length)
+            episode_return, length = 0.0, 0
+            if len(played.successes) < episodes and record(len(played.successes), 0):
+                played.frames.append(_render(env))
+        elif record(len(played.successes), length):
+            played.frames.append(_render(env))
+    return played
+
+
+EVALUATION_COLUMNS = ("step", "success_rate", "sparse_return", "episode_length", "wall_clock_s")
+
+
+def read_evaluations(path: Path) -> list[dict[str, float]]:
+    """The rows of an ``evaluations.csv``, as numbers, in file order."""
+    with Path(path).open(newline="") as handle:
+        rows = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(handle)]
+    for row in rows:
+        row["step"] = int(row["step"])
+    return rows
+
+
 class SuccessEvalCallback(EveryEnvSteps):
     """Evaluates the policy on ``eval_env`` every ``freq`` env steps and at the end.
 
@@ -77,6 +140,10 @@ class SuccessEvalCallback(EveryEnvSteps):
     the ``goal_interval`` of an env with goal frames, the first episode gives the image
     ``eval/frames``: current | imagined | reached, the last being the view
     ``goal_interval`` steps after the subgoal was set.
+
+    Given ``csv_path``, every evaluation is also a row of that CSV (``EVALUATION_COLUMNS``),
+    small enough to commit: rewritten atomically each time, and on a resume cut back to
+    the steps the checkpoint had reached, so a step evaluated twice keeps its latest row.
 
     The eval env is reseeded with ``seed`` each time, so every evaluation sees the same
     initial states and differs only by the policy; its normalisation statistics are
@@ -92,6 +159,7 @@ class SuccessEvalCallback(EveryEnvSteps):
         clock: RunClock,
         goal_interval: int | None = None,
         deterministic: bool = True,
+        csv_path: Path | None = None,
     ) -> None:
         super().__init__(freq)
         self.eval_env = eval_env
@@ -100,8 +168,17 @@ class SuccessEvalCallback(EveryEnvSteps):
         self.clock = clock
         self.deterministic = deterministic
         self.goal_interval = goal_interval
+        self.csv_path = Path(csv_path) if csv_path is not None else None
         self.last_result: dict[str, float] = {}
         self._last_eval_step: int | None = None
+        self._rows: list[dict[str, float]] = []
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        if self.csv_path is not None and self.csv_path.is_file():
+            self._rows = [
+                row for row in read_evaluations(self.csv_path) if row["step"] <= self.num_timesteps
+            ]
 
     def _on_due(self) -> None:
         self.evaluate()
@@ -110,43 +187,47 @@ class SuccessEvalCallback(EveryEnvSteps):
         if self._last_eval_step != self.num_timesteps:
             self.evaluate()
 
+    def _record(self, episode: int, step: int) -> bool:
+        return bool(self.goal_interval) and episode == 0 and step in (0, self.goal_interval)
+
     def evaluate(self) -> dict[str, float]:
         sync_envs_normalization(self.training_env, self.eval_env)
-        self.eval_env.seed(self.seed)
-        observation = self.eval_env.reset()
-        start = _render(self.eval_env) if self.goal_interval else None
-        reached = None
-        successes, returns, lengths = [], [], []
-        episode_return, length = 0.0, 0
-        while len(successes) < self.episodes:
-            action, _ = self.model.predict(observation, deterministic=self.deterministic)
-            observation, _, dones, infos = self.eval_env.step(action)
-            episode_return += float(infos[0].get("sparse_reward", 0.0))
-            length += 1
-            if start is not None and not successes and length == self.goal_interval:
-                if not dones[0]:  # after a done the env has already reset
-                    reached = _render(self.eval_env)
-            if dones[0]:
-                successes.append(float(infos[0]["is_success"]))
-                returns.append(episode_return)
-                lengths.append(length)
-                episode_return, length = 0.0, 0
-
+        played = play_episodes(
+            self.model, self.eval_env, self.episodes, self.seed, self.deterministic, self._record
+        )
         self.last_result = {
-            "eval/success_rate": float(np.mean(successes)),
-            "eval/sparse_return": float(np.mean(returns)),
-            "eval/episode_length": float(np.mean(lengths)),
+            "eval/success_rate": float(np.mean(played.successes)),
+            "eval/sparse_return": float(np.mean(played.sparse_returns)),
+            "eval/episode_length": float(np.mean(played.lengths)),
         }
         for key, value in self.last_result.items():
             self.logger.record(key, value)
-        self.logger.record("time/elapsed_s", self.clock.elapsed())
-        if reached is not None:
+        elapsed = self.clock.elapsed()
+        self.logger.record("time/elapsed_s", elapsed)
+        if len(played.frames) == 2:  # the first episode lasted goal_interval steps
+            start, reached = played.frames
             size = start.shape[0]
             frames = np.concatenate([start, reached[:, :size]], axis=1)
             self.logger.record("eval/frames", Image(frames, "HWC"), exclude=TENSORBOARD_ONLY)
         self.logger.dump(self.num_timesteps)
         self._last_eval_step = self.num_timesteps
+        if self.csv_path is not None:
+            self._write_row(elapsed)
         return self.last_result
+
+    def _write_row(self, elapsed: float) -> None:
+        row = {
+            "step": self.num_timesteps,
+            "success_rate": self.last_result["eval/success_rate"],
+            "sparse_return": self.last_result["eval/sparse_return"],
+            "episode_length": self.last_result["eval/episode_length"],
+            "wall_clock_s": round(elapsed, 3),
+        }
+        self._rows = [old for old in self._rows if old["step"] != row["step"]] + [row]
+        with atomic_path(self.csv_path, suffix=".csv") as tmp, tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=EVALUATION_COLUMNS)
+            writer.writeheader()
+            writer.writerows(self._rows)
 
 
 class RolloutGifCallback(EveryEnvSteps):
@@ -160,35 +241,71 @@ class RolloutGifCallback(EveryEnvSteps):
         directory: Path,
         seed: int,
         deterministic: bool = True,
-        upscale: int = 2,
-        fps: int = 12,
     ) -> None:
         super().__init__(freq)
         self.eval_env = eval_env
         self.directory = Path(directory)
         self.seed = seed
         self.deterministic = deterministic
-        self.upscale = upscale
-        self.fps = fps
         self.written: list[Path] = []
 
     def _on_due(self) -> None:
         sync_envs_normalization(self.training_env, self.eval_env)
-        self.eval_env.seed(self.seed)
-        observation = self.eval_env.reset()
-        frames = [_render(self.eval_env)]
-        while True:
-            action, _ = self.model.predict(observation, deterministic=self.deterministic)
-            observation, _, dones, _ = self.eval_env.step(action)
-            if dones[0]:  # the env has reset; its frame belongs to the next episode
-                break
-            frames.append(_render(self.eval_env))
-        # Frames are 32-120 px; nearest-neighbour upscaling keeps pixels visible.
-        clip = np.stack(frames).repeat(self.upscale, axis=1).repeat(self.upscale, axis=2)
+        played = play_episodes(
+            self.model, self.eval_env, 1, self.seed, self.deterministic, lambda *_: True
+        )
         path = self.directory / f"step_{self.num_timesteps:09d}.gif"
-        with atomic_path(path, suffix=".gif") as tmp:
-            iio.imwrite(tmp, clip, duration=1000 / self.fps, loop=0)
+        write_gif(played.frames, path)
         self.written.append(path)
+
+
+def write_gif(frames: list[np.ndarray], path: Path, upscale: int = 2, fps: int = 12) -> None:
+    """RGB frames as a looping GIF, written atomically. Frames are 32-120 px:
+    nearest-neighbour upscaling keeps their pixels visible."""
+    clip = np.stack(frames).repeat(upscale, axis=1).repeat(upscale, axis=2)
+    with atomic_path(path, suffix=".gif") as tmp:
+        iio.imwrite(tmp, clip, duration=1000 / fps, loop=0)
+
+
+def _running_stats(vec_normalize: VecNormalize) -> dict[str, RunningMeanStd]:
+    """VecNormalize's running statistics by name: ``ret``, ``obs`` or ``obs.<key>``."""
+    stats = {"ret": vec_normalize.ret_rms}
+    if vec_normalize.norm_obs:
+        obs_rms = vec_normalize.obs_rms
+        if isinstance(obs_rms, dict):
+            stats.update({f"obs.{key}": rms for key, rms in obs_rms.items()})
+        else:
+            stats["obs"] = obs_rms
+    return stats
+
+
+def save_normalization(vec_normalize: VecNormalize, path: Path) -> None:
+    """VecNormalize's statistics as plain arrays in an ``.npz`` (atomically). Not
+    ``VecNormalize.save``: that pickles, and resuming must never unpickle a file."""
+    arrays = {}
+    for name, rms in _running_stats(vec_normalize).items():
+        arrays.update(
+            {f"{name}.mean": rms.mean, f"{name}.var": rms.var, f"{name}.count": rms.count}
+        )
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez(tmp, **arrays)
+
+
+def load_normalization(vec_normalize: VecNormalize, path: Path) -> None:
+    """Restore :func:`save_normalization`'s statistics into a VecNormalize built from the
+    run's config; a file of another layout is a ``ValueError``."""
+    with np.load(path, allow_pickle=False) as arrays:
+        saved = set(arrays.files)
+        for name, rms in _running_stats(vec_normalize).items():
+            fields = {field: f"{name}.{field}" for field in ("mean", "var", "count")}
+            if not set(fields.values()) <= saved or arrays[fields["mean"]].shape != rms.mean.shape:
+                raise ValueError(
+                    f"{path} does not hold statistics for {name} of shape {rms.mean.shape} "
+                    f"(it has {sorted(saved)}); was it saved with another config?"
+                )
+            rms.mean = arrays[fields["mean"]].copy()
+            rms.var = arrays[fields["var"]].copy()
+            rms.count = float(arrays[fields["count"]])
 
 
 def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Path:
@@ -203,13 +320,12 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Pa
     entry: dict[str, Any] = {"step": step, "elapsed_s": elapsed_s, "model": model_path.name}
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None:
-        stats_path = directory / f"vecnormalize_{step:09d}.pkl"
-        with atomic_path(stats_path, suffix=".pkl") as tmp:
-            vec_normalize.save(tmp)
-        entry["vecnormalize"] = stats_path.name
+        stats_path = directory / f"normalization_{step:09d}.npz"
+        save_normalization(vec_normalize, stats_path)
+        entry["normalization"] = stats_path.name
     with atomic_path(directory / LATEST_CHECKPOINT) as tmp:
         tmp.write_text(json.dumps(entry, indent=2) + "\n")
-    keep = {entry["model"], entry.get("vecnormalize"), LATEST_CHECKPOINT}
+    keep = {entry["model"], entry.get("normalization"), LATEST_CHECKPOINT}
     for old in directory.iterdir():
         if old.name not in keep and not old.name.startswith("."):
             old.unlink()
@@ -223,9 +339,14 @@ def load_latest_checkpoint(run_dir: Path) -> dict[str, Any] | None:
     if not pointer.is_file():
         return None
     entry = json.loads(pointer.read_text())
-    entry["model"] = directory / entry["model"]
     if "vecnormalize" in entry:
-        entry["vecnormalize"] = directory / entry["vecnormalize"]
+        raise ValueError(
+            f"{pointer} is from an older version that pickled VecNormalize over every flat "
+            "feature, frame pixels included; it cannot be resumed: start a new run"
+        )
+    entry["model"] = directory / entry["model"]
+    if "normalization" in entry:
+        entry["normalization"] = directory / entry["normalization"]
     return entry
 
 

@@ -23,6 +23,9 @@ DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
 # --env.tasks "[microwave, kettle, bottom burner, light switch]"
 PAPER_TASKS = ("microwave", "kettle", "bottom burner", "light switch")
 
+ObservationKey = Literal["observation", "achieved_goal", "desired_goal"]
+FLAT_OBSERVATION_KEYS: tuple[ObservationKey, ...] = ("observation", "desired_goal")
+
 # Env kwargs that the config sets elsewhere, or that only the training code may set.
 _RESERVED_ENV_KWARGS = {
     "tasks_to_complete": "set env.tasks instead",
@@ -46,6 +49,10 @@ class EnvConfig:
     # "flat": the paper's MLP input, state ++ subgoal frame in [-1, 1] (FlattenGoalObservation);
     # "dict": the raw Dict observation, for MultiInputPolicy and HER.
     observation: Literal["flat", "dict"] = "flat"
+    # The Dict keys that make up a flat observation, in order; default (None) is
+    # FLAT_OBSERVATION_KEYS, the state ++ the subgoal frame. Ablations drop the subgoal
+    # (["observation"]) or show the current frame (["observation", "achieved_goal"]).
+    observation_keys: list[ObservationKey] | None = None
     n_envs: int = 1
     vec_env: Literal["dummy", "subproc"] = "dummy"
     normalize: bool = True
@@ -129,6 +136,11 @@ class ExperimentConfig:
     device: str = "cpu"
 
     @property
+    def flat_observation_keys(self) -> list[str]:
+        """The keys a flat observation is made of (only for a flat DreamerKitchen-v0)."""
+        return list(self.env.observation_keys or FLAT_OBSERVATION_KEYS)
+
+    @property
     def run_dir(self) -> Path:
         if self.output_dir is not None:
             return Path(self.output_dir)
@@ -200,6 +212,8 @@ def validate(config: ExperimentConfig) -> None:
             f"policy.name {config.policy.name} does not fit env.observation {env.observation!r} "
             f"on {env.id}: Dict observations need MultiInputPolicy, flat ones MlpPolicy"
         )
+    if env.observation_keys is not None:
+        validate_observation_keys(env)
     if config.algo == "ppo":
         if config.ppo.batch_size > config.ppo.n_steps * env.n_envs:
             raise ValueError(
@@ -216,6 +230,27 @@ def validate(config: ExperimentConfig) -> None:
             raise ValueError(
                 "sac.her needs the goal-conditioned Dict observation: "
                 f"env.id {DREAMER_KITCHEN_ID} with env.observation 'dict'"
+            )
+
+
+def validate_observation_keys(env: EnvConfig) -> None:
+    """env.observation_keys picks parts of a flat DreamerKitchen-v0 observation that exist."""
+    keys = env.observation_keys
+    if env.id != DREAMER_KITCHEN_ID or env.observation != "flat":
+        raise ValueError(
+            f"env.observation_keys applies to env.observation 'flat' on {DREAMER_KITCHEN_ID}, "
+            f"not {env.observation!r} on {env.id}"
+        )
+    if not keys or len(set(keys)) != len(keys):
+        raise ValueError(f"env.observation_keys must name distinct keys, got {keys}")
+    frames = env.kwargs.get("goal_source") != "none"
+    state = env.kwargs.get("include_state", True) or not frames
+    for key in keys:
+        if (key == "observation" and not state) or (key != "observation" and not frames):
+            raise ValueError(
+                f"env.observation_keys: the env has no {key!r} with env.kwargs "
+                f"goal_source={env.kwargs.get('goal_source')!r}, "
+                f"include_state={env.kwargs.get('include_state', True)!r}"
             )
 
 

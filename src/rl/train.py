@@ -2,8 +2,9 @@
 
 Read :func:`main` top to bottom: parse and check the config, build the training and
 evaluation envs, build (or resume) the agent, attach the callbacks, learn. A run lands in
-``runs/<variant>/seed<k>/``: TensorBoard events, ``config.yaml``, ``checkpoints/`` and
-``gifs/``, so ``tensorboard --logdir runs`` shows the variants side by side.
+``runs/<variant>/seed<k>/``: TensorBoard events, ``config.yaml``, ``evaluations.csv``
+(one row per evaluation), ``checkpoints/`` and ``gifs/``, so ``tensorboard --logdir runs``
+shows the variants side by side.
 """
 
 from __future__ import annotations
@@ -36,12 +37,14 @@ from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL
 from src.envs.wrappers import VecFlattenGoalObservation, make_dreamer_vec_env
 from src.kitchen.render import KitchenRenderer
 from src.rl.callbacks import (
+    EVALUATIONS_CSV,
     CheckpointCallback,
     HyperparameterCallback,
     RolloutGifCallback,
     RunClock,
     SuccessEvalCallback,
     load_latest_checkpoint,
+    load_normalization,
 )
 from src.rl.config import FRANKA_KITCHEN_ID, ExperimentConfig, parse_config
 
@@ -120,14 +123,21 @@ def make_env(
     n_envs: int,
     seed: int,
     evaluation: bool,
-    vec_normalize_path: Path | None = None,
+    normalization_path: Path | None = None,
 ) -> VecEnv:
-    """The vectorised env of ``config``: n envs, then VecNormalize when configured.
+    """The vectorised env of ``config``: n envs, VecNormalize when configured, then the
+    flat observation for flat variants.
 
-    The evaluation env renders frames (for its image and GIFs), is never a subprocess
-    env, and leaves its normalisation statistics to the training env's."""
+    VecNormalize sits below the flattening, on the Dict observation, and normalises the
+    state only: frames enter the flat vector in [−1, 1], as the Dict variants see them in
+    [0, 1]. Normalising each of 4,096 pixels as its own feature would turn one grey level
+    of change in a near-constant pixel into ±10. ``normalization_path`` restores saved
+    statistics (:func:`load_normalization`). The evaluation env renders frames (for its
+    image and GIFs), is never a subprocess env, and leaves its statistics to the
+    training env's."""
     env = config.env
     vec_env_cls = SubprocVecEnv if env.vec_env == "subproc" and not evaluation else DummyVecEnv
+    flat_keys = None
     if env.id == FRANKA_KITCHEN_ID:
         venv = make_vec_env(
             make_franka_kitchen,
@@ -152,16 +162,27 @@ def make_env(
             max_episode_steps=env.max_episode_steps,
         )
         if env.observation == "flat":
-            venv = VecFlattenGoalObservation(venv)
-    if not env.normalize:
-        return venv
-    if vec_normalize_path is not None:
-        return VecNormalize.load(str(vec_normalize_path), venv)
+            flat_keys = config.flat_observation_keys
+    if env.normalize:
+        venv = _normalize(venv, config, evaluation, flat_keys)
+        if normalization_path is not None:
+            load_normalization(venv, normalization_path)
+    if flat_keys is not None:
+        venv = VecFlattenGoalObservation(venv, flat_keys)
+    return venv
+
+
+def _normalize(
+    venv: VecEnv, config: ExperimentConfig, evaluation: bool, flat_keys: list[str] | None
+) -> VecNormalize:
     norm_obs_keys = None
     if isinstance(venv.observation_space, spaces.Dict):
-        # Frames stay uint8 for SB3's image handling; only the state is normalised.
+        # Frames stay uint8 (SB3 scales them for Dict policies, the flattening for flat
+        # ones); only the state is normalised, and only where the policy sees it.
         norm_obs_keys = [
-            key for key, space in venv.observation_space.spaces.items() if space.dtype != np.uint8
+            key
+            for key, space in venv.observation_space.spaces.items()
+            if space.dtype != np.uint8 and (flat_keys is None or key in flat_keys)
         ]
     return VecNormalize(
         venv,
@@ -215,7 +236,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     torch.set_num_threads(config.torch_threads)
     run_dir = config.run_dir
-    checkpoint = load_latest_checkpoint(run_dir)
+    try:
+        checkpoint = load_latest_checkpoint(run_dir)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     if checkpoint is not None and not config.resume:
         print(
             f"error: {run_dir} already holds a run (step {checkpoint['step']}); pass --resume true "
@@ -227,13 +252,17 @@ def main(argv: list[str] | None = None) -> int:
     (run_dir / "config.yaml").write_text(config_yaml)
 
     set_random_seed(config.seed)
-    train_env = make_env(
-        config,
-        config.env.n_envs,
-        config.seed,
-        evaluation=False,
-        vec_normalize_path=checkpoint.get("vecnormalize") if checkpoint else None,
-    )
+    try:
+        train_env = make_env(
+            config,
+            config.env.n_envs,
+            config.seed,
+            evaluation=False,
+            normalization_path=checkpoint.get("normalization") if checkpoint else None,
+        )
+    except ValueError as error:  # a subgoal model or saved statistics that do not fit
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = make_env(config, 1, eval_seed, evaluation=True)
 
@@ -261,6 +290,7 @@ def main(argv: list[str] | None = None) -> int:
             clock,
             goal_interval=goal_interval_of(config),
             deterministic=config.eval.deterministic,
+            csv_path=run_dir / EVALUATIONS_CSV,
         ),
         CheckpointCallback(run_dir, config.checkpoint_freq, clock),
     ]

@@ -18,7 +18,7 @@ from src.rl.callbacks import (
     save_normalization,
 )
 from src.rl.config import PAPER_TASKS, parse_config
-from src.rl.train import main, make_env
+from src.rl.train import build_model, main, make_env
 from src.utils.frames import frames_to_unit_range
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "rl"
@@ -288,3 +288,45 @@ def test_shipped_evaluation_costs_at_most_a_fifth_of_training(variant):
     config, _ = parse_config(["--config", str(CONFIGS / f"{variant}.yaml")])
     for total in (config.total_timesteps, 150_000):
         assert _worst_case_eval_fraction(config, total) <= 0.20, total
+
+
+def test_her_relabelled_rewards_keep_the_sparse_term(tiny_models, monkeypatch):
+    """SAC + HER on pixel+sparse: every sampled reward, real or relabelled, is the env's
+    compute_reward of that transition, sparse term included."""
+    from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
+
+    kitchen_step = KitchenEnv.step
+
+    def step_with_frequent_task_reward(self, action):
+        # Random actions never finish the kettle: pay the "task" reward on about half of
+        # the steps instead, by a rule the test can recompute from the next state.
+        observation, _, terminated, truncated, info = kitchen_step(self, action)
+        return observation, float(observation["observation"][9] > 0), terminated, truncated, info
+
+    monkeypatch.setattr(KitchenEnv, "step", step_with_frequent_task_reward)
+    config, _ = parse_config(
+        [*_overrides("sac_her_dreamer", tiny_models), "--env.kwargs.reward_type", "pixel+sparse"]
+    )
+    venv = make_env(config, 1, seed=0, evaluation=False)
+    model = build_model(config, venv)
+    model.learn(64)
+    buffer = model.replay_buffer
+    assert buffer.copy_info_dict
+
+    def check(samples) -> bool:
+        next_obs = {key: value.numpy() for key, value in samples.next_observations.items()}
+        infos = [{"sparse_reward": float(state[9] > 0)} for state in next_obs["observation"]]
+        expected = venv.env_method(
+            "compute_reward",
+            next_obs["achieved_goal"],
+            samples.observations["desired_goal"].numpy(),
+            infos,
+            indices=[0],
+        )[0]
+        assert 0 < np.mean([info["sparse_reward"] for info in infos]) < 1
+        return np.allclose(samples.rewards.numpy()[:, 0], expected, atol=1e-5)
+
+    assert check(buffer.sample(256))
+    buffer.copy_info_dict = False  # SB3's default: relabelled transitions lose the term
+    assert not check(buffer.sample(256))
+    venv.close()

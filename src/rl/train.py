@@ -10,6 +10,7 @@ shows the variants side by side.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,7 +34,7 @@ from stable_baselines3.common.vec_env import (
     VecNormalize,
 )
 
-from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL
+from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL, DreamerKitchenEnv
 from src.envs.wrappers import VecFlattenGoalObservation, make_dreamer_vec_env
 from src.kitchen.render import KitchenRenderer
 from src.rl.callbacks import (
@@ -216,8 +217,18 @@ def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
         common["replay_buffer_kwargs"] = {
             "n_sampled_goal": her["n_sampled_goal"],
             "goal_selection_strategy": her["goal_selection_strategy"],
+            # A relabelled transition's reward is recomputed from its infos; without them
+            # compute_reward sees no sparse_reward and drops the task term. Kept only for
+            # rewards that have it: the copy costs memory and a deepcopy per sample.
+            "copy_info_dict": reward_type_of(config) != "pixel",
         }
     return SAC(config.policy.name, venv, **sac, **common)
+
+
+def reward_type_of(config: ExperimentConfig) -> str:
+    """The DreamerKitchen-v0 reward of ``config``, the env's default when unset."""
+    default = inspect.signature(DreamerKitchenEnv).parameters["reward_type"].default
+    return config.env.kwargs.get("reward_type", default)
 
 
 def goal_interval_of(config: ExperimentConfig) -> int | None:

@@ -5,8 +5,8 @@
 #
 # - Env: as ppo_dreamer.yaml (default model, subgoal every 5 steps, pixel reward).
 # - With --env.kwargs.reward_type pixel+sparse the buffer keeps each transition's infos
-#   (copy_info_dict), so a relabelled transition keeps its sparse task term; ≈ 1 kB per
-#   transition more, and a deepcopy per sampled batch.
+#   (copy_info_dict), so a relabelled transition keeps its sparse task term, at the cost
+#   of one info dict per stored transition and a deepcopy per sampled batch.
 # - Policy: MultiInputPolicy with every key flattened into one vector (the paper's MLP
 #   input; HER needs the Dict observation). Frames stay uint8 in the replay buffer.
 # - Replay sized for 24 GB: at the default model's 64 px one transition stores

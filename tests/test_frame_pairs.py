@@ -7,7 +7,14 @@ import torch
 from src.data import DatasetNotFoundError, FramePairDataModule, FramePairSpec, split_episodes
 from src.data.episodes import pair_offsets, truncate_at_last_completion
 from src.data.frame_pairs import cache_key, cache_path, load_or_build_frame_pairs
-from src.kitchen.tasks import OBS_ELEMENT_GOALS, OBS_ELEMENT_INDICES, last_completion_step
+from src.kitchen.tasks import (
+    NO_TASK,
+    OBS_ELEMENT_GOALS,
+    OBS_ELEMENT_INDICES,
+    TASKS,
+    last_completion_step,
+    tasks_in_progress,
+)
 
 SIZE = 32
 DATASET = "test/kitchen-random-v0"
@@ -23,7 +30,7 @@ def _set_task_state(observation, task, value):
     """Write ``value`` into the observation's copy of ``task``'s sim joints."""
     qpos_index = OBS_ELEMENT_INDICES[task]
     obs_index = np.where(qpos_index < 9, qpos_index, qpos_index + 9)
-    observation[obs_index] = value
+    observation[..., obs_index] = value
 
 
 def test_truncation_at_last_completion():
@@ -99,7 +106,7 @@ def test_cache_round_trips_and_is_reused(random_kitchen_dataset, tmp_path, monke
             _spec(num_episodes=2), tmp_path, progress=False
         )
     assert same_path == path
-    for name in ("frames", "frame_episode", "current", "future"):
+    for name in ("frames", "frame_episode", "current", "future", "task"):
         np.testing.assert_array_equal(getattr(loaded, name), getattr(built, name))
         assert getattr(loaded, name).dtype == getattr(built, name).dtype
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind
@@ -111,6 +118,34 @@ def test_cache_key_separates_settings(random_kitchen_dataset):
         other = cache_key(_spec(**change), 4, 48, ["kettle"])
         assert cache_path("c", other) != cache_path("c", base)
     assert cache_path("c", cache_key(_spec(), 5, 60, ["kettle"])) != cache_path("c", base)
+    # The task condition is part of the content: its vocabulary and the task list are keyed.
+    assert base["task_vocabulary"] == list(TASKS)
+    assert cache_path("c", cache_key(_spec(), 4, 48, ["kettle", "microwave"])) != cache_path(
+        "c", base
+    )
+
+
+def test_tasks_in_progress_follow_the_completions():
+    observations = np.zeros((12, 59))
+    for task in ("kettle", "microwave"):
+        _set_task_state(observations, task, OBS_ELEMENT_GOALS[task] + 1.0)  # not done
+    _set_task_state(observations[4:], "microwave", OBS_ELEMENT_GOALS["microwave"])
+    _set_task_state(observations[9:], "kettle", OBS_ELEMENT_GOALS["kettle"])
+    labels = tasks_in_progress(observations, ["kettle", "microwave"])
+    np.testing.assert_array_equal(labels, [1] * 4 + [0] * 5 + [NO_TASK] * 3)
+
+
+def test_pairs_carry_the_task_in_progress(random_kitchen_dataset, tmp_path):
+    pairs, path = load_or_build_frame_pairs(_spec(), tmp_path, progress=False)
+    assert pairs.task.shape == pairs.current.shape and pairs.task.dtype == np.int64
+    # Random actions complete nothing: every pair is labelled "no task".
+    assert (pairs.task == NO_TASK).all()
+    with np.load(path) as archive:
+        arrays = {name: archive[name] for name in archive.files}
+    arrays["task"] = np.full_like(arrays["task"], len(TASKS))  # out of the vocabulary
+    np.savez(path, **arrays)
+    with pytest.warns(UserWarning, match="task labels"):
+        load_or_build_frame_pairs(_spec(), tmp_path, progress=False)
 
 
 @pytest.mark.parametrize("damage", ["truncate", "flip_byte", "garbage"])
@@ -148,14 +183,26 @@ def test_stale_cache_is_rebuilt_with_warning(random_kitchen_dataset, tmp_path):
 
 def test_split_by_episode_is_seeded_and_disjoint():
     ids = np.arange(10)
-    train, val = split_episodes(ids, 0.2, seed=1)
-    assert len(val) == 2 and len(train) == 8
+    train, val, test = split_episodes(ids, 0.2, seed=1)
+    assert len(val) == 2 and len(train) == 8 and len(test) == 0
     assert not set(train) & set(val) and set(train) | set(val) == set(ids)
     np.testing.assert_array_equal(split_episodes(ids, 0.2, seed=1)[1], val)
     assert any(not np.array_equal(split_episodes(ids, 0.2, seed=s)[1], val) for s in range(2, 8))
     assert len(split_episodes(np.arange(2), 0.01, 0)[1]) == 1
+    train, val, test = split_episodes(ids, 0.2, seed=1, test_fraction=0.1)
+    assert (len(train), len(val), len(test)) == (7, 2, 1)
+    assert set(train) | set(val) | set(test) == set(ids)
+    assert not (set(train) & set(test) or set(val) & set(test))
+    # Three episodes still give one to each split.
+    assert [len(part) for part in split_episodes(np.arange(3), 0.1, 0, test_fraction=0.1)] == [
+        1,
+        1,
+        1,
+    ]
     with pytest.raises(ValueError):
         split_episodes(ids, 1.0, 0)
+    with pytest.raises(ValueError, match="< 1"):
+        split_episodes(ids, 0.5, 0, test_fraction=0.5)
 
 
 def test_datamodule_serves_pairs_split_by_episode(random_kitchen_dataset, tmp_path):
@@ -176,11 +223,12 @@ def test_datamodule_serves_pairs_split_by_episode(random_kitchen_dataset, tmp_pa
     val_episodes = set(dm.pairs.frame_episode[dm.val_dataset.current.numpy()])
     assert not train_episodes & val_episodes
     assert len(dm.train_dataset) == 3 * 8 and len(dm.val_dataset) == 8
-    current, future = next(iter(dm.train_dataloader()))
+    current, future, task = next(iter(dm.train_dataloader()))
     assert current.shape == future.shape == (3, 1, SIZE, SIZE)
+    assert task.shape == (3,) and task.dtype == torch.int64
     assert current.dtype == torch.float32
     assert current.min() >= -1 and current.max() <= 1 and current.std() > 0.1
-    val_current, _ = next(iter(dm.val_dataloader()))
+    val_current, *_ = next(iter(dm.val_dataloader()))
     expected = (
         torch.from_numpy(dm.pairs.frames[dm.val_dataset.current[0].item()]).float() / 127.5 - 1
     )

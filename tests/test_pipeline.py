@@ -9,7 +9,7 @@ import torch
 
 from src.data import FramePairDataModule
 from src.kitchen.collect import CollectConfig, collect_dataset
-from src.kitchen.tasks import task_completed
+from src.kitchen.tasks import TASKS, task_completed
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
@@ -47,8 +47,16 @@ def test_datamodule_trains_on_collected_expert_data(expert_dataset, tmp_path):
         assert all(task_completed(observations[last], t) for t in ("kettle", "microwave"))
         assert not all(task_completed(observations[last - 1], t) for t in ("kettle", "microwave"))
     assert len(dm.val_episodes) == 1 and len(dm.train_episodes) == 2
-    current, future = next(iter(dm.train_dataloader()))
+    current, future, task = next(iter(dm.train_dataloader()))
     assert current.shape == (4, 1, 32, 32) and future.dtype == torch.float32
+    # Every kept pair precedes a completion, so each is labelled with a task of the data.
+    labels = {TASKS[i] for i in dm.pairs.task}
+    assert labels <= {"kettle", "microwave"} and labels and (task >= 0).all()
+    metadata = next(iter(expert_dataset.storage.get_episode_metadata([0])))
+    first = dm.pairs.current[dm.pairs.pair_episode == 0]
+    np.testing.assert_array_equal(  # the cache agrees with the dataset's own labels
+        dm.pairs.task[dm.pairs.pair_episode == 0], np.asarray(metadata["task_in_progress"])[first]
+    )
     # The expert moves things: pairs differ somewhere in the frame.
     assert (current - future).abs().amax(dim=(1, 2, 3)).min() > 0
     assert np.isin(dm.pairs.pair_episode, dm.val_episodes).sum() == len(dm.val_dataset)

@@ -27,13 +27,23 @@ from src.data.episodes import (
     load_minari_dataset,
     pair_offsets,
 )
-from src.kitchen.render import KitchenRenderer, get_preset
-from src.kitchen.tasks import validate_tasks
+from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
+from src.kitchen.tasks import NO_TASK, TASKS, tasks_in_progress, validate_tasks
 from src.utils.io import atomic_path
 
+DEFAULT_DATASET_ID = "dreamer/kitchen-expert-v1"
 # Bump when the cache layout or the way frames are made changes: old caches then
 # mismatch their key and are rebuilt.
-CACHE_FORMAT_VERSION = 1
+CACHE_FORMAT_VERSION = 2
+
+
+ARRAY_NAMES = ("frames", "frame_episode", "current", "future", "task")
+
+
+def _to_vocabulary(labels: np.ndarray, tasks: list[str]) -> np.ndarray:
+    """Indices into ``tasks`` → indices into the kitchen's :data:`TASKS` (NO_TASK kept)."""
+    lookup = np.array([TASKS.index(t) for t in tasks] + [NO_TASK], np.int64)
+    return lookup[labels]  # NO_TASK = -1 picks the last entry
 
 
 class CacheError(Exception):
@@ -44,11 +54,11 @@ class CacheError(Exception):
 class FramePairSpec:
     """Everything a user chooses that changes which pairs are made."""
 
-    dataset_id: str = "dreamer/kitchen-expert-v0"
+    dataset_id: str = DEFAULT_DATASET_ID
     k: int = 5
     num_episodes: int | None = 5
     image_size: int = 120
-    render_preset: str = "fast"
+    render_preset: str = DEFAULT_RENDER_PRESET
     tasks: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
@@ -69,6 +79,9 @@ class FramePairs:
     frame_episode: np.ndarray  # (F,) int64: Minari episode id of each frame
     current: np.ndarray  # (P,) int64: frame index of I_t
     future: np.ndarray  # (P,) int64: frame index of I_{t+k}
+    # (P,) int64: the task in progress at I_t, an index into TASKS_VOCABULARY (the
+    # kitchen's task list), or NO_TASK; read from the states (tasks_in_progress).
+    task: np.ndarray
     header: dict
 
     @property
@@ -97,11 +110,13 @@ def _states_sha256(episodes: list[KitchenEpisode]) -> str:
 
 
 def cache_key(spec: FramePairSpec, total_episodes: int, total_steps: int, tasks: list[str]) -> dict:
-    """The fields a cache must match to be used for ``spec``."""
+    """The fields a cache must match to be used for ``spec`` (the task labels are part
+    of the content: their vocabulary is in the key, their values follow the states)."""
     return {
         "format_version": CACHE_FORMAT_VERSION,
         **dataclasses.asdict(spec),
         "tasks": list(tasks),
+        "task_vocabulary": list(TASKS),
         "dataset_total_episodes": int(total_episodes),
         "dataset_total_steps": int(total_steps),
     }
@@ -117,8 +132,10 @@ def cache_path(cache_dir: str | Path, key: dict) -> Path:
 def render_frame_pairs(
     episodes: list[KitchenEpisode], spec: FramePairSpec, header: dict, progress: bool = True
 ) -> FramePairs:
-    """Render every kept state once and index the (t, t + k) pairs inside each episode."""
-    frames, frame_episode, current, future = [], [], [], []
+    """Render every kept state once and index the (t, t + k) pairs inside each episode,
+    each labelled with the task in progress at t (among the episode's ``tasks``)."""
+    frames, frame_episode, current, future, task = [], [], [], [], []
+    tasks = header["tasks"]
     offset = 0
     total = sum(len(e.observations) for e in episodes)
     with (
@@ -135,6 +152,8 @@ def render_frame_pairs(
                 episode_frames[i] = renderer.render_observation(observation)
                 bar.update()
             starts = pair_offsets(len(episode_frames), spec.k)
+            labels = tasks_in_progress(episode.observations, tasks)[starts]
+            task.append(_to_vocabulary(labels, tasks))
             frames.append(episode_frames)
             frame_episode.append(np.full(len(episode_frames), episode.episode_id, np.int64))
             current.append(offset + starts)
@@ -148,6 +167,7 @@ def render_frame_pairs(
         frame_episode=np.concatenate(frame_episode) if frame_episode else empty,
         current=np.concatenate(current) if current else empty,
         future=np.concatenate(future) if future else empty,
+        task=np.concatenate(task) if task else empty,
         header=header,
     )
     pairs.header["frames_sha256"] = _frames_sha256(pairs.frames)
@@ -164,6 +184,7 @@ def save_frame_pairs(path: str | Path, pairs: FramePairs) -> None:
             frame_episode=pairs.frame_episode,
             current=pairs.current,
             future=pairs.future,
+            task=pairs.task,
             header=np.array(json.dumps(pairs.header, sort_keys=True)),
         )
 
@@ -174,7 +195,7 @@ def load_frame_pairs(path: str | Path, expected: dict | None = None) -> FramePai
     try:
         with np.load(path, allow_pickle=False) as archive:
             arrays = {
-                name: archive[name] for name in ("frames", "frame_episode", "current", "future")
+                name: archive[name] for name in ARRAY_NAMES
             }
             header = json.loads(str(archive["header"]))
     except (
@@ -198,6 +219,11 @@ def load_frame_pairs(path: str | Path, expected: dict | None = None) -> FramePai
     ):
         raise CacheError(f"frame-pair cache {path} is corrupt: its frames do not match their hash")
     n = len(frames)
+    task = arrays["task"]
+    if task.shape != (header.get("num_pairs"),) or (
+        task.size and (task.min() < NO_TASK or task.max() >= len(TASKS))
+    ):
+        raise CacheError(f"frame-pair cache {path} is corrupt: bad task labels")
     for name in ("current", "future"):
         index = arrays[name]
         if index.shape != (header.get("num_pairs"),) or (

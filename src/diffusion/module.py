@@ -32,6 +32,7 @@ from src.diffusion.sampling import (
     sample_subgoal,
 )
 from src.diffusion.unet import ConditionalUNet
+from src.kitchen.tasks import TASKS
 
 
 def paper_adamw(params: Iterable[torch.Tensor]) -> torch.optim.Optimizer:
@@ -72,13 +73,21 @@ class ExponentialMovingAverage(nn.Module):
 
 
 class SubgoalDDPM(pl.LightningModule):
-    """Learns p(I_{t+k} | I_t) over frame pairs ``(current, future)`` in [-1, 1].
+    """Learns p(I_{t+k} | I_t, task) over frame pairs ``(current, future)`` in [-1, 1].
 
     Batches are ``(current, future)`` float tensors (B, C, H, W) with H = W =
-    ``net.sample_size``. Validation and test log the ε-MSE of the EMA network and, on
-    the first ``eval_samples`` pairs of each epoch, PSNR / SSIM / MSE of frames sampled
-    with ``eval_sampler`` at ``eval_steps`` steps; every ``image_every_n_epochs`` a
-    current | imagined | true grid goes to TensorBoard.
+    ``net.sample_size``, optionally followed by ``task``: int64 (B,) indices into the
+    kitchen's task list (:data:`~src.kitchen.tasks.TASKS`, −1 for none), as
+    :class:`~src.data.FramePairDataset` yields them. A task-conditioned network
+    (``net.task_vocabulary``) learns from them, with the task replaced by the null task
+    with probability ``condition_dropout`` so the same weights predict unconditioned
+    too (classifier-free guidance); an unconditioned network ignores them.
+
+    Validation and test log the ε-MSE of the EMA network and, on ``eval_samples`` pairs
+    spread evenly over the whole split (every episode, not just the first pairs), PSNR /
+    SSIM / MSE of frames sampled with ``eval_sampler`` at ``eval_steps`` steps,
+    conditioned on the true task at ``eval_guidance_scale``; every
+    ``image_every_n_epochs`` a current | imagined | true grid goes to TensorBoard.
     """
 
     def __init__(
@@ -101,9 +110,13 @@ class SubgoalDDPM(pl.LightningModule):
         eval_seed: int = 0,
         prediction_target: str = "frame",
         prediction_type: str = "epsilon",
+        condition_dropout: float = 0.1,
+        eval_guidance_scale: float = 1.0,
     ) -> None:
         super().__init__()
         check_prediction_target(prediction_target)
+        if not 0.0 <= condition_dropout <= 1.0:
+            raise ValueError(f"condition_dropout must be in [0, 1], got {condition_dropout}")
         if eval_sampler not in SAMPLERS:
             raise ValueError(f"eval_sampler must be one of {SAMPLERS}, got {eval_sampler!r}")
         if eval_samples < 1:
@@ -122,6 +135,13 @@ class SubgoalDDPM(pl.LightningModule):
         )
         self.optimizer_factory = optimizer
         self.lr_scheduler_factory = lr_scheduler
+        # Kitchen task index (the data's labels; −1 = none, the last entry) → the
+        # network's class id; tasks outside the network's vocabulary count as none.
+        if net.task_vocabulary is not None:
+            names = [t if t in net.task_vocabulary else None for t in TASKS] + [None]
+            self.register_buffer("task_lookup", net.task_ids(names), persistent=False)
+        else:
+            self.task_lookup = None
 
         # [0, 1] intensities: PSNR and MSE read like image-quality numbers elsewhere.
         # PSNR is per frame then averaged (dim=(1, 2, 3)), as the sampler benchmark does.
@@ -134,20 +154,38 @@ class SubgoalDDPM(pl.LightningModule):
         )
         self.val_metrics = metrics.clone(prefix="val/")
         self.test_metrics = metrics.clone(prefix="test/")
-        self._eval_scored = 0
+        self._eval_offset = 0
+        self._eval_stride = 1
         self._grid_rows: list[torch.Tensor] = []
 
     # -- the one step shared by train / val / test ------------------------------------
 
+    def task_condition(
+        self,
+        labels: torch.Tensor | None,
+        drop: bool = False,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor | None:
+        """The network's class ids for the data's task labels; with ``drop``, each is
+        replaced by the null task with probability ``condition_dropout``."""
+        if self.task_lookup is None or labels is None:
+            return None
+        ids = self.task_lookup[labels]
+        if drop and self.hparams.condition_dropout > 0:
+            draw = torch.rand(ids.shape, generator=generator, device=ids.device)
+            ids = torch.where(draw < self.hparams.condition_dropout, self.net.null_task, ids)
+        return ids
+
     def model_step(
         self,
-        batch: tuple[torch.Tensor, torch.Tensor],
+        batch: tuple[torch.Tensor, ...],
         net: nn.Module,
         generator: torch.Generator | None = None,
+        drop_condition: bool = False,
     ) -> torch.Tensor:
         """MSE of ``net``'s ε (or x0, with ``prediction_type="sample"``) on one batch, at
-        uniformly drawn diffusion times."""
-        current, future = self._check_batch(batch)
+        uniformly drawn diffusion times; the task is dropped at random when training."""
+        current, future, labels = self._check_batch(batch)
         noise = torch.randn(
             future.shape, generator=generator, device=future.device, dtype=future.dtype
         )
@@ -160,14 +198,20 @@ class SubgoalDDPM(pl.LightningModule):
         )
         target = diffusion_target(current, future, self.hparams.prediction_target)
         noisy = self.noise_scheduler.add_noise(target, noise, timesteps)
-        prediction = net(noisy, timesteps, current)
+        task = self.task_condition(labels, drop=drop_condition, generator=generator)
+        prediction = net(noisy, timesteps, current, task)
         wanted = noise if self.hparams.prediction_type == "epsilon" else target
         return F.mse_loss(prediction.float(), wanted.float())
 
     def _check_batch(
-        self, batch: tuple[torch.Tensor, torch.Tensor]
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        current, future = batch
+        self, batch: tuple[torch.Tensor, ...]
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        if len(batch) not in (2, 3):
+            raise ValueError(
+                f"a batch is (current, future) or (current, future, task), got {len(batch)} items"
+            )
+        current, future = batch[0], batch[1]
+        labels = batch[2] if len(batch) == 3 else None
         expected = (self.net.image_channels, self.net.sample_size, self.net.sample_size)
         for name, frames in (("current", current), ("future", future)):
             if frames.ndim != 4 or tuple(frames.shape[1:]) != expected:
@@ -176,12 +220,12 @@ class SubgoalDDPM(pl.LightningModule):
                     f"(B, {expected[0]}, {expected[1]}, {expected[2]}): set the data's "
                     f"image_size and model.net.sample_size to the same value"
                 )
-        return current, future
+        return current, future, labels
 
     # -- training ----------------------------------------------------------------------
 
-    def training_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int):
-        loss = self.model_step(batch, self.net)
+    def training_step(self, batch: tuple[torch.Tensor, ...], batch_idx: int):
+        loss = self.model_step(batch, self.net, drop_condition=True)
         if not torch.isfinite(loss):
             raise FloatingPointError(
                 f"training loss is {loss.item()} at epoch {self.current_epoch}, step "
@@ -218,8 +262,11 @@ class SubgoalDDPM(pl.LightningModule):
         sampler: str | None = None,
         steps: int | None = None,
         generator: torch.Generator | None = None,
+        labels: torch.Tensor | None = None,
+        guidance_scale: float | None = None,
     ) -> torch.Tensor:
-        """Imagined futures for ``current`` from the EMA network."""
+        """Imagined futures for ``current`` from the EMA network, toward the tasks
+        ``labels`` (the data's kitchen task indices; None: unconditioned)."""
         scheduler = make_scheduler(
             sampler or self.hparams.eval_sampler, self.noise_scheduler.config
         )
@@ -231,25 +278,36 @@ class SubgoalDDPM(pl.LightningModule):
             steps,
             generator=generator,
             prediction_target=self.hparams.prediction_target,
+            task=self.task_condition(labels),
+            guidance_scale=(
+                self.hparams.eval_guidance_scale if guidance_scale is None else guidance_scale
+            ),
+            null_task=self.net.null_task if self.task_lookup is not None else None,
         )
 
     def on_validation_epoch_start(self) -> None:
-        self._eval_scored = 0
-        self._grid_rows = []
+        self._start_evaluation(self.trainer.val_dataloaders)
 
     def on_test_epoch_start(self) -> None:
-        self._eval_scored = 0
-        self._grid_rows = []
+        self._start_evaluation(self.trainer.test_dataloaders)
 
-    def validation_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int) -> None:
+    def _start_evaluation(self, loader: Any) -> None:
+        """Spread the ``eval_samples`` sampled pairs evenly over the split: pairs are in
+        episode order, so a stride reaches every episode, not only the first."""
+        self._grid_rows = []
+        self._eval_offset = 0
+        total = len(loader.dataset) if hasattr(loader, "dataset") else None
+        self._eval_stride = max(1, (total or 0) // self.hparams.eval_samples)
+
+    def validation_step(self, batch: tuple[torch.Tensor, ...], batch_idx: int) -> None:
         self._evaluation_step(batch, batch_idx, "val", self.val_metrics)
 
-    def test_step(self, batch: tuple[torch.Tensor, torch.Tensor], batch_idx: int) -> None:
+    def test_step(self, batch: tuple[torch.Tensor, ...], batch_idx: int) -> None:
         self._evaluation_step(batch, batch_idx, "test", self.test_metrics)
 
     def _evaluation_step(
         self,
-        batch: tuple[torch.Tensor, torch.Tensor],
+        batch: tuple[torch.Tensor, ...],
         batch_idx: int,
         stage: str,
         metrics: MetricCollection,
@@ -263,14 +321,18 @@ class SubgoalDDPM(pl.LightningModule):
         batch_size = batch[0].shape[0]
         self.log(f"{stage}/loss", loss, prog_bar=True, sync_dist=True, batch_size=batch_size)
 
-        wanted = min(batch_size, self.hparams.eval_samples - self._eval_scored)
-        if wanted <= 0:
+        # Positions in the split of this batch's pairs; score those on the stride.
+        positions = self._eval_offset + torch.arange(batch_size, device=batch[0].device)
+        self._eval_offset += batch_size
+        chosen = positions % self._eval_stride == 0
+        if not chosen.any():
             return
-        current, future = batch[0][:wanted], batch[1][:wanted]
-        imagined = self.sample(current, generator=generator)
+        current, future, labels = self._check_batch(batch)
+        current, future = current[chosen], future[chosen]
+        labels = labels[chosen] if labels is not None else None
+        imagined = self.sample(current, generator=generator, labels=labels)
         metrics.update(_unit(imagined).float(), _unit(future).float())
-        self.log_dict(metrics, batch_size=wanted)
-        self._eval_scored += wanted
+        self.log_dict(metrics, batch_size=len(current))
         room = self.hparams.image_samples - sum(len(r) for r in self._grid_rows)
         if room > 0:
             self._grid_rows.append(
@@ -290,8 +352,10 @@ class SubgoalDDPM(pl.LightningModule):
             )
 
     def predict_step(self, batch: Any, batch_idx: int) -> torch.Tensor:
-        current = batch[0] if isinstance(batch, (tuple, list)) else batch
-        return self.sample(current)
+        if isinstance(batch, (tuple, list)):
+            labels = batch[2] if len(batch) == 3 else None
+            return self.sample(batch[0], labels=labels)
+        return self.sample(batch)
 
     # -- checkpoints -------------------------------------------------------------------
 

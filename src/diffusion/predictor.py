@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import pickle
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ from src.diffusion.sampling import (
     sample_subgoal,
 )
 from src.diffusion.unet import ConditionalUNet
+from src.utils.frames import frames_to_unit_range, unit_range_to_frames
 from src.utils.io import atomic_path
 
 # A SubgoalDDPM checkpoint carries this entry (architecture and noise schedule); the
@@ -44,6 +45,7 @@ DATA_CONFIG_KEYS = (
     "render_preset",
     "tasks",
     "val_fraction",
+    "test_fraction",
     "split_seed",
 )
 
@@ -60,11 +62,14 @@ def resolve_device(device: str | torch.device = "auto") -> torch.device:
 
 
 class SubgoalPredictor:
-    """Imagines I_{t+k} from I_t with the EMA network and a fast sampler.
+    """Imagines I_{t+k} from I_t (and the task in progress) with the EMA network and a
+    fast sampler.
 
     ``predict`` takes either uint8 frames (B, H, W) — NumPy or torch — and returns
     uint8 frames of the same shape and kind, or float tensors (B, 1, H, W) in [-1, 1]
-    and returns the same. H = W = :attr:`image_size`.
+    and returns the same. H = W = :attr:`image_size`. A task-conditioned model
+    (:attr:`task_vocabulary` not None) also takes one task name (or None) per frame;
+    ``guidance_scale`` w ≠ 1 applies classifier-free guidance (two network passes).
     """
 
     def __init__(
@@ -77,10 +82,12 @@ class SubgoalPredictor:
         data_config: Mapping[str, Any] | None = None,
         prediction_target: str = "frame",
         precision: str = "32",
+        guidance_scale: float = 1.0,
     ) -> None:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
         self.precision = precision
+        self.guidance_scale = float(guidance_scale)
         self.device = resolve_device(device)
         self.net = net.to(self.device).eval().requires_grad_(False)
         self.noise_scheduler_config = dict(noise_scheduler_config)
@@ -93,6 +100,11 @@ class SubgoalPredictor:
     @property
     def image_size(self) -> int:
         return self.net.sample_size
+
+    @property
+    def task_vocabulary(self) -> list[str] | None:
+        """The tasks the model can be conditioned on; None for an unconditioned model."""
+        return self.net.task_vocabulary
 
     def set_sampler(self, sampler: str, steps: int) -> None:
         if sampler not in SAMPLERS:
@@ -112,6 +124,7 @@ class SubgoalPredictor:
         sampler: str = "ddim",
         steps: int = 10,
         precision: str = "32",
+        guidance_scale: float = 1.0,
     ) -> SubgoalPredictor:
         """Load a ``.ckpt`` from training or a ``.safetensors`` export (config beside it).
 
@@ -136,6 +149,7 @@ class SubgoalPredictor:
             # Checkpoints from before the option existed diffused the frame itself.
             prediction_target=meta.get("prediction_target", "frame"),
             precision=precision,
+            guidance_scale=guidance_scale,
         )
 
     def save_weights(self, path: str | Path) -> Path:
@@ -161,22 +175,30 @@ class SubgoalPredictor:
 
     @torch.inference_mode()
     def predict(
-        self, frames: np.ndarray | torch.Tensor, generator: torch.Generator | None = None
+        self,
+        frames: np.ndarray | torch.Tensor,
+        generator: torch.Generator | None = None,
+        tasks: Sequence[str | None] | None = None,
     ) -> np.ndarray | torch.Tensor:
         """Imagined futures of ``frames``, in the same form as ``frames``.
 
         ``generator`` seeds the sampling noise; the same seed gives the same frames.
+        ``tasks``: one task name per frame (None: no task) for a task-conditioned model;
+        leaving it out predicts without a task (the null task).
         """
         as_numpy = isinstance(frames, np.ndarray)
         tensor = torch.from_numpy(frames) if as_numpy else frames
+        task = None
+        if tasks is not None:
+            if len(tasks) != tensor.shape[0]:
+                raise ValueError(f"got {len(tasks)} tasks for {tensor.shape[0]} frames")
+            task = self.net.task_ids(list(tasks), device=self.device)
         if tensor.dtype == torch.uint8:
             if tensor.ndim != 3:
                 raise ValueError(f"uint8 frames must be (B, H, W), got shape {tuple(tensor.shape)}")
             self._check_size(tensor.shape[-2:])
-            current = tensor.to(self.device, torch.float32).unsqueeze(1) / 127.5 - 1.0
-            imagined = self._imagine(current, generator)
-            out = ((imagined.squeeze(1) + 1.0) * 127.5).round().clamp(0, 255).to(torch.uint8)
-            out = out.to(tensor.device)
+            current = frames_to_unit_range(tensor.to(self.device))
+            out = unit_range_to_frames(self._imagine(current, generator, task)).to(tensor.device)
         elif tensor.is_floating_point():
             if tensor.ndim != 4 or tensor.shape[1] != self.net.image_channels:
                 raise ValueError(
@@ -190,14 +212,19 @@ class SubgoalPredictor:
                     f"{tensor.max().item():.3g}] (uint8 frames go in as uint8)"
                 )
             current = tensor.to(self.device, torch.float32)
-            out = self._imagine(current, generator).to(tensor.device, tensor.dtype)
+            out = self._imagine(current, generator, task).to(tensor.device, tensor.dtype)
         else:
             raise TypeError(
                 f"frames must be uint8 (B, H, W) or float (B, 1, H, W), got dtype {tensor.dtype}"
             )
         return out.numpy() if as_numpy else out
 
-    def _imagine(self, current: torch.Tensor, generator: torch.Generator | None) -> torch.Tensor:
+    def _imagine(
+        self,
+        current: torch.Tensor,
+        generator: torch.Generator | None,
+        task: torch.Tensor | None,
+    ) -> torch.Tensor:
         with torch.autocast(
             self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"
         ):
@@ -208,6 +235,9 @@ class SubgoalPredictor:
                 self.steps,
                 generator=generator,
                 prediction_target=self.prediction_target,
+                task=task,
+                guidance_scale=self.guidance_scale,
+                null_task=self.net.null_task if self.task_vocabulary is not None else None,
             )
         return imagined.float()
 

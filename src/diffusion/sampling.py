@@ -110,23 +110,42 @@ def sample_subgoal(
     num_inference_steps: int,
     generator: torch.Generator | None = None,
     prediction_target: str = "frame",
+    task: torch.Tensor | None = None,
+    guidance_scale: float = 1.0,
+    null_task: int | None = None,
 ) -> torch.Tensor:
     """Imagine I_{t+k} for each frame of ``current`` (B, C, H, W) in [-1, 1].
 
-    ``net(noisy_future, t, current)`` predicts ε or x0, as the scheduler's config says.
-    The initial noise and any sampler noise come from ``generator``, so a seeded
-    generator gives the same images on every call (a CPU generator also works for a
-    model on another device).
+    ``net(noisy_future, t, current, task)`` predicts ε or x0, as the scheduler's config
+    says. ``task`` holds class ids (B,) of a task-conditioned network (None: the null
+    task). A ``guidance_scale`` w ≠ 1 applies classifier-free guidance,
+    out_null + w · (out_task − out_null), which needs ``null_task`` and costs a second
+    network pass (batched with the first); both ε and x0 outputs are affine in x_t, so
+    the same combination serves either. The initial noise and any sampler noise come
+    from ``generator``, so a seeded generator gives the same images on every call (a
+    CPU generator also works for a model on another device).
     """
     if num_inference_steps < 1:
         raise ValueError(f"num_inference_steps must be >= 1, got {num_inference_steps}")
+    guided = task is not None and guidance_scale != 1.0
+    if guided and null_task is None:
+        raise ValueError("classifier-free guidance needs the network's null_task id")
     scheduler.set_timesteps(num_inference_steps, device=current.device)
     sample = randn_tensor(
         current.shape, generator=generator, device=current.device, dtype=current.dtype
     )
     sample = sample * scheduler.init_noise_sigma
+    if guided:
+        both_current = torch.cat([current, current])
+        both_tasks = torch.cat([task, torch.full_like(task, null_task)])
     for t in scheduler.timesteps:
+        model_input = scheduler.scale_model_input(sample, t)
         # Under autocast the network answers in bfloat16; the update stays in float32.
-        output = net(scheduler.scale_model_input(sample, t), t, current).to(sample.dtype)
+        if guided:
+            both = net(torch.cat([model_input, model_input]), t, both_current, both_tasks)
+            with_task, without = both.to(sample.dtype).chunk(2)
+            output = without + guidance_scale * (with_task - without)
+        else:
+            output = net(model_input, t, current, task).to(sample.dtype)
         sample = scheduler.step(output, t, sample, generator=generator).prev_sample
     return frame_from_sample(current, sample, prediction_target).to(current.dtype)

@@ -1,10 +1,14 @@
-"""The subgoal network: a UNet that predicts the noise in I_{t+k}, conditioned on I_t.
+"""The subgoal network: a UNet that predicts the noise in I_{t+k}, conditioned on I_t
+and, optionally, on the task in progress.
 
 The paper's network (base 32 channels, multipliers (1, 2, 3), GroupNorm 32, SiLU,
 dropout 0.1, sinusoidal time embedding of width 128, 8-head self-attention at the
 lowest resolution) is diffusers' ``UNet2DModel`` with the defaults below. This module
 owns the conditioning convention (noisy future ++ current frame on channels) so the
-LightningModule, the samplers and the predictor never repeat it.
+LightningModule, the samplers and the predictor never repeat it. The task enters as
+diffusers' class embedding (added to the time embedding), with one extra "null" class
+for "no task given": trained by dropping the task now and then, it serves
+unconditioned prediction and classifier-free guidance from the same weights.
 """
 
 from __future__ import annotations
@@ -25,6 +29,10 @@ class ConditionalUNet(nn.Module):
     ``attention_head_dim`` is diffusers' per-head width: 12 at 96 channels = 8 heads.
     The paper does not say how many residual blocks a level has; one per level (1.8 M
     parameters) is the network whose CPU speed ``DESIGN.md`` records.
+
+    ``task_vocabulary`` (task names) makes the network task-conditioned: class
+    ``i`` is ``task_vocabulary[i]`` and class ``len(task_vocabulary)`` is the null task.
+    Without it (and in configs from before it existed) the network sees no task.
     """
 
     def __init__(
@@ -41,8 +49,15 @@ class ConditionalUNet(nn.Module):
         dropout: float = 0.1,
         time_embedding_dim: int | None = 128,
         act_fn: str = "silu",
+        task_vocabulary: Sequence[str] | None = None,
     ) -> None:
         super().__init__()
+        if task_vocabulary is not None and (
+            not task_vocabulary or len(set(task_vocabulary)) != len(task_vocabulary)
+        ):
+            raise ValueError(
+                f"task_vocabulary must list distinct task names, got {task_vocabulary!r}"
+            )
         downsamplings = len(block_out_channels) - 1
         if sample_size % 2**downsamplings:
             raise ValueError(
@@ -68,6 +83,7 @@ class ConditionalUNet(nn.Module):
             "dropout": dropout,
             "time_embedding_dim": time_embedding_dim,
             "act_fn": act_fn,
+            "task_vocabulary": list(task_vocabulary) if task_vocabulary is not None else None,
         }
         self.unet = UNet2DModel(
             sample_size=sample_size,
@@ -84,6 +100,7 @@ class ConditionalUNet(nn.Module):
             time_embedding_type="positional",
             time_embedding_dim=time_embedding_dim,
             act_fn=act_fn,
+            num_class_embeds=len(task_vocabulary) + 1 if task_vocabulary is not None else None,
         )
 
     @classmethod
@@ -98,12 +115,52 @@ class ConditionalUNet(nn.Module):
     def image_channels(self) -> int:
         return self.config["image_channels"]
 
+    @property
+    def task_vocabulary(self) -> list[str] | None:
+        return self.config["task_vocabulary"]
+
+    @property
+    def null_task(self) -> int:
+        """The class id of "no task given" (only for a task-conditioned network)."""
+        if self.task_vocabulary is None:
+            raise ValueError("this network is not task-conditioned")
+        return len(self.task_vocabulary)
+
+    def task_ids(self, tasks: Sequence[str | None], device: torch.device | None = None):
+        """Class ids (B,) of task names; None is the null task."""
+        vocabulary = self.task_vocabulary
+        if vocabulary is None:
+            raise ValueError(
+                "this subgoal model is not task-conditioned (it was trained without tasks); "
+                "predict without tasks"
+            )
+        unknown = sorted({t for t in tasks if t is not None and t not in vocabulary})
+        if unknown:
+            raise ValueError(f"unknown task(s) {unknown}; this model knows {vocabulary}")
+        ids = [self.null_task if t is None else vocabulary.index(t) for t in tasks]
+        return torch.tensor(ids, dtype=torch.long, device=device)
+
     def enable_gradient_checkpointing(self) -> None:
         """Recompute block activations in backward: less memory for about 30% more time."""
         self.unet.enable_gradient_checkpointing()
 
     def forward(
-        self, noisy_future: torch.Tensor, timestep: torch.Tensor | int, current: torch.Tensor
+        self,
+        noisy_future: torch.Tensor,
+        timestep: torch.Tensor | int,
+        current: torch.Tensor,
+        task: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Predicted noise ε, shaped like ``noisy_future`` (B, C, H, W)."""
-        return self.unet(torch.cat([noisy_future, current], dim=1), timestep).sample
+        """Predicted noise ε (or x0), shaped like ``noisy_future`` (B, C, H, W).
+
+        ``task``: class ids (B,) from :meth:`task_ids`; None means the null task for a
+        task-conditioned network. An unconditioned network accepts only None."""
+        if self.task_vocabulary is None:
+            if task is not None:
+                raise ValueError("this network is not task-conditioned; pass task=None")
+        elif task is None:
+            task = torch.full(
+                (noisy_future.shape[0],), self.null_task, dtype=torch.long, device=current.device
+            )
+        inputs = torch.cat([noisy_future, current], dim=1)
+        return self.unet(inputs, timestep, class_labels=task).sample

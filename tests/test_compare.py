@@ -1,28 +1,36 @@
-"""``compare`` on synthetic TensorBoard runs with known curves."""
+"""``compare`` on synthetic runs with known curves."""
 
 from __future__ import annotations
 
 import csv
-import math
 
-import numpy as np
 import pytest
 from torch.utils.tensorboard import SummaryWriter
 
-from src.rl.compare import align, bootstrap_band, main
+from src.rl.callbacks import EVALUATION_COLUMNS, EVALUATIONS_CSV
+from src.rl.compare import main
 
-# variant -> seed -> success at env steps 1000, 2000, 3000, 4000
-CURVES = {
-    "fast": {0: [0.0, 0.5, 1.0, 1.0], 1: [0.0, 0.0, 0.96, 1.0], 2: [0.2, 0.95, 0.9, 1.0]},
-    "slow": {0: [0.0, 0.0, 0.0, 0.4], 1: [0.0, 0.1, 0.2, 0.5]},
-}
 STEPS = [1000, 2000, 3000, 4000]
+# variant -> seed -> success at env steps 1000, 2000, …; slow seed 1 stopped at 3000, so
+# every figure is taken over 1000–3000.
+CURVES = {
+    "fast": {
+        0: [0.0, 0.5, 1.0, 1.0],
+        1: [0.0, 0.0, 0.96, 1.0],
+        2: [0.2, 0.95, 0.9, 1.0],
+        3: [0.0, 0.0, 0.0, 0.5],
+    },
+    "slow": {0: [0.0, 0.0, 0.0, 0.4], 1: [0.0, 0.1, 0.2]},
+}
+FAST = ["--reps", "200"]
 
 
 def _write_run(run_dir, values, seconds_per_step=0.01, steps=STEPS):
     writer = SummaryWriter(str(run_dir))
-    for step, value in zip(steps, values, strict=True):
+    for step, value in zip(steps, values, strict=False):
         writer.add_scalar("eval/success_rate", value, step)
+        writer.add_scalar("eval/sparse_return", value, step)
+        writer.add_scalar("eval/episode_length", 280 * (1 - value / 2), step)
         writer.add_scalar("time/elapsed_s", step * seconds_per_step, step)
     writer.close()
 
@@ -41,41 +49,62 @@ def _rows(path):
         return {row["variant"]: row for row in csv.DictReader(handle)}
 
 
-def test_compare_gives_known_thresholds_and_writes_files(runs, tmp_path, capsys):
+def test_compare_at_the_common_budget_with_iqm_and_intervals(runs, tmp_path, capsys):
     out = tmp_path / "results"
-    assert main([str(runs), "--out", str(out)]) == 0
+    assert main([str(runs), "--out", str(out), "--baseline", "slow", *FAST]) == 0
     last_line = capsys.readouterr().out.strip().splitlines()[-1]
-    written = [out / "learning_curves.png", out / "summary.md", out / "summary.csv"]
-    assert last_line == "wrote " + " ".join(str(path) for path in written)
+    assert last_line.startswith(f"wrote {out / 'learning_curves.png'} {out / 'summary.md'}")
+    assert last_line.endswith(f"and 6 per-run CSVs in {out / 'runs'}")
     assert (out / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| fast " in (out / "summary.md").read_text()
 
     rows = _rows(out / "summary.csv")
     fast, slow = rows["fast"], rows["slow"]
-    # First step ≥ 0.95: seed 0 at 3000, seed 1 at 3000 (0.96), seed 2 at 2000 (0.95).
-    assert (fast["seeds"], fast["reached"]) == ("3", "3/3")
-    assert float(fast["steps_to_threshold"]) == 3000
-    assert (float(fast["steps_to_threshold_min"]), float(fast["steps_to_threshold_max"])) == (
-        2000,
-        3000,
-    )
-    assert float(fast["final_success"]) == pytest.approx(1.0)
+    assert float(fast["budget_steps"]) == 3000 and float(fast["budget_start_steps"]) == 1000
+    # First step ≥ 0.9 within the budget: 3000, 3000, 2000, never (censored at 3000).
+    assert (fast["seeds"], fast["reached"], fast["threshold"]) == ("4", "3/4", "0.9")
+    assert float(fast["steps_to_threshold_iqm"]) == 3000  # the middle two of 2000, 3000 × 3
+    assert float(fast["steps_to_threshold_mean"]) == 2750
+    assert float(fast["steps_to_threshold_low"]) <= 2750 <= float(fast["steps_to_threshold_high"])
+    # Final success at 3000 (seed 3's 0.5 at 4000 is past the budget): 1, 0.96, 0.9, 0.
+    assert float(fast["final_success_iqm"]) == pytest.approx(0.93)
+    assert float(fast["final_success_mean"]) == pytest.approx(0.715)
+    assert slow["reached"] == "0/2" and float(slow["steps_to_threshold_iqm"]) == 3000
+    # Slow seed 1 over 1000–3000: trapezoids (0 + 0.1) / 2 + (0.1 + 0.2) / 2 over 2 × 1000.
+    assert float(slow["auc_mean"]) == pytest.approx((0.0 + 0.1) / 2)
+    # AUCs fast 0.5, 0.24, 0.75, 0 against slow 0, 0.1: 6.5 of 8 pairs (a tie is half).
+    assert float(fast["p_improvement_vs_slow"]) == pytest.approx(6.5 / 8)
+    assert float(slow["p_improvement_vs_slow"]) == pytest.approx(0.5)
+    low, high = float(fast["p_improvement_vs_slow_low"]), float(fast["p_improvement_vs_slow_high"])
+    assert 0 <= low <= 6.5 / 8 <= high <= 1
     assert float(fast["wall_clock_s_per_100k"]) == pytest.approx(1000)
-    assert slow["reached"] == "0/2" and math.isnan(float(slow["steps_to_threshold"]))
-    assert float(slow["final_success"]) == pytest.approx(0.45)
-    # Seed 0 of "slow": trapezoids 0 + 0 + 0.2 over 3000 steps.
-    expected_auc = np.mean([0.2 * 1000 / 3000, (0.05 + 0.15 + 0.35) * 1000 / 3000])
-    assert float(slow["auc"]) == pytest.approx(expected_auc, rel=1e-5)
     assert float(slow["wall_clock_s_per_100k"]) == pytest.approx(2000)
 
 
-def test_threshold_is_an_option(runs, tmp_path):
+def test_per_run_csvs_hold_every_evaluation_and_compare_again(runs, tmp_path):
     out = tmp_path / "results"
-    assert main([str(runs / "slow"), "--out", str(out), "--threshold", "0.4"]) == 0
-    rows = _rows(out / "summary.csv")
-    assert list(rows) == ["slow"]
-    assert rows["slow"]["reached"] == "2/2"
-    assert float(rows["slow"]["steps_to_threshold_min"]) == 4000
+    assert main([str(runs), "--out", str(out), *FAST]) == 0
+    with (out / "runs" / "fast" / "seed3.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert tuple(rows[0]) == EVALUATION_COLUMNS
+    assert [int(row["step"]) for row in rows] == STEPS  # past the budget too
+    assert float(rows[-1]["success_rate"]) == 0.5 and float(rows[-1]["wall_clock_s"]) == 40
+
+    again = tmp_path / "again"
+    assert main([str(out / "runs"), "--out", str(again), *FAST]) == 0
+    assert (again / "summary.csv").read_text() == (out / "summary.csv").read_text()
+    assert "p_improvement_vs_ppo_state" not in (out / "summary.csv").read_text()
+
+
+def test_a_runs_evaluations_csv_wins_over_its_events(tmp_path):
+    run_dir = tmp_path / "runs" / "v" / "seed0"
+    _write_run(run_dir, [0.0, 0.0])
+    (run_dir / EVALUATIONS_CSV).write_text(
+        ",".join(EVALUATION_COLUMNS) + "\n1000,0.5,0.5,200,10\n2000,1.0,1.0,150,20\n"
+    )
+    out = tmp_path / "results"
+    assert main([str(tmp_path / "runs"), "--out", str(out), *FAST]) == 0
+    assert float(_rows(out / "summary.csv")["v"]["steps_to_threshold_iqm"]) == 2000
 
 
 def test_a_resumed_run_keeps_the_latest_value_of_a_repeated_step(tmp_path):
@@ -84,23 +113,16 @@ def test_a_resumed_run_keeps_the_latest_value_of_a_repeated_step(tmp_path):
     # Killed after its 2000-step eval, resumed from the 1000-step checkpoint.
     _write_run(run_dir, [0.5, 1.0], steps=[2000, 3000])
     out = tmp_path / "results"
-    assert main([str(tmp_path / "runs"), "--out", str(out), "--threshold", "0.5"]) == 0
+    assert main([str(tmp_path / "runs"), "--out", str(out), "--threshold", "0.5", *FAST]) == 0
     row = _rows(out / "summary.csv")["resumed"]
-    assert float(row["steps_to_threshold"]) == 2000
+    assert float(row["steps_to_threshold_iqm"]) == 2000
 
 
-def test_align_leaves_unevaluated_steps_empty_and_band_contains_mean():
-    from src.rl.compare import Run
-
-    short = Run(None, "v", np.array([0, 10]), np.array([0.0, 1.0]), math.nan)
-    long = Run(None, "v", np.array([0, 20]), np.array([0.0, 0.5]), math.nan)
-    steps, values = align([short, long])
-    assert steps.tolist() == [0, 10, 20]
-    assert values[0].tolist()[:2] == [0.0, 1.0] and math.isnan(values[0, 2])
-    assert values[1].tolist() == [0.0, 0.25, 0.5]
-    mean, low, high = bootstrap_band(values)
-    assert mean.tolist() == [0.0, 0.625, 0.5]
-    assert np.all(low <= mean) and np.all(mean <= high)
+def test_runs_without_common_steps_are_an_error(tmp_path, capsys):
+    _write_run(tmp_path / "runs" / "early" / "seed0", [0.0, 0.1], steps=[1000, 2000])
+    _write_run(tmp_path / "runs" / "late" / "seed0", [0.0, 0.1], steps=[3000, 4000])
+    assert main([str(tmp_path / "runs"), "--out", str(tmp_path / "results"), *FAST]) == 1
+    assert "share no evaluated steps" in capsys.readouterr().err
 
 
 def test_no_runs_is_an_error(tmp_path, capsys):

@@ -1,14 +1,30 @@
-"""``python -m src.cli compare RUN_DIRS... --out DIR``: learning curves and a table.
+"""``python -m src.cli compare RUNS... --out DIR``: learning curves and a table, at a common
+step budget, with the interval estimates of rliable (Agarwal et al. 2021).
 
-Reads the TensorBoard event files of training runs with TensorBoard's own reader, groups
-runs into variants (``runs/<variant>/seed<k>/`` → variant ``<variant>``), aligns the
-seeds of a variant on env steps, and writes
+A run is a training run directory (its ``evaluations.csv``, or failing that its
+TensorBoard events) or a committed per-run CSV ``<variant>/seed<k>.csv``. Runs group into
+variants (``runs/<variant>/seed<k>/`` → ``<variant>``). Every figure is taken over the
+same steps for every run, the **common budget**: from the latest first evaluation to the
+earliest last evaluation of all runs, so a seed that trained longer does not look better
+for it. Per run:
 
-- ``learning_curves.png``: success rate against env steps, the mean over seeds with a
-  95 % bootstrap band, one colour per variant;
-- ``summary.md`` and ``summary.csv``: per variant the number of seeds, final success,
-  area under the curve, env steps to first reach the threshold (median and range over
-  the seeds that reach it) and wall-clock per 100k env steps.
+- ``auc``: mean success over the budget (trapezoids between evaluations ÷ its length);
+- ``final_success``: success at the end of the budget;
+- ``steps_to_threshold``: the first evaluated step within the budget with success ≥ the
+  threshold (0.9). A run that never gets there is **censored at the budget**: it counts
+  as the budget itself, so a variant's figure is then a lower bound, and ``reached`` says
+  how many of its runs did get there.
+
+Per variant each figure is given as the interquartile mean (IQM) with a 95 %
+stratified-bootstrap interval, beside the plain mean, and the probability of improvement
+P(AUC of a run of the variant > AUC of a run of the baseline, ``ppo_state``) with its
+interval. Written to ``--out``:
+
+- ``learning_curves.png``: IQM success against env steps with its 95 % band, each variant
+  as far as all of its runs reach, the common budget marked;
+- ``summary.md`` and ``summary.csv``: one row per variant;
+- ``runs/<variant>/<run>.csv``: every evaluation of every run (step, success rate, sparse
+  return, episode length, wall-clock), small enough to commit and to compare again.
 
 Its last printed line names the files it wrote.
 """
@@ -19,6 +35,7 @@ import csv
 import math
 import re
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,158 +43,255 @@ import numpy as np
 from jsonargparse import ArgumentParser
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from src.rl.callbacks import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
-SUCCESS_TAG = "eval/success_rate"
-ELAPSED_TAG = "time/elapsed_s"
+# TensorBoard tag of each per-run CSV column (compare reads runs that predate the CSV).
+TAGS = {
+    "success_rate": "eval/success_rate",
+    "sparse_return": "eval/sparse_return",
+    "episode_length": "eval/episode_length",
+    "wall_clock_s": "time/elapsed_s",
+}
 FLOAT32_TOLERANCE = 1e-6
 SEED_DIR = re.compile(r"seed\d+")
-COLUMNS = (
-    "variant",
-    "seeds",
-    "final_success",
-    "final_success_std",
-    "auc",
-    "threshold",
-    "reached",
-    "steps_to_threshold",
-    "steps_to_threshold_min",
-    "steps_to_threshold_max",
-    "wall_clock_s_per_100k",
-)
+RUN_CSV = re.compile(r"seed\d+\.csv")
+METRICS = ("steps_to_threshold", "auc", "final_success")
 
 
 @dataclass
 class Run:
-    """One training run's success curve: steps ascending, one value per step."""
+    """One training run's evaluations: steps ascending, one row per step."""
 
-    path: Path
     variant: str
-    steps: np.ndarray
-    success: np.ndarray
-    wall_clock_s_per_100k: float
+    name: str
+    evaluations: dict[str, np.ndarray]  # EVALUATION_COLUMNS → (T,), NaN where not logged
 
     @property
-    def final_success(self) -> float:
-        return float(self.success[-1])
+    def steps(self) -> np.ndarray:
+        return self.evaluations["step"]
 
     @property
-    def auc(self) -> float:
-        """Mean success over the evaluated range (trapezoids ÷ step range), in [0, 1]."""
-        if len(self.steps) == 1:
-            return float(self.success[0])
-        area = np.sum(np.diff(self.steps) * (self.success[1:] + self.success[:-1]) / 2)
-        return float(area / (self.steps[-1] - self.steps[0]))
+    def success(self) -> np.ndarray:
+        return self.evaluations["success_rate"]
 
-    def steps_to(self, threshold: float) -> float:
-        """The first evaluated env step with success ≥ threshold, or NaN if none."""
+    def success_at(self, steps: np.ndarray | float) -> np.ndarray:
+        """Success interpolated linearly between evaluations."""
+        return np.interp(steps, self.steps, self.success)
+
+    def auc(self, start: float, end: float) -> float:
+        """Mean success over [start, end] (trapezoids ÷ length), in [0, 1]."""
+        if end == start:
+            return float(self.success_at(start))
+        inside = self.steps[(self.steps > start) & (self.steps < end)]
+        steps = np.concatenate([[start], inside, [end]])
+        success = self.success_at(steps)
+        area = np.sum(np.diff(steps) * (success[1:] + success[:-1]) / 2)
+        return float(area / (end - start))
+
+    def steps_to(self, threshold: float, budget: float) -> float:
+        """The first evaluated step ≤ ``budget`` with success ≥ threshold, or NaN."""
         # TensorBoard stores float32: 19/20 episodes is read back as 0.9499999881.
-        reached = np.flatnonzero(self.success >= threshold - FLOAT32_TOLERANCE)
+        hit = (self.success >= threshold - FLOAT32_TOLERANCE) & (self.steps <= budget)
+        reached = np.flatnonzero(hit)
         return float(self.steps[reached[0]]) if reached.size else math.nan
 
+    @property
+    def wall_clock_s_per_100k(self) -> float:
+        elapsed, steps = self.evaluations["wall_clock_s"][-1], self.steps[-1]
+        return float(elapsed / steps * 100_000) if steps > 0 else math.nan
 
-def find_run_dirs(paths: list[Path]) -> list[Path]:
-    """Every directory under ``paths`` that directly holds TensorBoard event files."""
-    found = set()
+
+def find_runs(paths: list[Path]) -> list[tuple[str, str, Path]]:
+    """(variant, run name, source) of every run under ``paths``: run directories with an
+    ``evaluations.csv`` or TensorBoard events, and per-run CSVs ``<variant>/seed<k>.csv``."""
+    sources: dict[Path, Path] = {}  # run directory or CSV → the file to read
     for path in paths:
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist")
-        candidates = [path] if path.is_file() else [path, *path.rglob("*")]
-        for candidate in candidates:
-            if candidate.is_file() and candidate.name.startswith("events.out.tfevents"):
-                found.add(candidate.parent)
-    return sorted(found)
+        for candidate in [path] if path.is_file() else [path, *sorted(path.rglob("*"))]:
+            if not candidate.is_file():
+                continue
+            if candidate.name == EVALUATIONS_CSV:
+                sources[candidate.parent] = candidate
+            elif candidate.name.startswith("events.out.tfevents"):
+                sources.setdefault(candidate.parent, candidate.parent)
+            elif RUN_CSV.fullmatch(candidate.name):
+                sources[candidate] = candidate
+    runs = {}
+    for key, source in sorted(sources.items()):
+        if key.is_file():  # results/<study>/runs/<variant>/seed<k>.csv
+            variant, name = key.parent.name, key.stem
+        elif SEED_DIR.fullmatch(key.name):  # runs/<variant>/seed<k>/
+            variant, name = key.parent.name, key.name
+        else:
+            variant, name = key.name, key.name
+        if (variant, name) in runs:
+            raise ValueError(
+                f"run {variant}/{name} given twice: {runs[variant, name]} and {source}"
+            )
+        runs[variant, name] = source
+    return [(variant, name, source) for (variant, name), source in runs.items()]
 
 
-def variant_of(run_dir: Path) -> str:
-    """``runs/<variant>/seed<k>`` → ``<variant>``; any other directory names itself."""
-    return run_dir.parent.name if SEED_DIR.fullmatch(run_dir.name) else run_dir.name
-
-
-def _scalars(accumulator: EventAccumulator, tag: str) -> tuple[np.ndarray, np.ndarray]:
-    """(steps, values) of a tag; a step logged twice (a resumed run repeating the steps
-    after its last checkpoint) keeps its latest value."""
+def _scalars(accumulator: EventAccumulator, tag: str) -> dict[int, float]:
+    """step → value of a tag; a step logged twice (a resumed run repeating the steps after
+    its last checkpoint) keeps its latest value."""
     by_step: dict[int, tuple[float, float]] = {}
     for event in accumulator.Scalars(tag):
         if event.step not in by_step or event.wall_time >= by_step[event.step][0]:
             by_step[event.step] = (event.wall_time, event.value)
-    steps = np.array(sorted(by_step), dtype=np.int64)
-    return steps, np.array([by_step[s][1] for s in steps], dtype=np.float64)
+    return {step: value for step, (_, value) in by_step.items()}
 
 
-def load_run(run_dir: Path) -> Run | None:
-    """The run's success curve, or None when it has no ``eval/success_rate`` yet."""
-    accumulator = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
-    accumulator.Reload()
-    if SUCCESS_TAG not in accumulator.Tags()["scalars"]:
+def load_run(variant: str, name: str, source: Path) -> Run | None:
+    """A run's evaluations, or None when it has none yet."""
+    if source.is_file():
+        rows = read_evaluations(source)
+    else:
+        accumulator = EventAccumulator(str(source), size_guidance={"scalars": 0})
+        accumulator.Reload()
+        present = accumulator.Tags()["scalars"]
+        if TAGS["success_rate"] not in present:
+            return None
+        columns = {
+            column: _scalars(accumulator, tag) if tag in present else {}
+            for column, tag in TAGS.items()
+        }
+        rows = [
+            {
+                "step": step,
+                **{column: values.get(step, math.nan) for column, values in columns.items()},
+            }
+            for step in sorted(columns["success_rate"])
+        ]
+    if not rows:
         return None
-    steps, success = _scalars(accumulator, SUCCESS_TAG)
-    wall_clock = math.nan
-    if ELAPSED_TAG in accumulator.Tags()["scalars"]:
-        elapsed_steps, elapsed = _scalars(accumulator, ELAPSED_TAG)
-        if elapsed_steps[-1] > 0:
-            wall_clock = float(elapsed[-1] / elapsed_steps[-1] * 100_000)
-    return Run(run_dir, variant_of(run_dir), steps, success, wall_clock)
+    rows.sort(key=lambda row: row["step"])
+    evaluations = {
+        column: np.array(
+            [row[column] for row in rows], dtype=np.int64 if column == "step" else float
+        )
+        for column in EVALUATION_COLUMNS
+    }
+    return Run(variant, name, evaluations)
 
 
-def align(runs: list[Run]) -> tuple[np.ndarray, np.ndarray]:
-    """Success of each run on the union of their eval steps: (steps (T,), values (R, T)).
-
-    Between a run's own evaluations its curve is interpolated linearly; outside its
-    range it is NaN, so a shorter seed does not pretend to have been evaluated later."""
-    steps = np.unique(np.concatenate([run.steps for run in runs]))
-    values = np.full((len(runs), len(steps)), np.nan)
-    for row, run in enumerate(runs):
-        inside = (steps >= run.steps[0]) & (steps <= run.steps[-1])
-        values[row, inside] = np.interp(steps[inside], run.steps, run.success)
-    return steps, values
-
-
-def bootstrap_band(
-    values: np.ndarray, confidence: float = 0.95, resamples: int = 2000, seed: int = 0
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean over runs (axis 0) and a percentile-bootstrap band over resampled runs,
-    per column, ignoring NaN (runs not evaluated at that step)."""
-    rng = np.random.default_rng(seed)
-    mean = np.full(values.shape[1], np.nan)
-    low, high = mean.copy(), mean.copy()
-    tail = (1 - confidence) / 2 * 100
-    for column in range(values.shape[1]):
-        present = values[~np.isnan(values[:, column]), column]
-        if not present.size:
-            continue
-        mean[column] = present.mean()
-        picks = rng.integers(0, present.size, (resamples, present.size))
-        means = present[picks].mean(axis=1)
-        low[column], high[column] = np.percentile(means, [tail, 100 - tail])
-    return mean, low, high
+def common_budget(runs: list[Run]) -> tuple[float, float]:
+    """(start, end): the steps every run has been evaluated over."""
+    start = max(float(run.steps[0]) for run in runs)
+    end = min(float(run.steps[-1]) for run in runs)
+    if start > end:
+        raise ValueError(
+            f"the runs share no evaluated steps (latest first evaluation {start:.0f}, "
+            f"earliest last evaluation {end:.0f})"
+        )
+    return start, end
 
 
-def summarise(variant: str, runs: list[Run], threshold: float) -> dict:
-    reach = np.array([run.steps_to(threshold) for run in runs])
-    reached = reach[~np.isnan(reach)]
-    finals = np.array([run.final_success for run in runs])
-    wall_clock = np.array([run.wall_clock_s_per_100k for run in runs])
+def _interval_estimates(scores, func, reps: int, seed: int):
+    """rliable's stratified bootstrap: (point estimate, (low, high)), reproducible."""
+    from rliable import library as rly
+
+    with warnings.catch_warnings():
+        # rliable 1.2 hands arch its RandomState through a keyword arch has deprecated; the
+        # RandomState is what makes the intervals reproducible.
+        warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+        points, intervals = rly.get_interval_estimates(
+            {"x": scores}, func, reps=reps, random_state=np.random.RandomState(seed)
+        )
+    return points["x"], intervals["x"]
+
+
+def _iqm(scores: np.ndarray) -> np.ndarray:
+    from rliable import metrics
+
+    return np.array([metrics.aggregate_iqm(scores)])
+
+
+def run_scores(runs: list[Run], threshold: float, budget: tuple[float, float]) -> dict:
+    """Per-run figures over the common budget, (R,) each; censored steps count as its end."""
+    start, end = budget
+    reach = np.array([run.steps_to(threshold, end) for run in runs])
     return {
-        "variant": variant,
-        "seeds": len(runs),
-        "final_success": float(finals.mean()),
-        "final_success_std": float(finals.std(ddof=1)) if len(runs) > 1 else 0.0,
-        "auc": float(np.mean([run.auc for run in runs])),
-        "threshold": threshold,
-        "reached": f"{reached.size}/{len(runs)}",
-        "steps_to_threshold": float(np.median(reached)) if reached.size else math.nan,
-        "steps_to_threshold_min": float(reached.min()) if reached.size else math.nan,
-        "steps_to_threshold_max": float(reached.max()) if reached.size else math.nan,
-        "wall_clock_s_per_100k": (
-            float(np.nanmean(wall_clock)) if not np.isnan(wall_clock).all() else math.nan
-        ),
+        "steps_to_threshold": np.where(np.isnan(reach), end, reach),
+        "reached": int(np.sum(~np.isnan(reach))),
+        "auc": np.array([run.auc(start, end) for run in runs]),
+        "final_success": np.array([float(run.success_at(end)) for run in runs]),
     }
 
 
+def summarise(
+    variant: str,
+    runs: list[Run],
+    threshold: float,
+    budget: tuple[float, float],
+    baseline: tuple[str, np.ndarray] | None,
+    reps: int,
+    seed: int = 0,
+) -> dict:
+    scores = run_scores(runs, threshold, budget)
+    row: dict = {
+        "variant": variant,
+        "seeds": len(runs),
+        "budget_start_steps": budget[0],
+        "budget_steps": budget[1],
+        "threshold": threshold,
+        "reached": f"{scores['reached']}/{len(runs)}",
+    }
+    for metric in METRICS:
+        values = scores[metric]
+        point, (low, high) = _interval_estimates(values[:, None], _iqm, reps, seed)
+        row.update(
+            {
+                f"{metric}_iqm": float(point[0]),
+                f"{metric}_low": float(low[0]),
+                f"{metric}_high": float(high[0]),
+                f"{metric}_mean": float(values.mean()),
+            }
+        )
+    if baseline is not None:
+        from rliable import metrics
+
+        name, baseline_auc = baseline
+        point, (low, high) = _interval_estimates(
+            (scores["auc"][:, None], baseline_auc[:, None]),
+            metrics.probability_of_improvement,
+            reps,
+            seed,
+        )
+        row.update(
+            {
+                f"p_improvement_vs_{name}": float(point),
+                f"p_improvement_vs_{name}_low": float(low[0]),
+                f"p_improvement_vs_{name}_high": float(high[0]),
+            }
+        )
+    wall_clock = np.array([run.wall_clock_s_per_100k for run in runs])
+    row["wall_clock_s_per_100k"] = (
+        float(np.nanmean(wall_clock)) if not np.isnan(wall_clock).all() else math.nan
+    )
+    return row
+
+
+def iqm_curve(runs: list[Run], reps: int, seed: int = 0):
+    """(steps, IQM, low, high) of success over the evaluated steps that all ``runs`` reach,
+    each run interpolated between its own evaluations."""
+    start, end = common_budget(runs)
+    steps = np.unique(np.concatenate([run.steps for run in runs]))
+    steps = steps[(steps >= start) & (steps <= end)]
+    values = np.stack([run.success_at(steps) for run in runs])
+
+    def per_step(scores: np.ndarray) -> np.ndarray:
+        return np.array([_iqm(scores[:, column])[0] for column in range(scores.shape[1])])
+
+    point, (low, high) = _interval_estimates(values, per_step, reps, seed)
+    return steps, point, low, high
+
+
 def plot_learning_curves(
-    variants: dict[str, list[Run]], threshold: float, path: Path, confidence: float
+    variants: dict[str, list[Run]], threshold: float, budget: float, path: Path, reps: int
 ) -> None:
     import matplotlib
 
@@ -187,65 +301,148 @@ def plot_learning_curves(
     figure, axes = plt.subplots(figsize=(7, 4.5), dpi=120)
     colours = plt.get_cmap("tab10")
     for index, (variant, runs) in enumerate(variants.items()):
-        steps, values = align(runs)
-        mean, low, high = bootstrap_band(values, confidence)
+        steps, iqm, low, high = iqm_curve(runs, reps)
         colour = colours(index % 10)
-        axes.plot(steps, mean, color=colour, label=f"{variant} ({len(runs)} seeds)")
+        axes.plot(steps, iqm, color=colour, marker=".", label=f"{variant} ({len(runs)} seeds)")
         axes.fill_between(steps, low, high, color=colour, alpha=0.2, linewidth=0)
     axes.axhline(threshold, color="grey", linestyle=":", linewidth=1)
+    axes.axvline(budget, color="grey", linestyle="--", linewidth=1, label="common budget")
     axes.set_xlabel("env steps")
     axes.set_ylabel("eval success rate (sparse)")
     axes.set_ylim(-0.02, 1.02)
-    axes.set_title(f"mean and {confidence:.0%} bootstrap band over seeds")
+    axes.set_title("IQM over seeds, 95% stratified-bootstrap band")
     axes.grid(alpha=0.3)
-    axes.legend(loc="lower right")
+    axes.legend(loc="upper left", fontsize="small")
     figure.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
         figure.savefig(tmp)
     plt.close(figure)
 
 
-def write_tables(rows: list[dict], markdown_path: Path, csv_path: Path) -> None:
-    with atomic_path(markdown_path) as tmp:
-        tmp.write_text(format_table(rows, COLUMNS) + "\n")
+def _round(value):
+    # Scalars from TensorBoard are float32: 6 significant digits is all they hold.
+    return float(f"{value:.6g}") if isinstance(value, float) else value
+
+
+def _with_interval(row: dict, key: str, digits: str, point: str = "_iqm") -> str:
+    """``point [low, high]`` of the figure ``key`` of a summary row."""
+    point, low, high = row[key + point], row[f"{key}_low"], row[f"{key}_high"]
+    return f"{point:{digits}} [{low:{digits}}, {high:{digits}}]"
+
+
+def write_tables(
+    rows: list[dict], baseline: str | None, markdown_path: Path, csv_path: Path
+) -> None:
     with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
-        # Scalars come back from TensorBoard as float32; 6 digits is all they hold.
-        writer.writerows(
-            {
-                key: round(value, 6) if isinstance(value, float) else value
-                for key, value in row.items()
-            }
-            for row in rows
-        )
+        writer.writerows({key: _round(value) for key, value in row.items()} for row in rows)
+
+    threshold, budget = rows[0]["threshold"], rows[0]["budget_steps"]
+    readable = []
+    for row in rows:
+        cells = {
+            "variant": row["variant"],
+            "seeds": row["seeds"],
+            f"reached {threshold:g}": row["reached"],
+            f"steps to {threshold:g}, IQM [95% CI]": _with_interval(
+                row, "steps_to_threshold", ".0f"
+            ),
+            "mean": f"{row['steps_to_threshold_mean']:.0f}",
+            "AUC, IQM [95% CI]": _with_interval(row, "auc", ".3f"),
+            "AUC mean": f"{row['auc_mean']:.3f}",
+            "final success, IQM [95% CI]": _with_interval(row, "final_success", ".2f"),
+            "final mean": f"{row['final_success_mean']:.2f}",
+            "s per 100k": row["wall_clock_s_per_100k"],
+        }
+        key = f"p_improvement_vs_{baseline}"
+        if key in row:
+            cells[f"P(AUC > {baseline}) [95% CI]"] = _with_interval(row, key, ".2f", point="")
+        readable.append(cells)
+    notes = (
+        f"Common budget: env steps {rows[0]['budget_start_steps']:.0f}–{budget:.0f}, the steps "
+        "every run reached; AUC (mean success) and final success are taken over it. A run that "
+        f"never reaches {threshold:g} within it counts as {budget:.0f} steps (censored: the "
+        "figure is then a lower bound). IQM: interquartile mean over seeds; intervals: 95 % "
+        "stratified bootstrap (rliable)."
+    )
+    with atomic_path(markdown_path) as tmp:
+        tmp.write_text(format_table(readable, list(readable[0])) + "\n\n" + notes + "\n")
+
+
+def write_run_csv(run: Run, path: Path) -> None:
+    with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=EVALUATION_COLUMNS)
+        writer.writeheader()
+        for index in range(len(run.steps)):
+            writer.writerow(
+                {
+                    column: int(values[index]) if column == "step" else _round(float(values[index]))
+                    for column, values in run.evaluations.items()
+                }
+            )
+
+
+def compare(
+    paths: list[Path],
+    out: Path,
+    threshold: float = 0.9,
+    baseline: str = "ppo_state",
+    reps: int = 2000,
+) -> list[Path]:
+    """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
+    there is nothing to compare."""
+    variants: dict[str, list[Run]] = {}
+    for variant, name, source in find_runs(paths):
+        run = load_run(variant, name, source)
+        if run is not None:
+            variants.setdefault(variant, []).append(run)
+    if not variants:
+        raise ValueError(f"no runs with evaluations under {' '.join(map(str, paths))}")
+    every_run = [run for runs in variants.values() for run in runs]
+    budget = common_budget(every_run)
+    reference = None
+    if baseline in variants:
+        reference = (baseline, run_scores(variants[baseline], threshold, budget)["auc"])
+    rows = [
+        summarise(variant, runs, threshold, budget, reference, reps)
+        for variant, runs in variants.items()
+    ]
+    written = [out / "learning_curves.png", out / "summary.md", out / "summary.csv"]
+    plot_learning_curves(variants, threshold, budget[1], written[0], reps)
+    write_tables(rows, baseline if reference else None, written[1], written[2])
+    for run in every_run:
+        path = out / "runs" / run.variant / f"{run.name}.csv"
+        write_run_csv(run, path)
+        written.append(path)
+    print((out / "summary.md").read_text(), end="")
+    return written
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(
         prog="python -m src.cli compare",
-        description="Learning curves and a summary table from TensorBoard runs.",
+        description="Learning curves and a summary table of runs at a common step budget.",
     )
-    parser.add_argument("runs", nargs="+", type=Path, help="run directories, or folders above them")
+    parser.add_argument(
+        "runs", nargs="+", type=Path, help="run directories, per-run CSVs, or folders above them"
+    )
     parser.add_argument("--out", type=Path, default=Path("results"))
-    parser.add_argument("--threshold", type=float, default=0.95)
-    parser.add_argument("--confidence", type=float, default=0.95)
+    parser.add_argument("--threshold", type=float, default=0.9)
+    parser.add_argument(
+        "--baseline", type=str, default="ppo_state", help="variant for P(improvement)"
+    )
+    parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     args = parser.parse_args(argv)
-
-    variants: dict[str, list[Run]] = {}
-    for run_dir in find_run_dirs(args.runs):
-        run = load_run(run_dir)
-        if run is not None:
-            variants.setdefault(run.variant, []).append(run)
-    if not variants:
-        print(f"error: no runs with {SUCCESS_TAG} under {args.runs}", file=sys.stderr)
+    try:
+        written = compare(args.runs, args.out, args.threshold, args.baseline, args.reps)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"error: {error}", file=sys.stderr)
         return 1
-
-    rows = [summarise(variant, runs, args.threshold) for variant, runs in variants.items()]
-    out = args.out
-    written = [out / "learning_curves.png", out / "summary.md", out / "summary.csv"]
-    plot_learning_curves(variants, args.threshold, written[0], args.confidence)
-    write_tables(rows, written[1], written[2])
-    print(format_table(rows, COLUMNS))
-    print("wrote " + " ".join(str(path) for path in written))
+    runs = len(written) - 3
+    print(
+        "wrote "
+        + " ".join(map(str, written[:3]))
+        + f" and {runs} per-run CSVs in {args.out / 'runs'}"
+    )
     return 0

@@ -1,10 +1,19 @@
 import gymnasium as gym
 import gymnasium_robotics
+import mujoco
 import numpy as np
 import pytest
 
+from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert
 from src.kitchen.gl import configure_headless_gl
-from src.kitchen.render import KitchenRenderer
+from src.kitchen.render import (
+    DEFAULT_RENDER_PRESET,
+    KITCHEN_XML,
+    MESH_CACHE_ENV,
+    KitchenRenderer,
+    load_or_build_simplified_meshes,
+    mesh_cache_key,
+)
 from src.kitchen.state import (
     observation_to_qpos,
     observation_to_qvel,
@@ -13,6 +22,46 @@ from src.kitchen.state import (
 from src.utils.frames import frames_to_unit_range, unit_range_to_frames
 
 gym.register_envs(gymnasium_robotics)
+
+LITE_MIN_PSNR_DB = 28.0  # issue 9's bar for lite against full geometry at 64 px
+
+
+@pytest.fixture(scope="module", autouse=True)
+def private_mesh_cache(tmp_path_factory):
+    """Renderers made here cache simplified meshes in a tmp dir, never the user's."""
+    cache_dir = tmp_path_factory.mktemp("render_meshes")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(MESH_CACHE_ENV, str(cache_dir))
+        yield cache_dir
+
+
+@pytest.fixture(scope="module")
+def expert_observations():
+    """A handful of dataset-like states: the arm reaching, kettle and microwave moving."""
+    env = gym.make(
+        "FrankaKitchen-v1", robot_noise_ratio=0.0, object_noise_ratio=0.0, disable_env_checker=True
+    )
+    expert = KitchenExpert(env, SOLVABLE_TASKS)
+    observation, _ = env.reset(seed=1)
+    expert.reset(observation, rng=np.random.default_rng(1))
+    observations = [observation["observation"]]
+    for _ in range(240):
+        observation, *_ = env.step(expert.act(observation))
+        observations.append(observation["observation"])
+    env.close()
+    return np.stack(observations[::40])
+
+
+@pytest.fixture(scope="module")
+def lite():
+    with KitchenRenderer(image_size=64) as r:
+        yield r
+
+
+def _psnr(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """PSNR (dB) per frame of uint8 frames (N, H, W)."""
+    error = (frames.astype(float) - reference.astype(float)) ** 2
+    return 10 * np.log10(255.0**2 / error.mean(axis=(-2, -1)))
 
 
 @pytest.fixture(scope="module")
@@ -129,3 +178,106 @@ def test_headless_gl_respects_user_value(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     assert configure_headless_gl() == "egl"
+
+
+def test_lite_is_the_default_and_lighter(lite):
+    assert DEFAULT_RENDER_PRESET == "lite" and lite.preset_name == "lite"
+    original = mujoco.MjModel.from_xml_path(str(KITCHEN_XML))
+    assert lite.model.mesh_face.shape[0] < 0.2 * original.mesh_face.shape[0]
+    assert lite.model.vis.quality.numslices == 8
+
+
+def test_lite_matches_full_geometry(expert_observations, lite, renderer):
+    frames = lite.render_observations(expert_observations)
+    reference = renderer.render_observations(expert_observations)  # fast: same lighting
+    assert (_psnr(frames, reference) >= LITE_MIN_PSNR_DB).all()
+
+
+def test_lite_keeps_kinematics(expert_observations, lite):
+    original = mujoco.MjModel.from_xml_path(str(KITCHEN_XML))
+    assert (lite.model.nq, lite.model.nv, lite.model.nbody) == (
+        original.nq,
+        original.nv,
+        original.nbody,
+    )
+    original_data = mujoco.MjData(original)
+    for observation in expert_observations:
+        first = lite.render_observation(observation)
+        np.testing.assert_array_equal(first, lite.render_observation(observation))
+        original_data.qpos[:] = observation_to_qpos(observation)
+        original_data.qvel[:] = observation_to_qvel(observation)
+        mujoco.mj_forward(original, original_data)
+        np.testing.assert_array_equal(lite.data.xpos, original_data.xpos)
+        np.testing.assert_array_equal(lite.data.xquat, original_data.xquat)
+
+
+def _cache_files(cache_dir):
+    return sorted(path.name for path in cache_dir.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("damage", "reason"),
+    [
+        ("garbage", "cannot read"),
+        ("truncated", "cannot read"),
+        ("stale key", "its key does not match"),
+    ],
+)
+def test_corrupt_mesh_cache_is_rebuilt(tmp_path, damage, reason):
+    spec = mujoco.MjSpec.from_file(str(KITCHEN_XML))
+    built = load_or_build_simplified_meshes(spec, 0.05, tmp_path)
+    (cache_file,) = tmp_path.iterdir()
+    if damage == "garbage":
+        cache_file.write_bytes(b"not an npz")
+    elif damage == "truncated":
+        cache_file.write_bytes(cache_file.read_bytes()[:5000])
+    else:
+        with np.load(cache_file, allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+        np.savez(cache_file, **{**arrays, "key": np.array("stale")})
+    with pytest.warns(UserWarning, match=f"unusable: {reason}.*rebuilding"):
+        rebuilt = load_or_build_simplified_meshes(spec, 0.05, tmp_path)
+    assert rebuilt.keys() == built.keys()
+    for name, (vertices, faces) in built.items():
+        np.testing.assert_array_equal(rebuilt[name][0], vertices)
+        np.testing.assert_array_equal(rebuilt[name][1], faces)
+    assert _cache_files(tmp_path) == [cache_file.name]
+    with np.load(cache_file, allow_pickle=False) as archive:
+        assert str(archive["key"]) != "stale"
+
+
+def test_renderer_rebuilds_corrupt_cache_with_correct_frames(tmp_path, expert_observations, lite):
+    with KitchenRenderer(64, "lite", mesh_cache_dir=tmp_path) as first:
+        expected = first.render_observations(expert_observations)
+    np.testing.assert_array_equal(expected, lite.render_observations(expert_observations))
+    (cache_file,) = tmp_path.iterdir()
+    cache_file.write_bytes(b"\x00" * 1000)
+    with pytest.warns(UserWarning, match="unusable"):
+        rebuilt = KitchenRenderer(64, "lite", mesh_cache_dir=tmp_path)
+    with rebuilt:
+        np.testing.assert_array_equal(rebuilt.render_observations(expert_observations), expected)
+
+
+def test_failed_cache_write_leaves_no_partial_file(tmp_path, monkeypatch):
+    def write_half_then_fail(file, **arrays):
+        with open(file, "wb") as partial:
+            partial.write(b"PK\x03\x04 half an archive")
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(np, "savez", write_half_then_fail)
+    spec = mujoco.MjSpec.from_file(str(KITCHEN_XML))
+    with pytest.warns(UserWarning, match="could not write the render mesh cache"):
+        meshes = load_or_build_simplified_meshes(spec, 0.05, tmp_path)
+    assert meshes and all(len(faces) > 0 for _, faces in meshes.values())
+    assert _cache_files(tmp_path) == []
+
+
+def test_mesh_cache_key_follows_ratio_and_assets(tmp_path):
+    spec = mujoco.MjSpec.from_file(str(KITCHEN_XML))
+    mesh = next(m for m in spec.meshes if m.name == "link0_viz")
+    source = tmp_path / "link0.stl"
+    source.write_bytes((KITCHEN_XML.parent / spec.meshdir / mesh.file).read_bytes())
+    key = mesh_cache_key({"link0_viz": source}, 0.05)
+    assert key != mesh_cache_key({"link0_viz": source}, 0.1)
+    source.write_bytes(source.read_bytes() + b"\x00")
+    assert key != mesh_cache_key({"link0_viz": source}, 0.05)

@@ -59,7 +59,10 @@ def test_pixel_distance_batches_and_rejects_bad_input():
 def test_variants_step_and_pass_the_checker(tiny_predictor, goal_source, reward_type):
     env = _make(tiny_predictor, goal_source=goal_source, reward_type=reward_type)
     check_env(env.unwrapped, skip_render_check=True)
-    if goal_source != "none":  # SB3 takes any env with compute_reward for a goal env
+    # SB3 takes any env with compute_reward for a goal env, and checks the reward against
+    # the goal of the *next* observation. A "current" goal is renewed every step, so its
+    # pixel reward (towards the previous frame) can only match the goal the step had.
+    if goal_source != "none" and (goal_source, reward_type) != ("current", "pixel"):
         sb3_check_env(env.unwrapped, warn=False)
     observation, info = env.reset(seed=0)
     assert env.observation_space.contains(observation)
@@ -102,17 +105,26 @@ def test_her_batched_call_shape(tiny_predictor):
 
 
 def test_goal_interval(tiny_predictor):
-    env = _make(tiny_predictor, goal_source="current", goal_interval=3)
+    env = _make(tiny_predictor, goal_interval=3)
     observation, _ = env.reset(seed=2)
     goals = [observation["desired_goal"]]
-    frames = [observation["achieved_goal"]]
     for _ in range(6):
         observation, *_ = env.step(env.action_space.sample())
         goals.append(observation["desired_goal"])
-        frames.append(observation["achieved_goal"])
-    # "current" goals are the frame at the last refresh: steps 0, 3, 6.
+    # Dreams are renewed at steps 0, 3 and 6 and held in between.
     for t, goal in enumerate(goals):
-        np.testing.assert_array_equal(goal, frames[t - t % 3])
+        np.testing.assert_array_equal(goal, goals[t - t % 3])
+
+
+def test_current_goal_is_the_current_frame_every_step(tiny_predictor):
+    env = _make(tiny_predictor, goal_source="current", goal_interval=3)
+    renderer = env.unwrapped.renderer
+    observation, _ = env.reset(seed=2)
+    for _ in range(5):
+        true_frame = renderer.render_env(env.unwrapped.kitchen)[None]
+        np.testing.assert_array_equal(observation["achieved_goal"], true_frame)
+        np.testing.assert_array_equal(observation["desired_goal"], true_frame)
+        observation, *_ = env.step(env.action_space.sample())
 
 
 def test_same_seed_same_episode(tiny_predictor):
@@ -152,9 +164,105 @@ def test_wrong_size_and_bad_kwargs(tiny_predictor):
         data_config={"render_preset": "full", "image_size": SIZE},
     )  # fmt: skip
     with pytest.raises(ValueError, match="render_preset='full'"):
-        _make(trained_on_full)
+        _make(trained_on_full, render_preset="fast")
+    env = _make(trained_on_full)  # unset: the model's own preset
+    assert env.unwrapped.render_preset == env.unwrapped.renderer.preset_name == "full"
+    env.close()
     with pytest.raises(FileNotFoundError, match="no subgoal model"):
         _make(None, checkpoint="/nonexistent/model.safetensors")
+
+
+class RecordingPredictor:
+    """Delegates to a real predictor and records the tasks of every call."""
+
+    def __init__(self, predictor):
+        self.predictor = predictor
+        self.image_size = predictor.image_size
+        self.task_vocabulary = predictor.task_vocabulary
+        self.data_config = predictor.data_config
+        self.calls = []
+
+    def predict(self, frames, generator=None, tasks=None):
+        self.calls.append(None if tasks is None else list(tasks))
+        return self.predictor.predict(frames, generator=generator, tasks=tasks)
+
+
+@pytest.fixture(scope="module")
+def conditioned_predictor():
+    import torch
+    from conftest import TINY_NET
+
+    from src.diffusion.sampling import make_training_scheduler
+    from src.diffusion.unet import ConditionalUNet
+
+    torch.manual_seed(0)
+    net = ConditionalUNet(**TINY_NET, task_vocabulary=["kettle", "microwave", "light switch"])
+    return SubgoalPredictor(net, dict(make_training_scheduler().config), "cpu", steps=1)
+
+
+def _complete(env, task):
+    """Put ``task``'s object at its goal in the sim of a DreamerKitchenEnv: the next step
+    counts it done."""
+    from gymnasium_robotics.envs.franka_kitchen.kitchen_env import (
+        OBS_ELEMENT_GOALS,
+        OBS_ELEMENT_INDICES,
+    )
+
+    env.kitchen.data.qpos[OBS_ELEMENT_INDICES[task]] = OBS_ELEMENT_GOALS[task]
+
+
+def test_dreams_follow_the_first_task_not_yet_done(conditioned_predictor):
+    recording = RecordingPredictor(conditioned_predictor)
+    env = _make(recording, tasks_to_complete=["microwave", "kettle"], goal_interval=1)
+    assert env.unwrapped.subgoal_condition == "task"  # auto: the model knows tasks
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    assert recording.calls == [["microwave"], ["microwave"]]
+    _complete(env.unwrapped, "microwave")
+    *_, info = env.step(np.zeros(9))
+    assert info["tasks_completed"] == ["microwave"]
+    assert recording.calls[-1] == ["kettle"]
+    env.reset(seed=1)  # a new episode starts again from the first task
+    assert recording.calls[-1] == ["microwave"]
+    env.close()
+
+    unconditioned = RecordingPredictor(conditioned_predictor)
+    env = _make(unconditioned, subgoal_condition="none")
+    env.reset(seed=0)
+    assert unconditioned.calls == [None]
+    env.close()
+
+
+def test_task_condition_must_fit_the_model(tiny_predictor, conditioned_predictor):
+    with pytest.raises(ValueError, match="trained without tasks"):
+        _make(tiny_predictor, subgoal_condition="task")
+    assert _make(tiny_predictor).unwrapped.subgoal_condition == "none"
+    with pytest.raises(ValueError, match=r"not trained on task\(s\) \['slide cabinet'\]"):
+        _make(conditioned_predictor, tasks_to_complete=["kettle", "slide cabinet"])
+    with pytest.raises(ValueError, match="subgoal_condition"):
+        _make(conditioned_predictor, subgoal_condition="always")
+
+
+def test_batched_imagination_passes_each_envs_task(conditioned_predictor):
+    from src.envs.wrappers import make_dreamer_vec_env
+
+    recording = RecordingPredictor(conditioned_predictor)
+    venv = make_dreamer_vec_env(
+        n_envs=2,
+        env_kwargs={
+            "predictor": recording,
+            "goal_interval": 1,
+            "tasks_to_complete": ["microwave", "kettle"],
+        },
+        seed=0,
+        max_episode_steps=20,
+    )
+    venv.reset()
+    assert recording.calls == [["microwave", "microwave"]]
+    _complete(venv.venv.envs[1].unwrapped, "microwave")
+    venv.step(np.zeros((2, 9)))
+    assert recording.calls[-1] == ["microwave", "kettle"]
+    venv.close()
 
 
 class CountingPredictor:
@@ -165,9 +273,9 @@ class CountingPredictor:
         self.image_size = predictor.image_size
         self.batches = []
 
-    def predict(self, frames, generator=None):
+    def predict(self, frames, generator=None, tasks=None):
         self.batches.append(len(frames))
-        return self.predictor.predict(frames, generator=generator)
+        return self.predictor.predict(frames, generator=generator, tasks=tasks)
 
 
 def test_vec_env_imagines_in_one_batch(tiny_predictor):

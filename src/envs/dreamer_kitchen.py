@@ -2,8 +2,9 @@
 
 Each observation carries the current frame ``achieved_goal`` (I_t) and a subgoal frame
 ``desired_goal`` (Î_t): what the diffusion model imagines the view will look like k
-steps ahead (``goal_source="diffusion"``), the current frame itself (``"current"``,
-the ablation without imagination), or nothing (``"none"``, state only). The dense
+steps ahead (``goal_source="diffusion"``), toward the task in progress when the model
+is task-conditioned; the current frame itself, every step (``"current"``, the ablation
+without imagination); or nothing (``"none"``, state only). The dense
 reward is the paper's −‖I_{t+1} − Î_t‖₂ / √(H·W); the kitchen's sparse task reward and
 ``is_success`` are always in ``info``, so every variant is scored on the same metric.
 """
@@ -21,7 +22,7 @@ from gymnasium import spaces
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
 
 from src.envs.rewards import pixel_distance
-from src.kitchen.render import KitchenRenderer, get_preset
+from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
 from src.kitchen.state import OBS_DIM
 from src.kitchen.tasks import validate_tasks
 
@@ -32,11 +33,16 @@ DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "subg
 # horizon the model was trained for to reach it.
 DEFAULT_GOAL_INTERVAL = 5
 DEFAULT_IMAGE_SIZE = 64
+DEFAULT_TASKS = ("kettle",)  # the paper's headline task
 # How subgoals are imagined unless the caller says otherwise (chosen with bench sampler
 # and bench env; see the README).
 DEFAULT_SAMPLER = "ddim"
 DEFAULT_SAMPLER_STEPS = 5
 DEFAULT_PRECISION = "bf16"
+DEFAULT_GUIDANCE_SCALE = 1.0
+# "task": dream toward the task in progress (the first requested task not yet done);
+# "none": the model's unconditioned dream; "auto": "task" when the model knows tasks.
+SUBGOAL_CONDITIONS = ("auto", "task", "none")
 # make() kwargs of this env → arguments of load_subgoal_predictor.
 PREDICTOR_KWARGS = {
     "checkpoint": "checkpoint",
@@ -44,6 +50,7 @@ PREDICTOR_KWARGS = {
     "sampler": "sampler",
     "sampler_steps": "steps",
     "sampler_precision": "precision",
+    "guidance_scale": "guidance_scale",
 }
 
 
@@ -51,16 +58,18 @@ class DreamerKitchenEnv(gym.Env):
     """FrankaKitchen-v1 + current frame + imagined subgoal + pixel reward.
 
     ``predictor`` (any object with ``image_size`` and ``predict(uint8 (B, H, W),
-    generator) → uint8 (B, H, W)``) replaces loading ``checkpoint``; with
+    generator, tasks=None) → uint8 (B, H, W)``) replaces loading ``checkpoint``; with
     ``external_imagination=True`` the env holds no model and a vectorised wrapper
-    supplies subgoals in one batch for all envs (see :meth:`goal_due`, :meth:`set_goal`).
+    supplies subgoals in one batch for all envs (see :meth:`goal_due`,
+    :meth:`subgoal_task`, :meth:`set_goal`). ``render_preset`` defaults to the one the
+    model was trained on (else the project's default).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 12}
 
     def __init__(
         self,
-        tasks_to_complete: Sequence[str] = ("kettle",),
+        tasks_to_complete: Sequence[str] = DEFAULT_TASKS,
         goal_source: str = "diffusion",
         goal_interval: int = DEFAULT_GOAL_INTERVAL,
         reward_type: str = "pixel",
@@ -68,11 +77,13 @@ class DreamerKitchenEnv(gym.Env):
         sparse_reward_scale: float = 1.0,
         include_state: bool = True,
         image_size: int | None = None,
-        render_preset: str = "fast",
+        render_preset: str | None = None,
         checkpoint: str | None = None,
         sampler: str = DEFAULT_SAMPLER,
         sampler_steps: int = DEFAULT_SAMPLER_STEPS,
         sampler_precision: str = DEFAULT_PRECISION,
+        subgoal_condition: str = "auto",
+        guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
         device: str = "cpu",
         robot_noise_ratio: float = 0.01,
         object_noise_ratio: float = 0.0005,
@@ -96,7 +107,10 @@ class DreamerKitchenEnv(gym.Env):
             raise ValueError(f"goal_interval must be an int ≥ 1, got {goal_interval!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        get_preset(render_preset)
+        if subgoal_condition not in SUBGOAL_CONDITIONS:
+            raise ValueError(
+                f"subgoal_condition must be one of {SUBGOAL_CONDITIONS}, got {subgoal_condition!r}"
+            )
         self.goal_source = goal_source
         self.goal_interval = goal_interval
         self.reward_type = reward_type
@@ -109,23 +123,29 @@ class DreamerKitchenEnv(gym.Env):
         self.predictor = None
         if goal_source == "diffusion" and not external_imagination:
             self.predictor = predictor or load_subgoal_predictor(
-                checkpoint, device, sampler, sampler_steps, sampler_precision
+                checkpoint, device, sampler, sampler_steps, sampler_precision, guidance_scale
             )
-        model_size = getattr(self.predictor or predictor, "image_size", None)
-        if image_size is None:
-            image_size = model_size or DEFAULT_IMAGE_SIZE
-        if model_size is not None and image_size != model_size:
-            raise ValueError(
-                f"image_size={image_size} but the subgoal model imagines {model_size}x{model_size} "
-                f"frames; leave image_size unset or pass image_size={model_size}"
+        model = self.predictor or predictor
+        if model is not None:
+            check_model_fit(
+                model,
+                {
+                    "tasks_to_complete": self.tasks,
+                    "goal_source": goal_source,
+                    "image_size": image_size,
+                    "render_preset": render_preset,
+                    "subgoal_condition": subgoal_condition,
+                },
             )
-        self.image_size = image_size
-        model_preset = getattr(self.predictor or predictor, "data_config", {}).get("render_preset")
-        if model_preset is not None and model_preset != render_preset:
-            raise ValueError(
-                f"render_preset={render_preset!r} but the subgoal model was trained on "
-                f"{model_preset!r} frames; pass render_preset={model_preset!r}"
-            )
+        self.image_size = image_size or getattr(model, "image_size", None) or DEFAULT_IMAGE_SIZE
+        model_preset = getattr(model, "data_config", {}).get("render_preset")
+        self.render_preset = render_preset or model_preset or DEFAULT_RENDER_PRESET
+        get_preset(self.render_preset)
+        if subgoal_condition == "auto":
+            known = getattr(model, "task_vocabulary", None) is not None
+            subgoal_condition = "task" if known else "none"
+        self.subgoal_condition = subgoal_condition
+        image_size = self.image_size
 
         self.kitchen = KitchenEnv(
             tasks_to_complete=list(self.tasks),
@@ -135,7 +155,7 @@ class DreamerKitchenEnv(gym.Env):
         )
         self.action_space = self.kitchen.action_space
         self.renderer = (
-            KitchenRenderer(image_size, render_preset) if goal_source != "none" else None
+            KitchenRenderer(image_size, self.render_preset) if goal_source != "none" else None
         )
 
         frame_space = spaces.Box(0, 255, shape=(1, image_size, image_size), dtype=np.uint8)
@@ -150,16 +170,29 @@ class DreamerKitchenEnv(gym.Env):
         self._frame: np.ndarray | None = None
         self._goal: np.ndarray | None = None
         self._steps_since_goal = 0
+        self._completed: list[str] = []
         self._generator = torch.Generator()
         self._view_renderer: KitchenRenderer | None = None
 
     # -- subgoals ----------------------------------------------------------------------
 
     def goal_due(self) -> bool:
-        """Is a new subgoal owed now (at reset, then every ``goal_interval`` steps)?"""
-        return self.goal_source != "none" and (
-            self._goal is None or self._steps_since_goal >= self.goal_interval
-        )
+        """Is a new subgoal owed now? At reset, then every ``goal_interval`` steps; every
+        step for ``goal_source="current"``, whose goal is the current frame I_t."""
+        if self.goal_source == "none":
+            return False
+        if self.goal_source == "current":
+            return True
+        return self._goal is None or self._steps_since_goal >= self.goal_interval
+
+    def current_task(self) -> str | None:
+        """The first requested task that is not done yet (None once all are done)."""
+        return next((task for task in self.tasks if task not in self._completed), None)
+
+    def subgoal_task(self) -> str | None:
+        """The task the next dream is conditioned on: :meth:`current_task` with
+        ``subgoal_condition="task"``, else None (an unconditioned dream)."""
+        return self.current_task() if self.subgoal_condition == "task" else None
 
     def set_goal(self, goal: np.ndarray) -> None:
         """Install a subgoal frame, uint8 (H, W) or (1, H, W), made outside the env."""
@@ -173,7 +206,12 @@ class DreamerKitchenEnv(gym.Env):
         if self.goal_source == "current":
             self.set_goal(self._frame)
         elif not self.external_imagination:
-            imagined = self.predictor.predict(self._frame, generator=self._generator)
+            task = self.subgoal_task()
+            imagined = self.predictor.predict(
+                self._frame,
+                generator=self._generator,
+                tasks=[task] if self.subgoal_condition == "task" else None,
+            )
             self.set_goal(imagined)
 
     # -- Gymnasium API -----------------------------------------------------------------
@@ -186,6 +224,7 @@ class DreamerKitchenEnv(gym.Env):
         self._generator.manual_seed(int(self.np_random.integers(2**63)))
         self._goal = None
         self._steps_since_goal = 0
+        self._completed = []
         self._update_frame()
         self._refresh_goal()
         info = {"is_success": False, "tasks_to_complete": list(self.tasks)}
@@ -196,6 +235,7 @@ class DreamerKitchenEnv(gym.Env):
         previous_goal = self._goal
         self._update_frame()
         self._steps_since_goal += 1
+        self._completed = list(kitchen_info["episode_task_completions"])
         info = {
             "is_success": len(kitchen_info["episode_task_completions"]) == len(self.tasks),
             "sparse_reward": float(sparse_reward),
@@ -231,7 +271,7 @@ class DreamerKitchenEnv(gym.Env):
         if not panels:
             # State-only envs render nothing per step; a view renderer is made once, here.
             if self._view_renderer is None:
-                self._view_renderer = KitchenRenderer(DEFAULT_IMAGE_SIZE, "fast")
+                self._view_renderer = KitchenRenderer(DEFAULT_IMAGE_SIZE, self.render_preset)
             panels = [self._view_renderer.render_env(self.kitchen)]
         gray = np.concatenate(panels, axis=1)
         return np.repeat(gray[:, :, None], 3, axis=2)
@@ -268,12 +308,50 @@ def _sparse_from_info(info, shape: tuple[int, ...]) -> np.ndarray:
     return np.asarray(values, np.float32).reshape(shape)
 
 
+def check_model_fit(model: Any, kwargs: dict[str, Any]) -> None:
+    """Raise a ``ValueError`` naming the kwarg when the env ``kwargs`` (the make()
+    kwargs of this env) do not fit the subgoal ``model``: its frame size, the render
+    preset it was trained on, and for task-conditioned dreams the tasks it knows."""
+    size = getattr(model, "image_size", None)
+    image_size = kwargs.get("image_size")
+    if size is not None and image_size is not None and image_size != size:
+        raise ValueError(
+            f"image_size={image_size} but the subgoal model imagines {size}x{size} "
+            f"frames; leave image_size unset or pass image_size={size}"
+        )
+    model_preset = getattr(model, "data_config", {}).get("render_preset")
+    render_preset = kwargs.get("render_preset")
+    if model_preset is not None and render_preset is not None and render_preset != model_preset:
+        raise ValueError(
+            f"render_preset={render_preset!r} but the subgoal model was trained on "
+            f"{model_preset!r} frames; pass render_preset={model_preset!r} or leave it unset"
+        )
+    vocabulary = getattr(model, "task_vocabulary", None)
+    condition = kwargs.get("subgoal_condition", "auto")
+    if condition == "auto":
+        condition = "task" if vocabulary is not None else "none"
+    if kwargs.get("goal_source", "diffusion") != "diffusion" or condition != "task":
+        return
+    if vocabulary is None:
+        raise ValueError(
+            "subgoal_condition='task' needs a task-conditioned subgoal model, and this one "
+            "was trained without tasks; pass subgoal_condition='none'"
+        )
+    unknown = [t for t in kwargs.get("tasks_to_complete", DEFAULT_TASKS) if t not in vocabulary]
+    if unknown:
+        raise ValueError(
+            f"the subgoal model was not trained on task(s) {unknown} (it knows {vocabulary}); "
+            "pass subgoal_condition='none' to dream without a task"
+        )
+
+
 def load_subgoal_predictor(
     checkpoint: str | None = None,
     device: str = "cpu",
     sampler: str = DEFAULT_SAMPLER,
     steps: int = DEFAULT_SAMPLER_STEPS,
     precision: str = DEFAULT_PRECISION,
+    guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
 ):
     """The subgoal model at ``checkpoint`` (default: the shipped one), with a clear error
     when it is not there."""
@@ -289,5 +367,10 @@ def load_subgoal_predictor(
         )
         raise FileNotFoundError(f"no subgoal model at {path}: {hint}")
     return SubgoalPredictor.from_checkpoint(
-        path, device=device, sampler=sampler, steps=steps, precision=precision
+        path,
+        device=device,
+        sampler=sampler,
+        steps=steps,
+        precision=precision,
+        guidance_scale=guidance_scale,
     )

@@ -88,8 +88,9 @@ class BatchedImagination(VecEnvWrapper):
 
     The wrapped envs are ``DreamerKitchen-v0`` made with ``external_imagination=True``;
     after every reset and step this wrapper asks which envs owe a subgoal
-    (``goal_due``), predicts them from their current frames, and installs them
-    (``set_goal``) before the observation goes on to the agent.
+    (``goal_due``), predicts them from their current frames, each toward its own
+    env's task in progress when the envs dream task-conditioned (``subgoal_task``), and
+    installs them (``set_goal``) before the observation goes on to the agent.
     """
 
     def __init__(self, venv: VecEnv, predictor, seed: int = 0) -> None:
@@ -98,6 +99,7 @@ class BatchedImagination(VecEnvWrapper):
             raise ValueError("BatchedImagination needs envs made with external_imagination=True")
         self.predictor = predictor
         self.generator = torch.Generator().manual_seed(seed)
+        self.task_conditioned = all(c == "task" for c in venv.get_attr("subgoal_condition"))
 
     def seed(self, seed: int | None = None):
         if seed is not None:
@@ -108,7 +110,14 @@ class BatchedImagination(VecEnvWrapper):
         due = np.flatnonzero(self.venv.env_method("goal_due"))
         if due.size:
             frames = observations["achieved_goal"][due, 0]
-            goals = self.predictor.predict(np.ascontiguousarray(frames), generator=self.generator)
+            tasks = (
+                self.venv.env_method("subgoal_task", indices=due.tolist())
+                if self.task_conditioned
+                else None
+            )
+            goals = self.predictor.predict(
+                np.ascontiguousarray(frames), generator=self.generator, tasks=tasks
+            )
             for index, goal in zip(due, goals, strict=True):
                 self.venv.env_method("set_goal", goal, indices=[int(index)])
                 observations["desired_goal"][index, 0] = goal
@@ -136,7 +145,11 @@ def make_dreamer_vec_env(
     from stable_baselines3.common.env_util import make_vec_env
 
     from src.envs import make_dreamer_kitchen
-    from src.envs.dreamer_kitchen import PREDICTOR_KWARGS, load_subgoal_predictor
+    from src.envs.dreamer_kitchen import (
+        PREDICTOR_KWARGS,
+        check_model_fit,
+        load_subgoal_predictor,
+    )
 
     kwargs = dict(env_kwargs or {})
     if max_episode_steps is not None:
@@ -147,12 +160,15 @@ def make_dreamer_vec_env(
             **{arg: kwargs[key] for key, arg in PREDICTOR_KWARGS.items() if key in kwargs}
         )
         kwargs["external_imagination"] = True
+        # The envs hold no model: what they would read from it is settled here.
+        check_model_fit(predictor, kwargs)
         kwargs.setdefault("image_size", predictor.image_size)
-        if kwargs["image_size"] != predictor.image_size:
-            raise ValueError(
-                f"image_size={kwargs['image_size']} but the subgoal model imagines "
-                f"{predictor.image_size} px frames"
-            )
+        model_preset = getattr(predictor, "data_config", {}).get("render_preset")
+        if model_preset is not None:
+            kwargs.setdefault("render_preset", model_preset)
+        if kwargs.get("subgoal_condition", "auto") == "auto":
+            conditioned = getattr(predictor, "task_vocabulary", None) is not None
+            kwargs["subgoal_condition"] = "task" if conditioned else "none"
     venv = make_vec_env(
         # A module-level factory, not the id: subprocess workers unpickle it by name,
         # which imports src.envs and so registers the id there too.

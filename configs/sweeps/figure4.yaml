@@ -1,0 +1,44 @@
+# The paper's Figure 4, done with enough seeds to say something (issue 11): does
+# dreaming make PPO learn the kettle faster than PPO on the state alone?
+#
+#   python -m src.cli sweep --config configs/sweeps/figure4.yaml [--address HOST:6379]
+#
+# - The paper's three PPO curves, 5 seeds each: ppo_state, ppo_image, ppo_dreamer (DESIGN.md:
+#   seeds differ by 2-5x, so a claim needs ≥ 5 seeds and intervals).
+# - The ablations that take ppo_dreamer apart, 3 seeds each: ppo_dreamer_input (subgoal
+#   as input, sparse reward), ppo_dreamer_reward (pixel reward, no subgoal in the input),
+#   ppo_dreamer_sparse (pixel + sparse reward); each config's header says what it isolates.
+# - The off-policy pair, 2 seeds each as in the paper: sac_state, sac_her_dreamer.
+# - Kettle, 280-step episodes, the paper's PPO hyperparameters, subgoals from the shipped
+#   default model: all as in the configs, so no overrides here. 150k env steps each
+#   (PPO runs finish their last 2,048-step rollout: 151,552), evaluated every 16,384 steps
+#   on 10 episodes, ≤ 20 % of the training steps (see the configs).
+# - Each trial holds one CPU: on this 2-core machine two trials run at once. Rerun the
+#   command to continue after an interruption: finished runs are skipped, interrupted ones
+#   resume from their last checkpoint (every 10k steps).
+# - Results: results/figure4/ (learning_curves.png, summary.md/.csv, runs/<variant>/seed<k>.csv,
+#   sweep.yaml, commit.txt); full runs and checkpoints stay in runs/, out of git.
+study: figure4
+total_timesteps: 150000
+variants:
+  - config: configs/rl/ppo_state.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_image.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_dreamer.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_dreamer_input.yaml
+    seeds: [0, 1, 2]
+  - config: configs/rl/ppo_dreamer_reward.yaml
+    seeds: [0, 1, 2]
+  - config: configs/rl/ppo_dreamer_sparse.yaml
+    seeds: [0, 1, 2]
+  - config: configs/rl/sac_state.yaml
+    seeds: [0, 1]
+  - config: configs/rl/sac_her_dreamer.yaml
+    seeds: [0, 1]
+cpus_per_trial: 1
+output_root: runs
+results_dir: results
+threshold: 0.9
+baseline: ppo_state

@@ -1,0 +1,288 @@
+"""``python -m src.cli sweep --config configs/sweeps/<name>.yaml [--address ADDR]``: a
+study of (variant × seed) training runs on Ray Tune, then ``compare``.
+
+Read :func:`main` top to bottom. One YAML names the study, its variants (``rl`` configs)
+and seeds, the step budget and the overrides. Each (variant, seed) is one Tune trial that
+runs the ``rl`` command into ``<output_root>/<variant>/seed<k>/``, the same directory a
+plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side by side.
+
+- **Rerunning is safe.** A trial whose run has reached ``total_timesteps`` (its latest
+  checkpoint says so) is skipped; an interrupted one resumes from its last checkpoint
+  (``rl --resume true``). A sweep can so span several sessions or machines.
+- **Where it runs.** By default the command starts a local Ray with one CPU per core and
+  runs as many trials at once as ``cpus_per_trial`` allows. ``--address`` joins an
+  existing cluster instead: ``ray start --head`` on one host, ``ray start --address
+  HOST:6379`` on the others, then ``sweep --address HOST:6379`` on any of them. Every
+  host needs this checkout at the same path with the same venv, and ``output_root`` on a
+  filesystem they share (or copy the run directories together before ``compare``).
+- **What it leaves.** Each trial's output goes to ``rl.log`` in its run directory; Ray
+  Tune's own experiment state to ``ray_storage`` (default ``~/ray_results/<study>``),
+  out of the repository; Ray's session files to ``/tmp/ray``. The small results go to
+  ``<results_dir>/<study>/``: ``compare``'s outputs over the finished runs
+  (``learning_curves.png``, ``summary.md``, ``summary.csv``, ``runs/<variant>/seed<k>.csv``),
+  the sweep config that ran, overrides included (``sweep.yaml``), and the commit it ran
+  from (``commit.txt``).
+
+Paths in the YAML (variant configs, output_root, results_dir) are relative to the working
+directory, as for ``rl --config``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from contextlib import redirect_stderr, redirect_stdout
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from jsonargparse import ActionConfigFile, ArgumentError, ArgumentParser
+
+from src.rl.callbacks import load_latest_checkpoint
+from src.rl.config import parse_config
+from src.utils.io import atomic_path
+from src.utils.report import format_table
+
+REPO = Path(__file__).resolve().parents[2]
+TRIAL_LOG = "rl.log"
+# rl options that the sweep sets for each trial.
+TRIAL_KEYS = ("config", "seed", "total_timesteps", "output_dir", "resume", "progress_bar")
+
+
+@dataclass
+class VariantSpec:
+    """One variant of a study: an ``rl`` config and the seeds to run it with."""
+
+    config: str
+    seeds: list[int]
+    # rl options for this variant only, by dotted key: {"env.n_envs": 2}.
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class SweepConfig:
+    study: str
+    variants: list[VariantSpec]
+    total_timesteps: int
+    # rl options for every trial, by dotted key (a variant's own overrides win).
+    overrides: dict[str, Any] = field(default_factory=dict)
+    # Ray CPUs each trial holds: with n cores, n / cpus_per_trial trials run at once.
+    cpus_per_trial: float = 1.0
+    output_root: str = "runs"
+    results_dir: str = "results"
+    # compare's options.
+    threshold: float = 0.9
+    baseline: str = "ppo_state"
+    bootstrap_reps: int = 2000
+    # Ray Tune's own experiment logs; default ~/ray_results.
+    ray_storage: str | None = None
+
+
+@dataclass
+class Trial:
+    variant: str
+    seed: int
+    run_dir: Path
+    argv: list[str]
+    # "finished" (skipped), "resume" or "new"; after the sweep "done" or "failed".
+    status: str
+    step: int = 0
+
+
+def build_parser() -> ArgumentParser:
+    parser = ArgumentParser(
+        prog="python -m src.cli sweep",
+        description="(variant × seed) rl runs on Ray Tune, then compare.",
+        exit_on_error=False,
+        allow_abbrev=False,
+    )
+    parser.add_argument("--config", action=ActionConfigFile, help="a sweep YAML file")
+    parser.add_class_arguments(SweepConfig)
+    parser.add_argument(
+        "--address", type=str | None, default=None, help="an existing Ray cluster to join"
+    )
+    return parser
+
+
+def _option(key: str, value: Any) -> list[str]:
+    # jsonargparse reads each value as YAML, and JSON is YAML: lists, bools and numbers
+    # arrive typed; strings go as they are.
+    return [f"--{key}", value if isinstance(value, str) else json.dumps(value)]
+
+
+def plan(config: SweepConfig) -> list[Trial]:
+    """Every trial of the study with its ``rl`` argv and what it owes; each argv is
+    parsed here, so a bad key fails before Ray starts (``ValueError`` naming it)."""
+    trials = []
+    for spec in config.variants:
+        overrides = {**config.overrides, **spec.overrides}
+        for key in overrides:
+            if key in TRIAL_KEYS:
+                raise ValueError(f"overrides: {key} is set by the sweep (study settings)")
+        for seed in spec.seeds:
+            argv = ["--config", str(Path(spec.config).resolve()), "--seed", str(seed)]
+            for key, value in overrides.items():
+                argv += _option(key, value)
+            try:
+                variant = parse_config(argv)[0].variant
+            except ValueError as error:
+                raise ValueError(f"{spec.config} (seed {seed}): {error}") from error
+            run_dir = (Path(config.output_root) / variant / f"seed{seed}").resolve()
+            argv += [
+                "--total_timesteps", str(config.total_timesteps),
+                "--output_dir", str(run_dir),
+                "--resume", "true",
+                "--progress_bar", "false",
+            ]  # fmt: skip
+            checkpoint = load_latest_checkpoint(run_dir)
+            step = checkpoint["step"] if checkpoint else 0
+            if checkpoint is None:
+                status = "new"
+            else:
+                status = "finished" if step >= config.total_timesteps else "resume"
+            trials.append(Trial(variant, seed, run_dir, argv, status, step))
+    names = [(trial.variant, trial.seed) for trial in trials]
+    if len(set(names)) != len(names):
+        raise ValueError("a (variant, seed) appears twice in the study")
+    return trials
+
+
+def run_trial(config: dict) -> None:
+    """One Tune trial: the ``rl`` command in the driver's working directory (Tune starts
+    trials in their own log directory), so relative paths in overrides resolve as typed.
+    Its output goes to ``rl.log`` in the run directory, not to the sweep's console, which
+    would interleave every trial's training tables."""
+    from ray import tune
+
+    from src.rl.train import main as rl_main
+
+    params = config["trial"]
+    os.chdir(params["cwd"])
+    run_dir = Path(params["run_dir"])
+    run_dir.mkdir(parents=True, exist_ok=True)
+    log = run_dir / TRIAL_LOG
+    with log.open("a") as handle, redirect_stdout(handle), redirect_stderr(handle):
+        code = rl_main(params["argv"])
+    if code != 0:
+        raise RuntimeError(f"rl exited with status {code}; its output is in {log}")
+    checkpoint = load_latest_checkpoint(run_dir)
+    tune.report({"env_steps": checkpoint["step"]})
+
+
+def run_on_ray(trials: list[Trial], config: SweepConfig, address: str | None) -> dict[str, str]:
+    """Run ``trials`` as Tune trials; returns the error of each failed one by name."""
+    import ray
+    from ray import tune
+
+    if address is None:
+        ray.init(address="local", num_cpus=os.cpu_count(), include_dashboard=False)
+    else:
+        ray.init(address=address)
+    by_name = {f"{trial.variant}_seed{trial.seed}": trial for trial in trials}
+    params = [
+        {"name": name, "argv": trial.argv, "run_dir": str(trial.run_dir), "cwd": os.getcwd()}
+        for name, trial in by_name.items()
+    ]
+    storage = str(Path(config.ray_storage).expanduser().resolve()) if config.ray_storage else None
+    try:
+        tuner = tune.Tuner(
+            tune.with_resources(run_trial, {"cpu": config.cpus_per_trial}),
+            param_space={"trial": tune.grid_search(params)},
+            tune_config=tune.TuneConfig(
+                trial_name_creator=_trial_name, trial_dirname_creator=_trial_name
+            ),
+            run_config=tune.RunConfig(name=config.study, storage_path=storage, verbose=1),
+        )
+        results = tuner.fit()
+    finally:
+        ray.shutdown()
+    # Ray's error carries the trial's whole traceback, which its log holds already.
+    return {
+        result.config["trial"]["name"]: str(result.error).strip().splitlines()[-1]
+        for result in results
+        if result.error is not None
+    }
+
+
+def _trial_name(trial) -> str:
+    return trial.config["trial"]["name"]
+
+
+def git_commit() -> str:
+    """The commit the code ran from, marked when the tree had uncommitted changes."""
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(REPO), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)\n"
+    return commit + (" (with uncommitted changes)" if status.strip() else "") + "\n"
+
+
+def _print_trials(trials: list[Trial], total: int) -> None:
+    rows = [
+        {
+            "variant": trial.variant,
+            "seed": trial.seed,
+            "status": trial.status,
+            "env_steps": f"{trial.step}/{total}",
+            "run": trial.run_dir,
+        }
+        for trial in trials
+    ]
+    print(format_table(rows, ["variant", "seed", "status", "env_steps", "run"]), flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        namespace = parser.parse_args(argv)
+        namespace.pop("config", None)
+        address = namespace.pop("address")
+        config = SweepConfig(**vars(parser.instantiate(namespace)))
+        trials = plan(config)
+    except (ArgumentError, ValueError) as error:  # a bad sweep key, or a bad key of a trial
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    _print_trials(trials, config.total_timesteps)
+
+    pending = [trial for trial in trials if trial.status != "finished"]
+    errors = run_on_ray(pending, config, address) if pending else {}
+    for trial in pending:
+        checkpoint = load_latest_checkpoint(trial.run_dir)
+        trial.step = checkpoint["step"] if checkpoint else 0
+        failed = f"{trial.variant}_seed{trial.seed}" in errors
+        trial.status = "failed" if failed else "done"
+    _print_trials(trials, config.total_timesteps)
+    for name, error in errors.items():
+        print(f"error: trial {name} failed: {error}", file=sys.stderr)
+
+    from src.rl.compare import compare
+
+    finished = [trial.run_dir for trial in trials if trial.step >= config.total_timesteps]
+    out = Path(config.results_dir) / config.study
+    if not finished:
+        print("error: no finished runs to compare", file=sys.stderr)
+        return 1
+    try:
+        written = compare(finished, out, config.threshold, config.baseline, config.bootstrap_reps)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    with atomic_path(out / "sweep.yaml") as tmp:
+        tmp.write_text(parser.dump(namespace))
+    with atomic_path(out / "commit.txt") as tmp:
+        tmp.write_text(git_commit())
+    print(f"{len(finished)}/{len(trials)} runs finished; wrote {len(written) + 2} files in {out}")
+    return 1 if errors else 0

@@ -1,0 +1,136 @@
+"""``sweep``: planning, skipping finished runs, resuming interrupted ones, on Ray Tune."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from src.rl import sweep
+from src.rl.callbacks import EVALUATIONS_CSV, read_evaluations
+from src.rl.train import main as rl_main
+
+REPO = Path(__file__).resolve().parents[1]
+SMOKE = REPO / "configs" / "sweeps" / "smoke.yaml"
+
+
+def _sweep_args(tmp_path: Path, *extra: str) -> list[str]:
+    return [
+        "--config", str(SMOKE),
+        "--output_root", str(tmp_path / "runs"),
+        "--results_dir", str(tmp_path / "results"),
+        "--ray_storage", str(tmp_path / "ray"),
+        *extra,
+    ]  # fmt: skip
+
+
+def _smoke_rl_args(tmp_path: Path, seed: int, total: int) -> list[str]:
+    """What the smoke sweep runs for a seed, as a plain rl command."""
+    smoke = yaml.safe_load(SMOKE.read_text())
+    args = ["--config", str(REPO / smoke["variants"][0]["config"]), "--seed", str(seed)]
+    for key, value in smoke["overrides"].items():
+        args += [f"--{key}", json.dumps(value)]
+    run_dir = tmp_path / "runs" / "ppo_state" / f"seed{seed}"
+    return [*args, "--total_timesteps", str(total), "--output_dir", str(run_dir),
+            "--progress_bar", "false"]  # fmt: skip
+
+
+def _config(tmp_path: Path, *extra: str) -> sweep.SweepConfig:
+    parser = sweep.build_parser()
+    namespace = parser.parse_args(_sweep_args(tmp_path, *extra))
+    namespace.pop("config")
+    namespace.pop("address")
+    return sweep.SweepConfig(**vars(parser.instantiate(namespace)))
+
+
+def _checkpoint_step(run_dir: Path) -> int:
+    return json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"]
+
+
+def test_plan_gives_each_trial_its_rl_command_and_what_it_owes(tmp_path):
+    trials = sweep.plan(_config(tmp_path))
+    assert [(t.variant, t.seed, t.status) for t in trials] == [
+        ("ppo_state", 0, "new"),
+        ("ppo_state", 1, "new"),
+    ]
+    argv = trials[1].argv
+    assert argv[argv.index("--output_dir") + 1] == str(tmp_path / "runs" / "ppo_state" / "seed1")
+    assert argv[argv.index("--resume") + 1] == "true"
+    assert argv[argv.index("--ppo.n_steps") + 1] == "16"
+
+    for seed, step in ((0, 32), (1, 16)):
+        directory = tmp_path / "runs" / "ppo_state" / f"seed{seed}" / "checkpoints"
+        directory.mkdir(parents=True)
+        (directory / "latest.json").write_text(json.dumps({"step": step, "model": "m.zip"}))
+    statuses = [(t.status, t.step) for t in sweep.plan(_config(tmp_path))]
+    assert statuses == [("finished", 32), ("resume", 16)]
+    assert [t.status for t in sweep.plan(_config(tmp_path, "--total_timesteps", "16"))] == [
+        "finished",
+        "finished",
+    ]
+
+
+@pytest.mark.parametrize(
+    "extra,message",
+    [
+        (["--overrides", '{"ppo.n_step": 16}'], "n_step"),
+        (["--overrides", '{"seed": 3}'], "seed is set by the sweep"),
+        (["--cpus_per_trail", "2"], "cpus_per_trail"),
+    ],
+)
+def test_a_bad_key_fails_before_ray_starts(extra, message, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    assert sweep.main(_sweep_args(tmp_path, *extra)) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
+def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch, capsys):
+    for seed in (0, 1):
+        assert rl_main(_smoke_rl_args(tmp_path, seed, 32)) == 0
+    checkpoints = tmp_path / "runs" / "ppo_state" / "seed0" / "checkpoints"
+    before = {path.name: path.stat().st_mtime_ns for path in checkpoints.iterdir()}
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    assert {path.name: path.stat().st_mtime_ns for path in checkpoints.iterdir()} == before
+    assert "| ppo_state | 0    | finished |" in capsys.readouterr().out
+    results = tmp_path / "results" / "smoke"
+    with (results / "summary.csv").open() as handle:
+        (row,) = csv.DictReader(handle)
+    assert (row["variant"], row["seeds"]) == ("ppo_state", "2")
+    assert "steps_to_threshold_iqm" in row and "p_improvement_vs_ppo_state" in row
+    for seed in (0, 1):
+        committed = results / "runs" / "ppo_state" / f"seed{seed}.csv"
+        assert [r["step"] for r in read_evaluations(committed)] == [16, 32]
+    assert yaml.safe_load((results / "sweep.yaml").read_text())["study"] == "smoke"
+    assert len((results / "commit.txt").read_text().split()[0]) == 40
+
+
+def test_two_trial_sweep_on_ray(tmp_path):
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    for seed in (0, 1):
+        run_dir = tmp_path / "runs" / "ppo_state" / f"seed{seed}"
+        assert _checkpoint_step(run_dir) == 32
+        assert (run_dir / sweep.TRIAL_LOG).is_file()
+    assert (tmp_path / "results" / "smoke" / "learning_curves.png").is_file()
+    # Ray Tune's own files stay in ray_storage, none among the runs.
+    assert (tmp_path / "ray" / "smoke").is_dir()
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["ppo_state"]
+
+
+def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
+    assert rl_main(_smoke_rl_args(tmp_path, 0, 32)) == 0
+    assert rl_main(_smoke_rl_args(tmp_path, 1, 16)) == 0  # as if stopped at its checkpoint
+    finished = tmp_path / "runs" / "ppo_state" / "seed0"
+    before = (finished / "checkpoints" / "latest.json").stat().st_mtime_ns
+
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    assert (finished / "checkpoints" / "latest.json").stat().st_mtime_ns == before
+    resumed = tmp_path / "runs" / "ppo_state" / "seed1"
+    assert _checkpoint_step(resumed) == 32
+    assert [row["step"] for row in read_evaluations(resumed / EVALUATIONS_CSV)] == [16, 32]
+    assert "resuming" in (resumed / sweep.TRIAL_LOG).read_text()

@@ -11,6 +11,16 @@ os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")  # tests run on the CPU, alway
 import src  # noqa: E402,F401  (selects headless GL before any test module imports MuJoCo)
 
 
+@pytest.fixture(autouse=True, scope="session")
+def private_mesh_cache(tmp_path_factory):
+    """Simplified render meshes go to a session temp dir, never the user's cache."""
+    from src.kitchen.render import MESH_CACHE_ENV
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(MESH_CACHE_ENV, str(tmp_path_factory.mktemp("render_meshes")))
+        yield
+
+
 @pytest.fixture(scope="session")
 def minari_store(tmp_path_factory):
     """A private ``MINARI_DATASETS_PATH`` for the whole session (never ~/.minari)."""

@@ -73,7 +73,7 @@ def test_pair_count_offsets_and_episodes(random_kitchen_dataset, tmp_path):
     from src.kitchen.render import KitchenRenderer
 
     episode = next(random_kitchen_dataset.iterate_episodes(episode_indices=[2]))
-    with KitchenRenderer(SIZE, "fast") as renderer:
+    with KitchenRenderer(SIZE, pairs.header["render_preset"]) as renderer:
         expected = renderer.render_observation(episode.observations["observation"][7])
     first_of_episode = int(np.flatnonzero(pairs.frame_episode[pairs.current] == 2)[0])
     np.testing.assert_array_equal(pairs.frames[pairs.future[first_of_episode + 2]], expected)

@@ -27,7 +27,12 @@ from src.data.episodes import (
     load_minari_dataset,
     pair_offsets,
 )
-from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
+from src.kitchen.render import (
+    DEFAULT_RENDER_PRESET,
+    KitchenRenderer,
+    get_preset,
+    render_fingerprint,
+)
 from src.kitchen.tasks import NO_TASK, TASKS, tasks_in_progress, validate_tasks
 from src.utils.io import atomic_path
 
@@ -117,6 +122,7 @@ def cache_key(spec: FramePairSpec, total_episodes: int, total_steps: int, tasks:
         **dataclasses.asdict(spec),
         "tasks": list(tasks),
         "task_vocabulary": list(TASKS),
+        "render": render_fingerprint(spec.render_preset),
         "dataset_total_episodes": int(total_episodes),
         "dataset_total_steps": int(total_steps),
     }

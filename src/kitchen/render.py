@@ -296,6 +296,19 @@ def load_or_build_simplified_meshes(
     return meshes
 
 
+def render_fingerprint(preset: str | RenderPreset) -> dict:
+    """Everything about a preset that changes its frames, as plain JSON values: its
+    settings and, when it simplifies meshes, the key of those meshes (source files,
+    ratio, simplifier version). Caches of rendered frames key on it, so frames made
+    with other meshes are never reused."""
+    preset = get_preset(preset) if isinstance(preset, str) else preset
+    fingerprint = dataclasses.asdict(preset)
+    if preset.mesh_ratio is not None:
+        spec = mujoco.MjSpec.from_file(str(KITCHEN_XML))
+        fingerprint["meshes"] = mesh_cache_key(_meshes_to_decimate(spec), preset.mesh_ratio)
+    return fingerprint
+
+
 def _check_same_kinematics(original: mujoco.MjModel, render_model: mujoco.MjModel) -> None:
     """The render model must place every body where the env's model does for a state."""
     for field in ("nq", "nv", "nbody", "njnt"):

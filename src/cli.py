@@ -20,7 +20,9 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "pairs": ("src.data.cli", "main", "build the frame-pair cache and a preview PNG"),
     "export": ("src.diffusion.export", "main", "EMA weights of a checkpoint as .safetensors"),
     "rl": ("src.rl.train", "main", "train an SB3 agent from configs/rl/<variant>.yaml"),
-    "compare": ("src.rl.compare", "main", "learning curves and a table from TensorBoard runs"),
+    "compare": ("src.rl.compare", "main", "IQM learning curves and a table at a common budget"),
+    "sweep": ("src.rl.sweep", "main", "(variant × seed) rl runs on Ray Tune, then compare"),
+    "evaluate": ("src.rl.evaluate", "main", "score a saved policy on seeded episodes, a GIF"),
 }
 
 BENCHMARKS: dict[str, tuple[str, str, str]] = {
@@ -28,6 +30,7 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "expert": ("src.kitchen.bench_expert", "main", "scripted expert success per task"),
     "sampler": ("src.diffusion.bench_sampler", "main", "diffusion samplers vs copy-current"),
     "env": ("src.envs.bench", "main", "DreamerKitchen-v0 vs rendered FrankaKitchen-v1 steps/s"),
+    "train": ("src.rl.bench_train", "main", "PPO training steps/s: state, image, dreamer"),
 }
 
 

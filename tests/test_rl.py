@@ -330,3 +330,59 @@ def test_her_relabelled_rewards_keep_the_sparse_term(tiny_models, monkeypatch):
     buffer.copy_info_dict = False  # SB3's default: relabelled transitions lose the term
     assert not check(buffer.sample(256))
     venv.close()
+
+
+def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
+    from src.rl import bench_train
+
+    args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
+    assert bench_train.main([*args, "--checkpoint", str(tiny_models[32])]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    rows = report["rows"]
+    assert [row["variant"] for row in rows] == ["ppo_state", "ppo_image", "ppo_dreamer"]
+    assert all(row["env_steps"] == 32 and row["env_steps_per_s"] > 0 for row in rows)
+    assert rows[0]["ratio_vs_state"] == 1.0
+    assert report["dreamer_steps_per_s"] == rows[2]["env_steps_per_s"]
+    assert report["dreamer_ratio"] == rows[2]["ratio_vs_state"]
+
+
+def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, capsys):
+    import shutil
+
+    import imageio.v3 as iio
+
+    from src.rl import evaluate
+
+    run_dir = tmp_path / "ppo_dreamer" / "seed0"
+    assert main([*_overrides("ppo_dreamer", tiny_models), "--output_dir", str(run_dir)]) == 0
+    capsys.readouterr()
+    gif = tmp_path / "rollout.gif"
+    args = ["--episodes", "2", "--seed", "3"]
+    assert evaluate.main(["--policy", str(run_dir), *args, "--gif", str(gif)]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (report["variant"], report["episodes"], report["episode_length"]) == (
+        "ppo_dreamer",
+        2,
+        8,
+    )
+    assert 0 <= report["success_rate"] <= 1
+    # One 8-step episode: the view after reset and after each of its first 7 steps (the
+    # 8th ends it), current | subgoal side by side, upscaled 2x.
+    assert iio.imread(gif).shape == (8, 64, 128, 3)
+
+    # A shipped policy: <name>.zip beside <name>.yaml and <name>.npz; the same score.
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    checkpoints = run_dir / "checkpoints"
+    shutil.copy(checkpoints / "model_000000032.zip", shipped / "policy.zip")
+    shutil.copy(checkpoints / "normalization_000000032.npz", shipped / "policy.npz")
+    shutil.copy(run_dir / "config.yaml", shipped / "policy.yaml")
+    for policy in (checkpoints / "model_000000032.zip", shipped / "policy.zip"):
+        assert evaluate.main(["--policy", str(policy), *args]) == 0
+        again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert again["success_rate"] == report["success_rate"]
+        assert again["sparse_return"] == report["sparse_return"]
+
+    (shipped / "policy.npz").unlink()
+    assert evaluate.main(["--policy", str(shipped / "policy.zip"), *args]) == 2
+    assert "no saved statistics" in capsys.readouterr().err

@@ -1,0 +1,112 @@
+"""``python -m src.cli bench train``: PPO training speed of ppo_state, ppo_image and
+ppo_dreamer, each for the same short budget, one after another in this process.
+
+Each variant is the ``rl`` command on its shipped config, shortened: ``--rollouts``
+rollouts of ``--n_steps`` steps per env (so at least two PPO updates), one evaluation of
+``--eval_episodes`` episodes at the end (1 episode of ≤ 280 steps after 3 × 512 steps is
+≤ 18 %, as the shipped configs' ≤ 20 %), no GIFs. Env steps/s is the run's env steps ÷
+its training wall-clock, which counts rollouts, updates, the evaluation and the final
+checkpoint, not building the envs or loading the subgoal model. ``ratio_vs_state`` is
+each rate ÷ ppo_state's, measured in the same run (higher is better).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+from jsonargparse import ArgumentParser
+
+from src.rl.callbacks import CHECKPOINT_DIR, LATEST_CHECKPOINT
+from src.rl.config import parse_config
+from src.rl.train import main as rl_main
+from src.utils.report import emit_report
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "rl"
+VARIANTS = ("ppo_state", "ppo_image", "ppo_dreamer")
+PAPER_BATCH_SIZE = 64
+
+
+def variant_args(variant: str, args, output_dir: Path) -> list[str]:
+    """The ``rl`` argv of one benchmarked variant."""
+    config_args = ["--config", str(CONFIGS / f"{variant}.yaml")]
+    if args.checkpoint is not None and variant == "ppo_dreamer":
+        config_args += ["--env.kwargs.checkpoint", args.checkpoint]
+    config, _ = parse_config(config_args)
+    rollout = args.n_steps * config.env.n_envs
+    steps = args.rollouts * rollout
+    argv = [
+        *config_args,
+        "--seed", str(args.seed),
+        "--total_timesteps", str(steps),
+        "--ppo.n_steps", str(args.n_steps),
+        "--ppo.batch_size", str(min(PAPER_BATCH_SIZE, rollout)),
+        "--eval.freq", str(steps),
+        "--eval.episodes", str(args.eval_episodes),
+        "--eval.gif_freq", "0",
+        "--checkpoint_freq", str(steps),
+        "--progress_bar", "false",
+        "--output_dir", str(output_dir),
+    ]  # fmt: skip
+    if args.max_episode_steps is not None:
+        argv += ["--env.max_episode_steps", str(args.max_episode_steps)]
+    return argv
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = ArgumentParser(prog="python -m src.cli bench train", description=__doc__)
+    parser.add_argument("--n_steps", type=int, default=512, help="PPO rollout length per env")
+    parser.add_argument("--rollouts", type=int, default=3, help="at least 2: two updates")
+    parser.add_argument("--eval_episodes", type=int, default=1)
+    parser.add_argument(
+        "--max_episode_steps", type=int | None, default=None, help="default: the configs' 280"
+    )
+    parser.add_argument(
+        "--checkpoint", type=str | None, default=None, help="ppo_dreamer's subgoal model"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    if args.rollouts < 2:
+        print("error: --rollouts must be ≥ 2 (a benchmark of one update)", file=sys.stderr)
+        return 2
+
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_train_") as scratch:
+        for variant in VARIANTS:
+            run_dir = Path(scratch) / variant
+            rl_argv = variant_args(variant, args, run_dir)
+            # SB3's per-rollout tables would bury the benchmark's own table.
+            with contextlib.redirect_stdout(io.StringIO()):
+                code = rl_main(rl_argv)
+            if code != 0:
+                print(f"error: rl for {variant} exited with status {code}", file=sys.stderr)
+                return code
+            latest = json.loads((run_dir / CHECKPOINT_DIR / LATEST_CHECKPOINT).read_text())
+            rows.append(
+                {
+                    "variant": variant,
+                    "env_steps": latest["step"],
+                    "train_s": round(latest["elapsed_s"], 2),
+                    "env_steps_per_s": round(latest["step"] / latest["elapsed_s"], 2),
+                }
+            )
+    state = rows[0]["env_steps_per_s"]
+    for row in rows:
+        row["ratio_vs_state"] = round(row["env_steps_per_s"] / state, 3)
+    dreamer = rows[VARIANTS.index("ppo_dreamer")]
+    summary = {
+        "rows": rows,
+        "dreamer_steps_per_s": dreamer["env_steps_per_s"],
+        "dreamer_ratio": dreamer["ratio_vs_state"],
+        "n_steps": args.n_steps,
+        "rollouts": args.rollouts,
+        "eval_episodes": args.eval_episodes,
+    }
+    emit_report(
+        summary, rows, ["variant", "env_steps", "train_s", "env_steps_per_s", "ratio_vs_state"]
+    )
+    return 0

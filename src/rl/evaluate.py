@@ -1,0 +1,119 @@
+"""``python -m src.cli evaluate --policy RUN_OR_ZIP --episodes N --seed S --gif out.gif``:
+score a saved policy on N seeded episodes, the way training evaluates it.
+
+``--policy`` is a run directory (its ``config.yaml`` and latest checkpoint) or a model
+``.zip``: one inside a run's ``checkpoints/`` (``model_<step>.zip``, statistics
+``normalization_<step>.npz`` beside it, the run's ``config.yaml`` above), or a shipped
+policy ``<name>.zip`` with ``<name>.yaml`` (its config) and ``<name>.npz`` (its
+VecNormalize statistics) beside it. The env is the evaluation env of the policy's config,
+seeded with ``--seed``: the same seed gives every policy the same initial states. Scored
+by the kitchen's own success test and sparse task reward; ``--gif`` writes the first
+``--gif_episodes`` episodes (for DreamerKitchen-v0: current | imagined subgoal). Prints a
+table of episodes, then one JSON line.
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from jsonargparse import ArgumentParser
+
+from src.rl.callbacks import load_latest_checkpoint, play_episodes, write_gif
+from src.rl.config import parse_config
+from src.rl.train import ALGORITHMS, EVAL_SEED_OFFSET, make_env
+from src.utils.report import emit_report
+
+RUN_MODEL = re.compile(r"model_(\d+)")
+
+
+def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Path | None]:
+    """(model zip, config YAML, normalisation statistics or None) of a saved policy;
+    ``ValueError`` naming what is missing."""
+    if path.is_dir():
+        checkpoint = load_latest_checkpoint(path)
+        if checkpoint is None:
+            raise ValueError(f"{path} holds no checkpoint (checkpoints/latest.json)")
+        model, normalization = checkpoint["model"], checkpoint.get("normalization")
+        default_config = path / "config.yaml"
+    elif path.suffix == ".zip" and path.is_file():
+        model = path
+        step = RUN_MODEL.fullmatch(path.stem)
+        if step:
+            normalization = path.with_name(f"normalization_{step[1]}.npz")
+            default_config = path.parent.parent / "config.yaml"
+        else:
+            normalization = path.with_suffix(".npz")
+            default_config = path.with_suffix(".yaml")
+    else:
+        raise ValueError(f"--policy {path}: expected a run directory or a model .zip")
+    config = config or default_config
+    if not config.is_file():
+        raise ValueError(f"no config for {path} at {config}; pass --config")
+    if normalization is not None and not Path(normalization).is_file():
+        normalization = None
+    return Path(model), config, normalization
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = ArgumentParser(prog="python -m src.cli evaluate", description=__doc__)
+    parser.add_argument("--policy", type=Path, required=True, help="a run directory or a .zip")
+    parser.add_argument("--config", type=Path | None, default=None, help="the policy's rl config")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument(
+        "--seed", type=int, default=EVAL_SEED_OFFSET, help="default: training's eval seed"
+    )
+    parser.add_argument("--gif", type=Path | None, default=None)
+    parser.add_argument("--gif_episodes", type=int, default=1)
+    parser.add_argument("--deterministic", type=bool, default=True)
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        print(f"error: --episodes must be ≥ 1, got {args.episodes}", file=sys.stderr)
+        return 2
+    try:
+        model_path, config_path, normalization = policy_files(args.policy, args.config)
+        config, _ = parse_config(["--config", str(config_path)])
+        if config.env.normalize and normalization is None:
+            raise ValueError(
+                f"{config_path} trains with VecNormalize but {args.policy} has no saved "
+                "statistics (normalization_<step>.npz or <name>.npz)"
+            )
+        torch.set_num_threads(config.torch_threads)
+        env = make_env(config, 1, args.seed, evaluation=True, normalization_path=normalization)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    model = ALGORITHMS[config.algo].load(model_path, env=env, device=config.device)
+
+    played = play_episodes(
+        model,
+        env,
+        args.episodes,
+        args.seed,
+        args.deterministic,
+        lambda episode, _: args.gif is not None and episode < args.gif_episodes,
+    )
+    env.close()
+    if args.gif is not None:
+        write_gif(played.frames, args.gif)
+    rows = [
+        {"episode": index, "success": success, "sparse_return": sparse_return, "length": length}
+        for index, (success, sparse_return, length) in enumerate(
+            zip(played.successes, played.sparse_returns, played.lengths, strict=True)
+        )
+    ]
+    summary = {
+        "policy": str(model_path),
+        "variant": config.variant,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "success_rate": float(np.mean(played.successes)),
+        "sparse_return": float(np.mean(played.sparse_returns)),
+        "episode_length": float(np.mean(played.lengths)),
+        "gif": str(args.gif) if args.gif is not None else None,
+    }
+    emit_report(summary, rows, ["episode", "success", "sparse_return", "length"])
+    return 0

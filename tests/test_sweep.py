@@ -79,6 +79,7 @@ def test_plan_gives_each_trial_its_rl_command_and_what_it_owes(tmp_path):
         (["--overrides", '{"ppo.n_step": 16}'], "n_step"),
         (["--overrides", '{"seed": 3}'], "seed is set by the sweep"),
         (["--cpus_per_trail", "2"], "cpus_per_trail"),
+        (["--cpus_per_trial", "1000"], "cpus_per_trial must be in"),
     ],
 )
 def test_a_bad_key_fails_before_ray_starts(extra, message, tmp_path, capsys, monkeypatch):

@@ -251,6 +251,10 @@ def main(argv: list[str] | None = None) -> int:
         namespace.pop("config", None)
         address = namespace.pop("address")
         config = SweepConfig(**vars(parser.instantiate(namespace)))
+        cores = os.cpu_count() or 1
+        # Tune would wait forever for a trial that the local Ray cannot hold.
+        if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
+            raise ValueError(f"cpus_per_trial must be in (0, {cores}], got {config.cpus_per_trial}")
         trials = plan(config)
     except (ArgumentError, ValueError) as error:  # a bad sweep key, or a bad key of a trial
         print(f"error: {error}", file=sys.stderr)

@@ -387,6 +387,24 @@ def test_bench_sampler_prints_table_then_json(tiny_run, capsys):
     assert rows[1]["pairs"] == 4 and rows[2]["pairs"] == 8
     assert rows[0]["psnr_moving"] < rows[0]["psnr"]  # copying is wrong where things move
     assert report["targets"]["compute_ratio_vs_ddpm"] == 2.0
+    # Synthetic pairs carry no kitchen tasks: no per-task rows, no direction score.
+    assert report["per_task"] == {} and report["task_direction"] is None
+
+
+def test_bench_sampler_defaults_and_no_ddpm(tiny_run, capsys):
+    from src.diffusion.bench_sampler import _parser
+    from src.diffusion.predictor import SHIPPED_CHECKPOINT
+
+    assert _parser().parse_args([]).checkpoint == str(SHIPPED_CHECKPOINT)
+    checkpoint = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
+    args = ["--checkpoint", str(checkpoint), "--datamodule", DATA, "--pairs", "4"]
+    args += ["--ddpm-pairs", "0", "--steps", "1", "--default-steps", "1", "--timing-repeats", "1"]
+    assert bench_main(args) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert [r["sampler"] for r in report["rows"]] == ["copy", "ddim", "dpmsolver"]
+    assert "within_0.5db_of_ddpm" not in report["targets"]
+    with pytest.raises(SystemExit):
+        bench_main([*args, "--pairs", "0"])
 
 
 def test_checkpoint_records_its_training_data(tiny_run, tmp_path, capsys):
@@ -395,7 +413,7 @@ def test_checkpoint_records_its_training_data(tiny_run, tmp_path, capsys):
     assert predictor.data_config["image_size"] == 32
     assert set(predictor.data_config) <= {
         "dataset_id", "k", "num_episodes", "image_size", "render_preset", "tasks",
-        "val_fraction", "split_seed",
+        "val_fraction", "test_fraction", "split_seed",
     }  # fmt: skip
     exported = SubgoalPredictor.from_checkpoint(predictor.save_weights(tmp_path / "w.safetensors"))
     assert exported.data_config == predictor.data_config

@@ -82,3 +82,34 @@ def test_quickstart_end_to_end(minari_store, tiny_models, tmp_path, capsys):
     assert gif.shape[0] == 12 and gif.shape[1:3] == (32 * 3, 64 * 3)  # current | imagined
     assert main(argv) == 0  # a second run reuses the dataset and the cache
     assert "already in the local Minari store" in capsys.readouterr().out
+
+
+def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(expert_dataset, tmp_path, capsys):
+    import json
+
+    from conftest import TINY_NET
+
+    from src.diffusion.bench_sampler import main as bench_main
+    from src.diffusion.predictor import SubgoalPredictor
+    from src.diffusion.sampling import make_training_scheduler
+    from src.diffusion.unet import ConditionalUNet
+
+    torch.manual_seed(0)
+    net = ConditionalUNet(**TINY_NET, task_vocabulary=["kettle", "microwave"])
+    data = {"dataset_id": EXPERT_ID, "k": 5, "num_episodes": None, "image_size": 32}
+    data.update(val_fraction=0.34, test_fraction=0.0, split_seed=0)
+    model = SubgoalPredictor(net, dict(make_training_scheduler().config), "cpu", data_config=data)
+    path = model.save_weights(tmp_path / "conditioned.safetensors")
+    args = ["--checkpoint", str(path), "--cache-dir", str(tmp_path / "cache"), "--pairs", "16"]
+    args += ["--ddpm-pairs", "0", "--samplers", "ddim", "--steps", "1", "--default-steps", "1"]
+    assert bench_main([*args, "--direction-pairs", "6", "--timing-repeats", "1"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    report = json.loads(out[-1])
+    assert report["condition"] == "task" and report["split"] == "val"
+    assert set(report["per_task"]) <= {"kettle", "microwave"} and report["per_task"]
+    for scores in report["per_task"].values():
+        assert {"psnr", "psnr_moving", "copy_psnr", "copy_psnr_moving", "pairs"} <= set(scores)
+    # The val episode does both tasks: its early states have two left to choose between.
+    assert 0.0 <= report["task_direction"] <= 1.0
+    assert 1 <= report["task_direction_states"] <= 6 and report["task_direction_chance"] == 0.5
+    assert any(line.startswith("| task") for line in out)

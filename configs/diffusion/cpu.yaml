@@ -1,22 +1,28 @@
-# The largest run that trains a useful subgoal model on 2 CPU cores in about an hour.
+# The largest run that trains a useful task-conditioned subgoal model on 2 CPU cores in
+# about an hour.
 #
 # Why these choices (speeds from DESIGN.md and from 20-step runs of this preset):
 # - Network: the paper's, unchanged (1.8 M parameters, attention at the lowest level).
 #   Shrinking it saves less than shrinking the image and costs quality.
 # - 64 px, not 120: a training sample costs ~4x less (bf16: 22.6 vs 5.2 samples/s in
-#   DESIGN.md; 17-27/s at batch 16 measured here), so an hour is 60-95k samples,
-#   20-30 epochs of the ≈3,100 training pairs of all 11 expert episodes. At 120 px
-#   the same hour gives a third of that, which leaves a DDPM blurry.
+#   DESIGN.md; 17-27/s at batch 16 measured here), so an hour is 60-95k samples.
+#   At 120 px the same hour gives a third of that, which leaves a DDPM blurry.
 #   64 = 4 x 16: attention runs at 16x16. The predictor's image_size is then 64:
-#   the env renders (or resizes) to 64 px.
+#   the env renders to 64 px, with the data's render preset (lite, the default).
 # - bf16-mixed: 1.4x faster than fp32 here (DESIGN.md: 22.6 vs 16 samples/s); the loss
 #   is computed in fp32.
 # - batch 16, lr 2e-4: a CPU runs a batch of 16 ~1.3x faster per sample than one of 8
 #   and far faster than the paper's 2; with 8x fewer optimizer steps than batch 2, a
 #   2x higher learning rate recovers most of the progress per sample. EMA 0.999 spans
 #   ~1000 of those steps.
-# - max_time 1 h stops the run whatever the dataset size. To train longer, resume with
-#   --ckpt_path last and a larger --trainer.max_time (the elapsed time is restored).
+# - A fixed budget of optimizer steps (max_steps 3,000 ≈ 5 epochs of the ≈9,400
+#   training pairs of dreamer/kitchen-expert-v1), so two runs compare at the same
+#   budget whatever else the machine is doing; max_time 1 h 45 is only a safety stop.
+#   To train longer, resume with --ckpt_path last and a larger --trainer.max_steps.
+# - Task-conditioned: the task in progress at I_t enters as a class embedding, dropped
+#   to the null task for 10 % of the pairs (classifier-free guidance), so the same
+#   weights also dream without a task. The unconditioned run of the same budget, to
+#   compare with: add --config configs/diffusion/cpu_unconditioned.yaml.
 # - On a machine whose cores are busy with other work, run with OMP_NUM_THREADS=1:
 #   two threads contending with other processes measured 1.5-6 samples/s, one 17.
 seed_everything: 0
@@ -25,9 +31,10 @@ trainer:
   devices: 1
   precision: bf16-mixed
   max_epochs: 1000
-  max_time: "00:01:00:00"
+  max_steps: 3000
+  max_time: "00:01:45:00"
   gradient_clip_val: 1.0
-  check_val_every_n_epoch: 2
+  check_val_every_n_epoch: 1
   log_every_n_steps: 10
   logger:
     class_path: lightning.pytorch.loggers.TensorBoardLogger
@@ -69,6 +76,8 @@ model:
       norm_num_groups: 32
       dropout: 0.1
       time_embedding_dim: 128
+      # The expert's tasks (src.kitchen.expert.SOLVABLE_TASKS); class 5 is the null task.
+      task_vocabulary: [kettle, microwave, light switch, slide cabinet, bottom burner]
   num_train_timesteps: 1000
   beta_start: 1.0e-4
   beta_end: 0.02
@@ -87,19 +96,23 @@ model:
   # an exact 1/σ_t rescaling of the input; the shipped 36-minute run samples clean frames
   # (27.4 dB val PSNR; with ε, the residual model was still speckled after 6 epochs).
   prediction_type: sample
+  condition_dropout: 0.1
   eval_sampler: ddim
-  eval_steps: 10
-  eval_samples: 16
-  image_every_n_epochs: 10
+  eval_steps: 5
+  # Spread over every validation episode (a stride through the split), not the first pairs.
+  eval_samples: 96
+  image_every_n_epochs: 1
   image_samples: 8
 data:
   class_path: src.data.FramePairDataModule
   init_args:
-    dataset_id: dreamer/kitchen-expert-v0
+    dataset_id: dreamer/kitchen-expert-v1
     k: 5
-    # All 11 expert episodes (≈3,100 train / 800 val pairs at k = 5): the expert's
-    # episodes are shorter than D4RL's human ones, so 5 would give half the paper's pairs.
+    # All 60 expert episodes (≈11,700 pairs at k = 5), split by episode 48 / 6 / 6 into
+    # train / val / test; the expert's episodes are shorter than D4RL's human ones.
     num_episodes: null
+    val_fraction: 0.1
+    test_fraction: 0.1
     image_size: 64
     batch_size: 16
     num_workers: 0

@@ -142,14 +142,24 @@ class FramePairDataModule(LightningDataModule):
         self.train_episodes, self.val_episodes, self.test_episodes = split_episodes(
             self.pairs.episode_ids, self.val_fraction, self.split_seed, self.test_fraction
         )
-        self.train_dataset = self._subset(self.train_episodes)
-        self.val_dataset = self._subset(self.val_episodes)
-        self.test_dataset = (
-            self._subset(self.test_episodes) if len(self.test_episodes) else self.val_dataset
-        )
+        self.train_dataset = self._subset("train")
+        self.val_dataset = self._subset("val")
+        self.test_dataset = self._subset("test")
 
-    def _subset(self, episodes: np.ndarray) -> FramePairDataset:
-        keep = np.isin(self.pairs.pair_episode, episodes)
+    def split_pair_indices(self, split: str) -> np.ndarray:
+        """Indices into :attr:`pairs` of the pairs of ``split`` ("train", "val" or
+        "test"; "test" is "val" when there are no test episodes), in dataset order: item
+        i of that split's dataset is pair ``split_pair_indices(split)[i]``."""
+        if self.pairs is None:
+            raise RuntimeError("call setup() before asking for a split")
+        episodes = {"train": self.train_episodes, "val": self.val_episodes}
+        episodes["test"] = self.test_episodes if len(self.test_episodes) else self.val_episodes
+        if split not in episodes:
+            raise ValueError(f"split must be one of {list(episodes)}, got {split!r}")
+        return np.flatnonzero(np.isin(self.pairs.pair_episode, episodes[split]))
+
+    def _subset(self, split: str) -> FramePairDataset:
+        keep = self.split_pair_indices(split)
         pairs = self.pairs
         return FramePairDataset(
             pairs.frames, pairs.current[keep], pairs.future[keep], pairs.task[keep]

@@ -1,45 +1,46 @@
-"""``bench sampler``: does the dream see the future, and how fast?
+"""``bench sampler``: does the dream see the future, toward the asked task, and how fast?
 
-On pairs of the validation episodes (never trained on) it scores, against the true
-I_{t+k}: the trivial copy-current baseline (Î = I_t), DDPM with all training steps
-(on a subset: it is slow), and DDIM and DPM-Solver++ at a few step counts. Scores are
-PSNR, SSIM and MSE on [0, 1] intensities, per frame then averaged, over the whole
-frame and over the moving region (pixels whose intensity changes by more than
-``--moving-threshold`` between I_t and I_{t+k}, where copy-current is wrong by
+On held-out pairs (the model's validation episodes, or its test episodes with
+``--split test``; never trained on), spread evenly over every episode of the split, it
+scores against the true I_{t+k}: the trivial copy-current baseline (Î = I_t), DDPM with
+all training steps (on a subset: it is slow), and DDIM and DPM-Solver++ at a few step
+counts. Scores are PSNR, SSIM and MSE on [0, 1] intensities, per frame then averaged,
+over the whole frame and over the moving region (pixels whose intensity changes by more
+than ``--moving-threshold`` between I_t and I_{t+k}, where copy-current is wrong by
 construction). Speed is milliseconds per imagined subgoal at batch 1 and batch 8.
 
-A table, then one JSON line: ``{"default": {...}, "rows": [...], ...}``.
+A task-conditioned model dreams toward the task in progress of each pair. On kitchen
+frame pairs the report adds, for the default sampler, the scores per task in progress
+beside copy-current's, and the **task-direction score**: on held-out states where
+several of the episode's tasks are still to be done, the fraction whose dream toward the
+task in progress is closer to the true I_{t+k} than the dream toward every other
+remaining task (same noise for each; chance is the mean of 1 / tasks left).
+
+A table, then one JSON line: ``{"default": {...}, "rows": [...], "per_task": {...},
+"task_direction": ..., ...}``.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import inspect
 import math
 import time
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
 import torch
 from torchmetrics.functional.image import structural_similarity_index_measure
 
-from src.diffusion.predictor import SubgoalPredictor
-from src.utils.report import emit_report
+from src.diffusion.predictor import DATA_CONFIG_KEYS, SHIPPED_CHECKPOINT, SubgoalPredictor
+from src.utils.frames import unit_range_to_frames
+from src.utils.report import emit_report, format_table
 
 TIMING_BATCH = 8
 COLUMNS = ("sampler", "steps", "pairs", "psnr", "psnr_moving", "ssim", "mse", "ms_b1", "ms_b8")
-
-
-# Used when neither the command line nor the checkpoint says (FramePairDataModule's).
-DATA_DEFAULTS = {
-    "dataset_id": "dreamer/kitchen-expert-v0",
-    "k": 5,
-    "num_episodes": 5,
-    "tasks": None,
-    "val_fraction": 0.2,
-    "split_seed": 0,
-    "render_preset": "fast",
-}
+TASK_COLUMNS = ("task", "pairs", "psnr", "psnr_moving", "copy_psnr", "copy_psnr_moving")
 UNSET = object()
 
 
@@ -47,82 +48,188 @@ def _episode_count(value: str) -> int | None:
     return None if value.lower() in ("all", "null", "none") else int(value)
 
 
+def _non_negative(value: str) -> int:
+    number = int(value)
+    if number < 0:
+        raise argparse.ArgumentTypeError(f"must be ≥ 0, got {number}")
+    return number
+
+
+def _positive(value: str) -> int:
+    number = int(value)
+    if number < 1:
+        raise argparse.ArgumentTypeError(f"must be ≥ 1, got {number}")
+    return number
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m src.cli bench sampler", description=__doc__.split("\n\n")[0]
     )
-    parser.add_argument("--checkpoint", required=True, help=".ckpt or .safetensors export")
+    parser.add_argument(
+        "--checkpoint",
+        default=str(SHIPPED_CHECKPOINT),
+        help=".ckpt or .safetensors export (default: the shipped model)",
+    )
     # Data settings default to those recorded in the checkpoint (the model's own
-    # training data and split), so "validation episodes" means the ones it never saw.
+    # training data and split), so "held-out episodes" means the ones it never saw.
     parser.add_argument("--dataset", default=UNSET, help="Minari id (default: the model's)")
     parser.add_argument("--k", type=int, default=UNSET, help="frames between I_t and I_{t+k}")
     parser.add_argument("--num-episodes", type=_episode_count, default=UNSET, help="N or 'all'")
     parser.add_argument("--tasks", nargs="*", default=UNSET)
     parser.add_argument("--val-fraction", type=float, default=UNSET)
+    parser.add_argument("--test-fraction", type=float, default=UNSET)
     parser.add_argument("--split-seed", type=int, default=UNSET)
     parser.add_argument("--render-preset", default=UNSET)
+    parser.add_argument("--split", choices=["val", "test"], default="val", help="held-out split")
     parser.add_argument("--cache-dir", default=".cache/frame_pairs")
     parser.add_argument(
         "--datamodule",
         default="src.data.FramePairDataModule",
-        help="class path of the data module whose val split is scored",
+        help="class path of the data module whose held-out split is scored",
     )
-    parser.add_argument("--pairs", type=int, default=64, help="validation pairs to score")
-    parser.add_argument("--ddpm-pairs", type=int, default=8, help="subset scored by DDPM")
-    parser.add_argument("--ddpm-steps", type=int, default=None, help="default: all (T)")
+    parser.add_argument(
+        "--pairs", type=_positive, default=128, help="held-out pairs, spread over the split"
+    )
+    parser.add_argument(
+        "--ddpm-pairs", type=_non_negative, default=8, help="subset scored by DDPM (0: skip)"
+    )
+    parser.add_argument("--ddpm-steps", type=_positive, default=None, help="default: all (T)")
     parser.add_argument("--samplers", nargs="+", default=["ddim", "dpmsolver"])
-    parser.add_argument("--steps", nargs="+", type=int, default=[5, 10, 25, 50])
+    parser.add_argument("--steps", nargs="+", type=_positive, default=[1, 2, 5, 10])
     parser.add_argument("--default-sampler", default="ddim")
-    parser.add_argument("--default-steps", type=int, default=10)
+    parser.add_argument("--default-steps", type=_positive, default=10)
+    parser.add_argument(
+        "--guidance-scale",
+        type=float,
+        default=1.0,
+        help="classifier-free guidance of task-conditioned dreams (1: none)",
+    )
+    parser.add_argument(
+        "--condition",
+        choices=["task", "none"],
+        default=None,
+        help="dream toward each pair's task, or without a task (default: task if the model "
+        "is task-conditioned)",
+    )
+    parser.add_argument(
+        "--direction-pairs",
+        type=_non_negative,
+        default=64,
+        help="held-out states with ≥ 2 tasks left for the task-direction score (0: skip)",
+    )
     parser.add_argument("--moving-threshold", type=float, default=0.1)
-    parser.add_argument("--timing-repeats", type=int, default=3, help="batch-1 timing runs")
+    parser.add_argument("--timing-repeats", type=_positive, default=3, help="batch-1 timing runs")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto")
     parser.add_argument("--precision", default="32", choices=["32", "bf16"])
     return parser
 
 
-def load_validation_pairs(
-    datamodule: str, image_size: int, pairs: int, **datamodule_kwargs: Any
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """The first ``pairs`` (current, future) pairs of the data module's val split."""
+class HeldOutPairs:
+    """Pairs of one held-out split, spread evenly over it: frames (B, 1, H, W) in
+    [-1, 1], and for kitchen frame pairs the task in progress (names, None for none)
+    and the tasks still to do after each pair's I_t, in the order they get done."""
+
+    def __init__(self, current, future, tasks=None, remaining=None) -> None:
+        self.current: torch.Tensor = current
+        self.future: torch.Tensor = future
+        self.tasks: list[str | None] | None = tasks
+        self.remaining: list[list[str]] | None = remaining
+
+    def __len__(self) -> int:
+        return self.current.shape[0]
+
+
+def _spread(total: int, count: int) -> np.ndarray:
+    """``count`` indices spread evenly over ``range(total)`` (all of them if fewer)."""
+    if total <= count:
+        return np.arange(total)
+    return np.unique(np.linspace(0, total - 1, count).round().astype(int))
+
+
+def _remaining_tasks(data, indices: np.ndarray) -> list[list[str]]:
+    """For pairs ``indices`` of ``data.pairs``: the tasks completed after each pair's
+    I_t in its episode, earliest first (read from the states, as the labels are)."""
+    from src.data.episodes import iter_kitchen_episodes, load_minari_dataset
+    from src.kitchen.tasks import first_completion_steps
+
+    pairs = data.pairs
+    tasks = pairs.header["tasks"]
+    dataset = load_minari_dataset(pairs.header["dataset_id"])
+    completions = {
+        episode.episode_id: first_completion_steps(episode.observations, tasks)
+        for episode in iter_kitchen_episodes(dataset, pairs.header["num_episodes"], tasks)
+    }
+    first_frame = {int(e): int(np.flatnonzero(pairs.frame_episode == e)[0]) for e in completions}
+    remaining = []
+    for index in indices:
+        episode = int(pairs.pair_episode[index])
+        step = int(pairs.current[index]) - first_frame[episode]
+        later = {t: c for t, c in completions[episode].items() if c > step}
+        remaining.append(sorted(later, key=later.get))
+    return remaining
+
+
+def load_held_out_pairs(
+    datamodule: str, image_size: int, pairs: int, split: str, **data_config: Any
+) -> HeldOutPairs:
+    """``pairs`` pairs spread over the ``split`` ("val" or "test") of the data module."""
     module_name, class_name = datamodule.rsplit(".", 1)
     data_class = getattr(importlib.import_module(module_name), class_name)
-    data = data_class(image_size=image_size, **datamodule_kwargs)
+    accepted = inspect.signature(data_class).parameters
+    data = data_class(
+        image_size=image_size, **{k: v for k, v in data_config.items() if k in accepted}
+    )
     data.prepare_data()
-    data.setup("validate")
-    currents, futures, seen = [], [], 0
-    for current, future in data.val_dataloader():
-        currents.append(current)
-        futures.append(future)
-        seen += current.shape[0]
-        if seen >= pairs:
-            break
-    if not currents:
-        raise ValueError(f"the validation split of {datamodule_kwargs} has no pairs")
-    return torch.cat(currents)[:pairs], torch.cat(futures)[:pairs]
+    data.setup("test" if split == "test" else "validate")
+    loader = data.test_dataloader() if split == "test" else data.val_dataloader()
+    dataset = loader.dataset
+    chosen = _spread(len(dataset), pairs)
+    if not len(chosen):
+        raise ValueError(f"the {split} split of {data_config} has no pairs")
+    items = [dataset[int(i)] for i in chosen]
+    current = torch.stack([item[0] for item in items])
+    future = torch.stack([item[1] for item in items])
+    if not hasattr(data, "split_pair_indices") or len(items[0]) < 3:
+        return HeldOutPairs(current, future)
+    from src.kitchen.tasks import TASKS
+
+    labels = [int(item[2]) for item in items]
+    tasks = [TASKS[label] if label >= 0 else None for label in labels]
+    indices = data.split_pair_indices(split)[chosen]
+    return HeldOutPairs(current, future, tasks, _remaining_tasks(data, indices))
 
 
-def score(
+def per_pair_scores(
     imagined: torch.Tensor, current: torch.Tensor, future: torch.Tensor, moving_threshold: float
-) -> dict[str, float]:
-    """Frame-averaged PSNR / SSIM / MSE of ``imagined`` against ``future`` (all in [-1, 1])."""
+) -> dict[str, torch.Tensor]:
+    """Per-frame PSNR, moving-region PSNR (NaN without motion), SSIM and MSE (all in
+    [-1, 1] in, scores on [0, 1] intensities)."""
     pred, cur, true = ((x.float() + 1.0) / 2.0 for x in (imagined, current, future))
     squared = (pred - true).square()
     # A floor of 1e-10 caps a perfect frame at 100 dB instead of inf.
     psnr = -10.0 * torch.log10(squared.mean(dim=(1, 2, 3)).clamp_min(1e-10))
     moving = ((true - cur).abs() > moving_threshold).float()
     moving_pixels = moving.sum(dim=(1, 2, 3))
-    has_motion = moving_pixels > 0
     moving_mse = (squared * moving).sum(dim=(1, 2, 3)) / moving_pixels.clamp_min(1.0)
-    psnr_moving = -10.0 * torch.log10(moving_mse[has_motion].clamp_min(1e-10))
+    psnr_moving = -10.0 * torch.log10(moving_mse.clamp_min(1e-10))
+    psnr_moving = torch.where(moving_pixels > 0, psnr_moving, torch.nan)
     ssim = structural_similarity_index_measure(pred, true, data_range=1.0, reduction="none")
-    return {
-        "psnr": psnr.mean().item(),
-        "psnr_moving": psnr_moving.mean().item() if has_motion.any() else math.nan,
-        "ssim": ssim.mean().item(),
-        "mse": squared.mean().item(),
-    }
+    return {"psnr": psnr, "psnr_moving": psnr_moving, "ssim": ssim, "mse": squared.mean((1, 2, 3))}
+
+
+def _mean(values: torch.Tensor) -> float:
+    values = values[~values.isnan()]
+    return values.mean().item() if values.numel() else math.nan
+
+
+def score(
+    imagined: torch.Tensor, current: torch.Tensor, future: torch.Tensor, moving_threshold: float
+) -> dict[str, float]:
+    """Frame-averaged PSNR / SSIM / MSE of ``imagined`` against ``future`` (all in [-1, 1])."""
+    scores = per_pair_scores(imagined, current, future, moving_threshold)
+    return {name: _mean(values) for name, values in scores.items()}
 
 
 def _synchronize(device: torch.device) -> None:
@@ -131,43 +238,51 @@ def _synchronize(device: torch.device) -> None:
 
 
 def imagine_all(
-    predictor: SubgoalPredictor, current: torch.Tensor, seed: int
+    predictor: SubgoalPredictor,
+    current: torch.Tensor,
+    seed: int,
+    tasks: Sequence[str | None] | None = None,
 ) -> tuple[torch.Tensor, float]:
     """Imagined futures of every frame of ``current`` in batches of 8 (one seeded
-    generator for all), and the ms per frame over those batches of 8."""
+    generator for all), toward ``tasks`` if given, and the ms per frame over those
+    batches of 8."""
     generator = torch.Generator().manual_seed(seed)
     outputs, full_batch_seconds = [], []
     for i in range(0, current.shape[0], TIMING_BATCH):
         batch = current[i : i + TIMING_BATCH].to(predictor.device)
+        batch_tasks = tasks[i : i + TIMING_BATCH] if tasks is not None else None
         start = time.perf_counter()
-        outputs.append(predictor.predict(batch, generator=generator).cpu())
+        outputs.append(predictor.predict(batch, generator=generator, tasks=batch_tasks).cpu())
         _synchronize(predictor.device)
         if batch.shape[0] == TIMING_BATCH:
             full_batch_seconds.append(time.perf_counter() - start)
     if not full_batch_seconds:  # fewer than 8 pairs: time one batch of 8 on its own
-        batch = current[torch.arange(TIMING_BATCH) % current.shape[0]].to(predictor.device)
+        repeat = torch.arange(TIMING_BATCH) % current.shape[0]
+        batch_tasks = [tasks[int(i)] for i in repeat] if tasks is not None else None
         start = time.perf_counter()
-        predictor.predict(batch, generator=generator)
+        predictor.predict(current[repeat].to(predictor.device), generator, tasks=batch_tasks)
         _synchronize(predictor.device)
         full_batch_seconds.append(time.perf_counter() - start)
     ms = sum(full_batch_seconds) / len(full_batch_seconds) / TIMING_BATCH * 1000.0
     return torch.cat(outputs), ms
 
 
-def ms_per_subgoal_b1(predictor: SubgoalPredictor, frame: torch.Tensor, repeats: int) -> float:
+def ms_per_subgoal_b1(
+    predictor: SubgoalPredictor, frame: torch.Tensor, repeats: int, task: str | None
+) -> float:
     """Wall time of one uint8 frame in, one out: the env's path."""
-    uint8 = ((frame[:1, 0] + 1.0) * 127.5).round().to(torch.uint8).numpy()
+    uint8 = unit_range_to_frames(frame[:1]).numpy()
+    tasks = [task] if task is not None else None
     start = time.perf_counter()
     for _ in range(repeats):
-        predictor.predict(uint8)
+        predictor.predict(uint8, tasks=tasks)
     _synchronize(predictor.device)
     return (time.perf_counter() - start) / repeats * 1000.0
 
 
 def run_benchmark(
     predictor: SubgoalPredictor,
-    current: torch.Tensor,
-    future: torch.Tensor,
+    held_out: HeldOutPairs,
     samplers: Sequence[str],
     steps: Sequence[int],
     ddpm_pairs: int,
@@ -176,124 +291,238 @@ def run_benchmark(
     timing_repeats: int,
     seed: int,
     default: tuple[str, int],
-) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Rows for the table and the targets (default sampler vs copy and vs DDPM).
+    tasks: Sequence[str | None] | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, Any], torch.Tensor]:
+    """Rows for the table, the targets (default sampler vs copy and vs DDPM) and the
+    default sampler's dreams.
 
     ``ms_b8`` is timed on the scoring pass itself (batches of 8), ``ms_b1`` on
     ``timing_repeats`` single frames; DDPM, at T network calls a frame, is scored on
-    the first ``ddpm_pairs`` pairs and timed on one single frame.
+    the first ``ddpm_pairs`` pairs (none when 0) and timed on one single frame.
     """
+    current, future = held_out.current, held_out.future
+    first_task = tasks[0] if tasks else None
     rows = [
         {
             "sampler": "copy",
             "steps": 0,
-            "pairs": current.shape[0],
+            "pairs": len(held_out),
             **score(current, current, future, moving_threshold),
             "ms_b1": 0.0,
             "ms_b8": 0.0,
         }
     ]
+    dreams: dict[tuple[str, int], torch.Tensor] = {}
 
     def measure(sampler: str, n_steps: int, pairs: int, repeats: int) -> dict[str, Any]:
         predictor.set_sampler(sampler, n_steps)
-        imagined, ms_b8 = imagine_all(predictor, current[:pairs], seed)
+        pair_tasks = tasks[:pairs] if tasks is not None else None
+        imagined, ms_b8 = imagine_all(predictor, current[:pairs], seed, pair_tasks)
+        if pairs == len(held_out):
+            dreams[sampler, n_steps] = imagined
         return {
             "sampler": sampler,
             "steps": n_steps,
             "pairs": pairs,
             **score(imagined, current[:pairs], future[:pairs], moving_threshold),
-            "ms_b1": ms_per_subgoal_b1(predictor, current, repeats),
+            "ms_b1": ms_per_subgoal_b1(predictor, current, repeats, first_task),
             "ms_b8": ms_b8,
         }
 
     # Warm-up (allocator, kernels) so that the first timed row is not penalised.
     predictor.set_sampler("ddim", 1)
-    imagine_all(predictor, current[:TIMING_BATCH], seed)
+    imagine_all(predictor, current[:TIMING_BATCH], seed, tasks[:TIMING_BATCH] if tasks else None)
     for sampler in samplers:
         for n_steps in steps:
-            rows.append(measure(sampler, n_steps, current.shape[0], timing_repeats))
-    default_sampler, default_steps = default
-    if not any((r["sampler"], r["steps"]) == default for r in rows):
-        rows.append(measure(default_sampler, default_steps, current.shape[0], timing_repeats))
+            rows.append(measure(sampler, n_steps, len(held_out), timing_repeats))
+    if default not in dreams:
+        rows.append(measure(*default, len(held_out), timing_repeats))
     chosen = next(r for r in rows if (r["sampler"], r["steps"]) == default)
-    rows.insert(1, measure("ddpm", ddpm_steps, ddpm_pairs, 1))
-    ddpm = rows[1]
-    # The DDPM comparison needs the default sampler on DDPM's own subset and seed.
-    predictor.set_sampler(default_sampler, default_steps)
-    on_subset = score(
-        imagine_all(predictor, current[:ddpm_pairs], seed)[0],
-        current[:ddpm_pairs],
-        future[:ddpm_pairs],
-        moving_threshold,
-    )
     copy = rows[0]
-    targets = {
+    targets: dict[str, Any] = {
         "beats_copy_psnr": chosen["psnr"] > copy["psnr"],
         "beats_copy_psnr_moving": chosen["psnr_moving"] > copy["psnr_moving"],
         "psnr_gain_over_copy": chosen["psnr"] - copy["psnr"],
         "psnr_moving_gain_over_copy": chosen["psnr_moving"] - copy["psnr_moving"],
-        "psnr_gap_to_ddpm_on_subset": ddpm["psnr"] - on_subset["psnr"],
-        "within_0.5db_of_ddpm": ddpm["psnr"] - on_subset["psnr"] <= 0.5,
-        "compute_ratio_vs_ddpm": ddpm_steps / default_steps,
+        "best_psnr_row": max(rows[1:], key=lambda r: r["psnr"])["sampler"]
+        + f"-{max(rows[1:], key=lambda r: r['psnr'])['steps']}",
+        "psnr_gap_to_best": max(r["psnr"] for r in rows[1:]) - chosen["psnr"],
     }
-    return rows, targets
+    if ddpm_pairs:
+        rows.insert(1, measure("ddpm", ddpm_steps, ddpm_pairs, 1))
+        ddpm = rows[1]
+        # The DDPM comparison needs the default sampler on DDPM's own subset and seed.
+        predictor.set_sampler(*default)
+        subset_tasks = tasks[:ddpm_pairs] if tasks is not None else None
+        on_subset = score(
+            imagine_all(predictor, current[:ddpm_pairs], seed, subset_tasks)[0],
+            current[:ddpm_pairs],
+            future[:ddpm_pairs],
+            moving_threshold,
+        )
+        targets.update(
+            {
+                "psnr_gap_to_ddpm_on_subset": ddpm["psnr"] - on_subset["psnr"],
+                "within_0.5db_of_ddpm": ddpm["psnr"] - on_subset["psnr"] <= 0.5,
+                "compute_ratio_vs_ddpm": ddpm_steps / default[1],
+            }
+        )
+    return rows, targets, dreams[default]
+
+
+def per_task_scores(
+    held_out: HeldOutPairs, dreams: torch.Tensor, moving_threshold: float
+) -> dict[str, dict[str, float]]:
+    """Whole-frame and moving-region PSNR of the dreams and of copy-current, per task in
+    progress."""
+    current, future = held_out.current, held_out.future
+    dream = per_pair_scores(dreams, current, future, moving_threshold)
+    copy = per_pair_scores(current, current, future, moving_threshold)
+    result = {}
+    for task in sorted({t for t in held_out.tasks if t is not None}):
+        mask = torch.tensor([t == task for t in held_out.tasks])
+        result[task] = {
+            "pairs": int(mask.sum()),
+            "psnr": _mean(dream["psnr"][mask]),
+            "psnr_moving": _mean(dream["psnr_moving"][mask]),
+            "copy_psnr": _mean(copy["psnr"][mask]),
+            "copy_psnr_moving": _mean(copy["psnr_moving"][mask]),
+        }
+    return result
+
+
+def task_direction(
+    predictor: SubgoalPredictor, held_out: HeldOutPairs, count: int, seed: int
+) -> dict[str, Any]:
+    """The task-direction score over up to ``count`` held-out states with ≥ 2 of the
+    model's tasks left: is the dream toward the task in progress the closest (MSE) to
+    the true I_{t+k} among the dreams toward each remaining task, all from the same
+    noise?"""
+    vocabulary = set(predictor.task_vocabulary or ())
+    eligible = [
+        i
+        for i, (task, left) in enumerate(zip(held_out.tasks, held_out.remaining, strict=True))
+        if task is not None and len(left) >= 2 and set(left) <= vocabulary
+    ]
+    chosen = [eligible[i] for i in _spread(len(eligible), count)]
+    hits, chance = [], []
+    for number, index in enumerate(chosen):
+        left = held_out.remaining[index]
+        frame = held_out.current[index : index + 1]
+        # One call per task with the same seed: every dream starts from the same noise,
+        # so they differ by the task alone.
+        dreams = torch.cat(
+            [
+                predictor.predict(frame, torch.Generator().manual_seed(seed + number), [task])
+                for task in left
+            ]
+        )
+        distance = (dreams - held_out.future[index : index + 1]).square().mean(dim=(1, 2, 3))
+        hits.append(left[int(distance.argmin())] == held_out.tasks[index])
+        chance.append(1.0 / len(left))
+    return {
+        "task_direction": float(np.mean(hits)) if hits else None,
+        "task_direction_states": len(chosen),
+        "task_direction_chance": float(np.mean(chance)) if chance else None,
+    }
 
 
 def main(argv: list[str]) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     predictor = SubgoalPredictor.from_checkpoint(
-        args.checkpoint, device=args.device, precision=args.precision
+        args.checkpoint,
+        device=args.device,
+        precision=args.precision,
+        guidance_scale=args.guidance_scale,
     )
+    condition = args.condition or ("task" if predictor.task_vocabulary is not None else "none")
+    if condition == "task" and predictor.task_vocabulary is None:
+        parser.error(f"--condition task: {args.checkpoint} is not task-conditioned")
     given = {
         "dataset_id": args.dataset,
         "k": args.k,
         "num_episodes": args.num_episodes,
         "tasks": args.tasks,
         "val_fraction": args.val_fraction,
+        "test_fraction": args.test_fraction,
         "split_seed": args.split_seed,
         "render_preset": args.render_preset,
     }
-    data = {
-        key: given[key]
-        if given[key] is not UNSET
-        else predictor.data_config.get(key, DATA_DEFAULTS[key])
-        for key in DATA_DEFAULTS
-    }
-    current, future = load_validation_pairs(
-        args.datamodule,
+    # What neither the command line nor the checkpoint says comes from the data module's
+    # own defaults.
+    data_class_path = args.datamodule
+    module_name, class_name = data_class_path.rsplit(".", 1)
+    defaults = inspect.signature(getattr(importlib.import_module(module_name), class_name))
+    data = {}
+    for key in DATA_CONFIG_KEYS:
+        if key == "image_size":
+            continue
+        if given.get(key, UNSET) is not UNSET:
+            data[key] = given[key]
+        elif key in predictor.data_config:
+            data[key] = predictor.data_config[key]
+        elif key in defaults.parameters:
+            data[key] = defaults.parameters[key].default
+    held_out = load_held_out_pairs(
+        data_class_path,
         predictor.image_size,
         args.pairs,
+        args.split,
         **data,
         cache_dir=args.cache_dir,
         batch_size=TIMING_BATCH,
     )
+    tasks = held_out.tasks if condition == "task" and held_out.tasks is not None else None
+    if tasks is not None:
+        known = set(predictor.task_vocabulary)
+        tasks = [t if t in known else None for t in tasks]
     ddpm_steps = args.ddpm_steps or predictor.noise_scheduler_config["num_train_timesteps"]
-    rows, targets = run_benchmark(
+    default = (args.default_sampler, args.default_steps)
+    rows, targets, dreams = run_benchmark(
         predictor,
-        current,
-        future,
+        held_out,
         samplers=args.samplers,
         steps=args.steps,
-        ddpm_pairs=min(args.ddpm_pairs, current.shape[0]),
+        ddpm_pairs=min(args.ddpm_pairs, len(held_out)),
         ddpm_steps=ddpm_steps,
         moving_threshold=args.moving_threshold,
         timing_repeats=args.timing_repeats,
         seed=args.seed,
-        default=(args.default_sampler, args.default_steps),
+        default=default,
+        tasks=tasks,
     )
+    per_task = (
+        per_task_scores(held_out, dreams, args.moving_threshold)
+        if held_out.tasks is not None
+        else {}
+    )
+    direction: dict[str, Any] = {"task_direction": None}
+    if condition == "task" and held_out.remaining is not None and args.direction_pairs:
+        predictor.set_sampler(*default)
+        direction = task_direction(predictor, held_out, args.direction_pairs, args.seed)
+    current, future = held_out.current, held_out.future
     moving_fraction = ((future - current).abs() / 2.0 > args.moving_threshold).float().mean()
     summary = {
         "default": {"sampler": args.default_sampler, "steps": args.default_steps},
         "rows": rows,
+        "per_task": per_task,
+        **direction,
         "targets": targets,
         "checkpoint": str(args.checkpoint),
-        "dataset": data["dataset_id"],
-        "num_episodes": data["num_episodes"],
+        "condition": condition,
+        "guidance_scale": args.guidance_scale,
+        "split": args.split,
+        "dataset": data.get("dataset_id"),
+        "num_episodes": data.get("num_episodes"),
         "image_size": predictor.image_size,
         "precision": args.precision,
         "moving_threshold": args.moving_threshold,
         "moving_fraction": moving_fraction.item(),
         "device": str(predictor.device),
     }
+    if per_task:
+        task_rows = [{"task": task, **values} for task, values in per_task.items()]
+        print(format_table(task_rows, TASK_COLUMNS) + "\n", flush=True)
     emit_report(summary, rows, COLUMNS)
     return 0

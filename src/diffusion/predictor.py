@@ -36,6 +36,8 @@ CHECKPOINT_KEY = "subgoal_model"
 CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
 PRECISIONS = ("32", "bf16")
+# The default subgoal model that ships with the project (see checkpoints/README.md).
+SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "subgoal_cpu.safetensors"
 # The data-module settings that define the frames and the validation split.
 DATA_CONFIG_KEYS = (
     "dataset_id",

@@ -21,6 +21,7 @@ import torch
 from gymnasium import spaces
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
 
+from src.diffusion.predictor import SHIPPED_CHECKPOINT
 from src.envs.rewards import pixel_distance
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
 from src.kitchen.state import OBS_DIM
@@ -28,7 +29,7 @@ from src.kitchen.tasks import validate_tasks
 
 GOAL_SOURCES = ("diffusion", "current", "none")
 REWARD_TYPES = ("sparse", "pixel", "pixel+sparse")
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "subgoal_cpu.safetensors"
+DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINT
 # A new subgoal every k = 5 steps: the model imagines I_{t+5}, so the agent gets the
 # horizon the model was trained for to reach it.
 DEFAULT_GOAL_INTERVAL = 5

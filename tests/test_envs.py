@@ -357,3 +357,15 @@ def test_module_syntax_makes_the_env_without_an_import():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
     assert result.stdout.strip().endswith("(1, 32, 32)")
+
+
+def test_bench_env_runs_in_a_tiny_form(tiny_models, capsys):
+    import json
+
+    from src.envs.bench import main as bench_env
+
+    assert bench_env(["--checkpoint", str(tiny_models[32]), "--steps", "6", "--n_envs", "2"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["kitchen_sps"] > 0 and report["ratio"] > 0
+    assert report["n_envs"] == 2 and report["dreamer_subproc_sps"] > 0
+    assert report["render_preset"] == "lite"  # an untrained model records none: the default

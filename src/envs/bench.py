@@ -1,9 +1,10 @@
 """``python -m src.cli bench env``: DreamerKitchen-v0 against rendered FrankaKitchen-v1.
 
 The baseline is what any image-based agent pays anyway: FrankaKitchen-v1 stepping plus
-our renderer each step. DreamerKitchen-v0 adds imagination on top; the ratio says how
-much of the baseline rate is left (target ≥ 0.5). All rows run in one process, one
-after another, on the same random actions.
+our renderer (the model's render preset) each step. DreamerKitchen-v0 adds imagination
+on top; the ratio says how much of the baseline rate is left (target ≥ 0.7). All rows
+run one after another in this process (the subprocess row's envs in ``n_envs`` worker
+processes, imagining in this one), on the same random actions.
 """
 
 from __future__ import annotations
@@ -15,17 +16,19 @@ import gymnasium_robotics
 import numpy as np
 import torch
 from jsonargparse import ArgumentParser
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from src.envs import ENV_ID
 from src.envs.dreamer_kitchen import (
     DEFAULT_GOAL_INTERVAL,
+    DEFAULT_GUIDANCE_SCALE,
     DEFAULT_PRECISION,
     DEFAULT_SAMPLER,
     DEFAULT_SAMPLER_STEPS,
     load_subgoal_predictor,
 )
 from src.envs.wrappers import make_dreamer_vec_env
-from src.kitchen.render import KitchenRenderer
+from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer
 from src.utils.report import emit_report
 
 gym.register_envs(gymnasium_robotics)
@@ -65,10 +68,11 @@ def main(argv: list[str] | None = None) -> int:
         "--checkpoint", type=str | None, default=None, help="default: shipped model"
     )
     parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--n_envs", type=int, default=4)
+    parser.add_argument("--n_envs", type=int, default=2, help="envs of the vectorised rows")
     parser.add_argument("--sampler", type=str, default=DEFAULT_SAMPLER)
     parser.add_argument("--sampler_steps", type=int, default=DEFAULT_SAMPLER_STEPS)
     parser.add_argument("--precision", type=str, default=DEFAULT_PRECISION)
+    parser.add_argument("--guidance_scale", type=float, default=DEFAULT_GUIDANCE_SCALE)
     parser.add_argument("--seed", type=int, default=0)
     # One thread, as the RL runs use: on 2 shared cores, a second torch thread that waits
     # on a busy core made single predictions up to 30x slower here.
@@ -77,17 +81,27 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.torch_threads)
 
     predictor = load_subgoal_predictor(
-        args.checkpoint, "cpu", args.sampler, args.sampler_steps, args.precision
+        args.checkpoint,
+        "cpu",
+        args.sampler,
+        args.sampler_steps,
+        args.precision,
+        args.guidance_scale,
     )
     size = predictor.image_size
+    preset = predictor.data_config.get("render_preset", DEFAULT_RENDER_PRESET)
     rows = []
 
     kitchen = gym.make("FrankaKitchen-v1", tasks_to_complete=["kettle"], disable_env_checker=True)
-    with KitchenRenderer(size, "fast") as renderer:
+    with KitchenRenderer(size, preset) as renderer:
         kitchen_sps = _single_env_rate(kitchen, renderer, args.steps, args.seed)
     kitchen.close()
     rows.append(
-        {"env": f"FrankaKitchen-v1 + render {size} px", "n_envs": 1, "steps_per_s": kitchen_sps}
+        {
+            "env": f"FrankaKitchen-v1 + render {size} px ({preset})",
+            "n_envs": 1,
+            "steps_per_s": kitchen_sps,
+        }
     )
 
     results = {}
@@ -104,16 +118,21 @@ def main(argv: list[str] | None = None) -> int:
                 "steps_per_s": results[interval],
             }
         )
-    venv = make_dreamer_vec_env(args.n_envs, {"predictor": predictor}, seed=args.seed)
-    vec_sps = _vec_env_rate(venv, args.steps)
-    venv.close()
-    rows.append(
-        {
-            "env": f"{ENV_ID}, goal_interval {DEFAULT_GOAL_INTERVAL}, batched",
-            "n_envs": args.n_envs,
-            "steps_per_s": vec_sps,
-        }
-    )
+    vec_rates = {}
+    for name, vec_env_cls in (("batched", DummyVecEnv), ("subprocess workers", SubprocVecEnv)):
+        venv = make_dreamer_vec_env(
+            args.n_envs, {"predictor": predictor}, seed=args.seed, vec_env_cls=vec_env_cls
+        )
+        vec_rates[name] = _vec_env_rate(venv, args.steps)
+        venv.close()
+        rows.append(
+            {
+                "env": f"{ENV_ID}, goal_interval {DEFAULT_GOAL_INTERVAL}, {name}",
+                "n_envs": args.n_envs,
+                "steps_per_s": vec_rates[name],
+            }
+        )
+    vec_sps = vec_rates["batched"]
     for row in rows:
         row["ratio"] = row["steps_per_s"] / kitchen_sps
 
@@ -124,12 +143,16 @@ def main(argv: list[str] | None = None) -> int:
         "n_envs": args.n_envs,
         "dreamer_vec_sps": round(vec_sps, 2),
         "vec_ratio": round(vec_sps / kitchen_sps, 3),
+        "dreamer_subproc_sps": round(vec_rates["subprocess workers"], 2),
+        "subproc_ratio": round(vec_rates["subprocess workers"] / kitchen_sps, 3),
         "goal_interval": DEFAULT_GOAL_INTERVAL,
         "interval1_sps": round(results[1], 2),
         "interval1_ratio": round(results[1] / kitchen_sps, 3),
         "image_size": size,
         "sampler": f"{args.sampler}-{args.sampler_steps}",
         "precision": args.precision,
+        "render_preset": preset,
+        "subgoal_condition": "task" if predictor.task_vocabulary is not None else "none",
         "torch_threads": args.torch_threads,
     }
     emit_report(summary, rows, ["env", "n_envs", "steps_per_s", "ratio"])

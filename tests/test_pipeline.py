@@ -84,12 +84,11 @@ def test_quickstart_end_to_end(minari_store, tiny_models, tmp_path, capsys):
     assert "already in the local Minari store" in capsys.readouterr().out
 
 
-def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(expert_dataset, tmp_path, capsys):
-    import json
-
+@pytest.fixture(scope="module")
+def conditioned_model(expert_dataset, tmp_path_factory):
+    """An untrained task-conditioned export whose recorded data is the expert dataset."""
     from conftest import TINY_NET
 
-    from src.diffusion.bench_sampler import main as bench_main
     from src.diffusion.predictor import SubgoalPredictor
     from src.diffusion.sampling import make_training_scheduler
     from src.diffusion.unet import ConditionalUNet
@@ -99,7 +98,17 @@ def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(expert_dataset, 
     data = {"dataset_id": EXPERT_ID, "k": 5, "num_episodes": None, "image_size": 32}
     data.update(val_fraction=0.34, test_fraction=0.0, split_seed=0)
     model = SubgoalPredictor(net, dict(make_training_scheduler().config), "cpu", data_config=data)
-    path = model.save_weights(tmp_path / "conditioned.safetensors")
+    return model.save_weights(tmp_path_factory.mktemp("model") / "conditioned.safetensors")
+
+
+def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(
+    conditioned_model, tmp_path, capsys
+):
+    import json
+
+    from src.diffusion.bench_sampler import main as bench_main
+
+    path = conditioned_model
     args = ["--checkpoint", str(path), "--cache-dir", str(tmp_path / "cache"), "--pairs", "16"]
     args += ["--ddpm-pairs", "0", "--samplers", "ddim", "--steps", "1", "--default-steps", "1"]
     assert bench_main([*args, "--direction-pairs", "6", "--timing-repeats", "1"]) == 0
@@ -113,3 +122,15 @@ def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(expert_dataset, 
     assert 0.0 <= report["task_direction"] <= 1.0
     assert 1 <= report["task_direction_states"] <= 6 and report["task_direction_chance"] == 0.5
     assert any(line.startswith("| task") for line in out)
+
+
+def test_dreams_gallery_shows_each_task_from_a_held_out_reset(conditioned_model, tmp_path):
+    from src.cli import main
+
+    out = tmp_path / "dreams.png"
+    argv = ["dreams", "--checkpoint", str(conditioned_model), "--out", str(out), "--chain", "2"]
+    assert main([*argv, "--steps", "1", "--cache-dir", str(tmp_path / "cache")]) == 0
+    import imageio.v3 as iio
+
+    image = iio.imread(out)
+    assert image.shape[1] > image.shape[0]  # 4 columns (I_0, kettle, microwave, no task)

@@ -36,8 +36,10 @@ CHECKPOINT_KEY = "subgoal_model"
 CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
 PRECISIONS = ("32", "bf16")
-# The default subgoal model that ships with the project (see checkpoints/README.md).
+# The default subgoal model that ships with the project (see checkpoints/README.md),
+# and how it imagines unless told otherwise (chosen with bench sampler and bench env).
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "subgoal_cpu.safetensors"
+INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 5, "precision": "bf16", "guidance_scale": 1.0}
 # The data-module settings that define the frames and the validation split.
 DATA_CONFIG_KEYS = (
     "dataset_id",

@@ -21,7 +21,7 @@ import torch
 from gymnasium import spaces
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
 
-from src.diffusion.predictor import SHIPPED_CHECKPOINT
+from src.diffusion.predictor import INFERENCE_DEFAULTS, SHIPPED_CHECKPOINT
 from src.envs.rewards import pixel_distance
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
 from src.kitchen.state import OBS_DIM
@@ -35,12 +35,12 @@ DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINT
 DEFAULT_GOAL_INTERVAL = 5
 DEFAULT_IMAGE_SIZE = 64
 DEFAULT_TASKS = ("kettle",)  # the paper's headline task
-# How subgoals are imagined unless the caller says otherwise (chosen with bench sampler
-# and bench env; see the README).
-DEFAULT_SAMPLER = "ddim"
-DEFAULT_SAMPLER_STEPS = 5
-DEFAULT_PRECISION = "bf16"
-DEFAULT_GUIDANCE_SCALE = 1.0
+# How subgoals are imagined unless the caller says otherwise: the shipped model's
+# inference defaults (chosen with bench sampler and bench env; see the README).
+DEFAULT_SAMPLER = INFERENCE_DEFAULTS["sampler"]
+DEFAULT_SAMPLER_STEPS = INFERENCE_DEFAULTS["steps"]
+DEFAULT_PRECISION = INFERENCE_DEFAULTS["precision"]
+DEFAULT_GUIDANCE_SCALE = INFERENCE_DEFAULTS["guidance_scale"]
 # "task": dream toward the task in progress (the first requested task not yet done);
 # "none": the model's unconditioned dream; "auto": "task" when the model knows tasks.
 SUBGOAL_CONDITIONS = ("auto", "task", "none")

@@ -4,12 +4,22 @@
 the other commands are the project's own. Each command's module is imported only when
 it runs, so ``collect`` does not pay for importing torch's training stack and a
 broken optional stage cannot break the others.
+
+An error the project raises on purpose (a missing dataset or model, a size that does not
+fit, a bad value) is printed as ``error: ...`` with exit status 2, without a traceback;
+``python -m src.cli --debug <command> ...`` or ``DREAMER_DEBUG=1`` shows it.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+import traceback
+from pathlib import Path
+
+import yaml
+from jsonargparse import get_loader, set_loader
 
 LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
 
@@ -35,8 +45,17 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
 }
 
 
+# What a user can fix: a bad value, a missing or occupied path. Raised by the project's
+# own code these carry a message written for the user; raised inside a library they may
+# be a bug, and keep their traceback.
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError)
+PACKAGE_DIR = Path(__file__).resolve().parent
+DEBUG_ENV = "DREAMER_DEBUG"
+_JSONARGPARSE_YAML_LOAD = get_loader("yaml")
+
+
 def _usage() -> str:
-    lines = ["usage: python -m src.cli <command> [options]", "", "commands:"]
+    lines = ["usage: python -m src.cli [--debug] <command> [options]", "", "commands:"]
     for name in LIGHTNING_SUBCOMMANDS:
         lines.append(f"  {name:<12} LightningCLI {name} of the subgoal diffusion model")
     for name, (_, _, text) in COMMANDS.items():
@@ -53,8 +72,44 @@ def _run(target: tuple[str, str, str], argv: list[str]) -> int:
     return int(result or 0)
 
 
+def _load_yaml_naming_the_file(stream: str, path: str = "") -> object:
+    """jsonargparse's YAML loader, with ``path`` (the config file being read) in place of
+    PyYAML's ``<unicode string>`` in syntax errors."""
+    try:
+        return _JSONARGPARSE_YAML_LOAD(stream)
+    except yaml.MarkedYAMLError as error:
+        if path:  # libyaml's marks are read-only: replace them with named copies
+            for attribute in ("context_mark", "problem_mark"):
+                mark = getattr(error, attribute)
+                if mark is not None:
+                    named = yaml.Mark(str(path), mark.index, mark.line, mark.column, None, None)
+                    setattr(error, attribute, named)
+        raise
+
+
+def _raised_by_project(error: BaseException) -> bool:
+    frames = traceback.extract_tb(error.__traceback__)
+    return bool(frames) and Path(frames[-1].filename).resolve().is_relative_to(PACKAGE_DIR)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    debug = os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    if argv[:1] == ["--debug"]:
+        debug, argv = True, argv[1:]
+    # Every command reads its --config through jsonargparse.
+    set_loader("yaml", _load_yaml_naming_the_file, exceptions=(yaml.YAMLError,))
+    try:
+        return _dispatch(argv)
+    except USER_ERRORS as error:
+        if debug or not _raised_by_project(error):
+            raise
+        print(f"error: {error}", file=sys.stderr)
+        print(f"(the traceback: python -m src.cli --debug ... or {DEBUG_ENV}=1)", file=sys.stderr)
+        return 2
+
+
+def _dispatch(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
         return 0 if argv else 2

@@ -109,10 +109,14 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
     assert [row["step"] for row in read_evaluations(run_dir / EVALUATIONS_CSV)] == steps
     checkpoint = json.loads((run_dir / "checkpoints" / "latest.json").read_text())
     assert checkpoint["step"] == 64
+    # The latest checkpoint and the one before it, the way back if the latest is damaged.
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == [
         "latest.json",
+        "model_000000048.zip",
         "model_000000064.zip",
+        "normalization_000000048.npz",
         "normalization_000000064.npz",
+        "previous.json",
     ]
 
 

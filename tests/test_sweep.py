@@ -58,7 +58,7 @@ def test_plan_gives_each_trial_its_rl_command_and_what_it_owes(tmp_path):
     ]
     argv = trials[1].argv
     assert argv[argv.index("--output_dir") + 1] == str(tmp_path / "runs" / "ppo_state" / "seed1")
-    assert argv[argv.index("--resume") + 1] == "true"
+    assert argv[argv.index("--resume") + 1] == "false"  # nothing to resume yet
     assert argv[argv.index("--ppo.n_steps") + 1] == "16"
 
     for seed, step in ((0, 32), (1, 16)):

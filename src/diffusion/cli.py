@@ -4,7 +4,10 @@ The model class is fixed (:class:`SubgoalDDPM`); the data module is named by cla
 path in the config (``data: {class_path: src.data.FramePairDataModule, ...}``), so
 this module imports the data stage only when a config asks for it. Every checkpoint
 is written atomically: a crash mid-write leaves the previous ``last.ckpt`` intact,
-and ``fit --ckpt_path last`` can always resume.
+and ``fit --ckpt_path last`` can always resume. Where there is no last checkpoint,
+``--ckpt_path last`` is an error naming the directory (Lightning only warns and trains
+from step 0, so a wrong directory would silently start over); ``--allow_missing_ckpt
+true`` asks for "resume if present".
 """
 
 from __future__ import annotations
@@ -14,7 +17,8 @@ from typing import Any
 
 import torch
 from lightning.fabric.utilities.types import _PATH
-from lightning.pytorch.cli import LightningCLI
+from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from src.diffusion.module import SubgoalDDPM
@@ -33,10 +37,43 @@ class AtomicCheckpointIO(TorchCheckpointIO):
             torch.save(checkpoint, tmp)
 
 
+class SubgoalCLI(LightningCLI):
+    """LightningCLI that refuses ``--ckpt_path last`` when no last checkpoint exists."""
+
+    def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
+        parser.add_argument(
+            "--allow_missing_ckpt",
+            type=bool,
+            default=False,
+            help="with --ckpt_path last: start from scratch when there is no last checkpoint",
+        )
+
+    def _require_last_checkpoint(self) -> None:
+        config = self.config_init[self.subcommand]
+        if config.get("ckpt_path") != "last" or config.get("allow_missing_ckpt"):
+            return
+        callbacks = [c for c in self.trainer.checkpoint_callbacks if isinstance(c, ModelCheckpoint)]
+        # Lightning's own search for "last", as its checkpoint connector runs it.
+        if any(callback._find_last_checkpoints(self.trainer) for callback in callbacks):
+            return
+        directories = sorted({str(c.dirpath) for c in callbacks if c.dirpath is not None})
+        where = ", ".join(directories) or (
+            "a new logger version directory (set ModelCheckpoint's dirpath, so a rerun "
+            "looks where the last run wrote)"
+        )
+        raise FileNotFoundError(
+            f"--ckpt_path last: no last checkpoint (last*.ckpt) in {where}; check the "
+            "directory, leave out --ckpt_path to start a new run, or add "
+            "--allow_missing_ckpt true to resume only if one exists"
+        )
+
+    before_fit = before_validate = before_test = before_predict = _require_last_checkpoint
+
+
 def make_cli(argv: list[str], run: bool = True) -> LightningCLI:
     """LightningCLI of :class:`SubgoalDDPM`; with ``run=False``, ``argv`` has no subcommand
     and the returned CLI holds the configured ``model``, ``datamodule`` and ``trainer``."""
-    return LightningCLI(
+    return SubgoalCLI(
         SubgoalDDPM,
         datamodule_class=None,
         subclass_mode_data=True,

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from src.diffusion.sampling import (
@@ -141,8 +142,8 @@ class SubgoalPredictor:
             meta, state_dict = _read_export(path)
         else:
             meta, state_dict = _read_lightning_checkpoint(path)
-        net = ConditionalUNet.from_config(meta["net"])
-        net.load_state_dict(state_dict)
+        config_source = _config_path(path) if path.suffix == ".safetensors" else path
+        net = _load_net(meta, state_dict, path, config_source)
         return cls(
             net,
             meta["noise_scheduler"],
@@ -210,6 +211,9 @@ class SubgoalPredictor:
                     f"got shape {tuple(tensor.shape)}"
                 )
             self._check_size(tensor.shape[-2:])
+            if not torch.isfinite(tensor).all():
+                # The network would turn them into all-NaN dreams, and NaN rewards.
+                raise ValueError("float frames contain NaN or infinite values")
             if tensor.numel() and (tensor.min() < -1.001 or tensor.max() > 1.001):
                 raise ValueError(
                     f"float frames must lie in [-1, 1], got [{tensor.min().item():.3g}, "
@@ -273,8 +277,22 @@ def _read_export(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
         raise FileNotFoundError(
             f"{path} needs its config {config_path.name} beside it (written by save_weights)"
         )
-    meta = _check_meta(json.loads(config_path.read_text()), config_path)
-    return meta, load_file(str(path))
+    try:
+        meta = json.loads(config_path.read_text())
+    except ValueError as error:  # JSONDecodeError, or bytes that are not text
+        raise ValueError(
+            f"{config_path} is not valid JSON ({error}): the config of {path.name} is damaged; "
+            "export the model again (python -m src.cli export)"
+        ) from error
+    meta = _check_meta(meta, config_path)
+    try:
+        state_dict = load_file(str(path))
+    except SafetensorError as error:
+        raise ValueError(
+            f"{path} is not a readable safetensors file ({error}): truncated or damaged; "
+            "export the model again (python -m src.cli export)"
+        ) from error
+    return meta, state_dict
 
 
 def _read_lightning_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
@@ -282,9 +300,17 @@ def _read_lightning_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, to
         # weights_only: SubgoalDDPM keeps only plain values in its checkpoints, so a
         # file that needs arbitrary unpickling is not one of ours.
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError) as error:
+    except pickle.UnpicklingError as error:
+        # Not torch's own advice (load with weights_only=False): that would run the file's code.
         raise ValueError(
-            f"{path} is not a subgoal-model checkpoint (torch.load failed: {error})"
+            f"{path} is not a subgoal-model checkpoint: torch.load cannot read it as weights "
+            "only, so it is damaged or holds pickled code (SubgoalDDPM's checkpoints never do)"
+        ) from error
+    except (RuntimeError, EOFError) as error:
+        reason = str(error).split(". ")[0] or type(error).__name__
+        raise ValueError(
+            f"{path} is not a subgoal-model checkpoint: torch.load cannot read it, so it is "
+            f"truncated or damaged ({reason})"
         ) from error
     if not isinstance(checkpoint, Mapping) or CHECKPOINT_KEY not in checkpoint:
         raise ValueError(
@@ -300,3 +326,48 @@ def _read_lightning_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, to
         if key.startswith(_EMA_PREFIX)
     }
     return meta, state_dict
+
+
+def _load_net(
+    meta: Mapping[str, Any],
+    state_dict: Mapping[str, torch.Tensor],
+    path: Path,
+    config_source: Path,
+) -> ConditionalUNet:
+    """The network ``meta`` describes, with the weights of ``path``; a config that does not
+    fit itself or the weights is a ``ValueError`` naming the file and what is wrong, where
+    torch's state-dict error would list every tensor."""
+    try:
+        net = ConditionalUNet.from_config(meta["net"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise ValueError(f"{config_source}: its net config builds no network ({error})") from error
+    image_size = (meta.get("data") or {}).get("image_size")
+    if image_size is not None and image_size != net.sample_size:
+        raise ValueError(
+            f"{config_source}: net.sample_size is {net.sample_size} but data.image_size is "
+            f"{image_size}; a model is trained on frames of its own size, so one of them is wrong"
+        )
+    expected = net.state_dict()
+    reshaped = [
+        f"{key} {tuple(state_dict[key].shape)} where the config makes {tuple(tensor.shape)}"
+        for key, tensor in expected.items()
+        if key in state_dict and state_dict[key].shape != tensor.shape
+    ]
+    missing = [key for key in expected if key not in state_dict]
+    unexpected = [key for key in state_dict if key not in expected]
+    problems = [_first(reshaped)] if reshaped else []
+    problems += [f"missing {_first(missing)}"] if missing else []
+    problems += [f"unexpected {_first(unexpected)}"] if unexpected else []
+    if problems:
+        raise ValueError(
+            f"{path}: its weights do not fit the network that {config_source.name} describes "
+            f"(compare its image_channels, block_out_channels, layers_per_block and "
+            f"task_vocabulary with the training config): " + "; ".join(problems)
+        )
+    net.load_state_dict(state_dict)
+    return net
+
+
+def _first(items: Sequence[str], count: int = 2) -> str:
+    more = f" and {len(items) - count} more" if len(items) > count else ""
+    return "; ".join(items[:count]) + more

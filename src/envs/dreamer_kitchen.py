@@ -232,6 +232,16 @@ class DreamerKitchenEnv(gym.Env):
         return self._observation(kitchen_obs), info
 
     def step(self, action):
+        # FrankaKitchen takes a NaN action (MuJoCo only warns, into MUJOCO_LOG.TXT) and
+        # answers a wrong length with numpy's broadcast error from inside its controller.
+        checked = np.asarray(action)
+        if checked.shape != self.action_space.shape:
+            raise ValueError(
+                f"action must have shape {self.action_space.shape} (one joint velocity per "
+                f"actuator), got {checked.shape}"
+            )
+        if not np.isfinite(checked).all():
+            raise ValueError(f"action must be finite, got {checked.tolist()}")
         kitchen_obs, sparse_reward, terminated, truncated, kitchen_info = self.kitchen.step(action)
         previous_goal = self._goal
         self._update_frame()

@@ -7,14 +7,18 @@ data and ``dataset.recover_environment()`` rebuilds the env. An episode terminat
 the step its last task is done (the env's own rule), so no idle frames are stored.
 
 The dataset is written under a hidden staging root inside the datasets folder and
-moved into place at the end: an interrupted run leaves nothing under the dataset id.
+moved into place at the end: an interrupted run leaves nothing under the dataset id. The
+staging root's name carries its owner (host and process id); a run killed before it could
+clean up leaves one behind, which the next run removes once its owner is gone.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
+import socket
 import tempfile
 import time
 import warnings
@@ -119,6 +123,11 @@ class CollectConfig:
         return [task for i, task in enumerate(self.tasks) if i in chosen]
 
 
+STAGING_PREFIX = ".collect-"
+# .collect-<host>-<pid>-<mkdtemp's random suffix, which has no "-">
+STAGING_NAME = re.compile(rf"{re.escape(STAGING_PREFIX)}(?P<host>.+)-(?P<pid>\d+)-[^-]+")
+
+
 class DatasetExistsError(FileExistsError):
     """The dataset id is taken and overwriting was not asked for."""
 
@@ -178,19 +187,49 @@ def _install(staged: Path, staging_root: Path, root: Path, dataset_id: str) -> N
             shutil.rmtree(old, ignore_errors=True)
 
 
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)  # signal 0: only asks whether the process exists
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, owned by another user
+        return True
+    return True
+
+
+def remove_stale_staging(root: Path) -> list[Path]:
+    """Remove the staging roots under ``root`` of collect runs on this host that are no
+    longer alive (killed before they could clean up); returns what was removed. Staging
+    roots of live runs, and of other hosts sharing the folder, are left alone."""
+    host = socket.gethostname()
+    removed = []
+    for path in Path(root).glob(f"{STAGING_PREFIX}*"):
+        owner = STAGING_NAME.fullmatch(path.name)
+        if owner is None or owner["host"] != host or _process_alive(int(owner["pid"])):
+            continue
+        shutil.rmtree(path, ignore_errors=True)
+        removed.append(path)
+    return removed
+
+
 def collect_dataset(
     config: CollectConfig,
 ) -> tuple[minari.MinariDataset, dict[str, dict[str, int]]]:
     """Record ``config.episodes`` expert episodes; return the new local dataset and its
     :func:`task_coverage`."""
     root = Path(get_dataset_path())
+    for stale in remove_stale_staging(root):
+        warnings.warn(
+            f"removed {stale}, left behind by a collect run that was killed", stacklevel=2
+        )
     final = root / config.dataset_id
     if final.exists() and not config.overwrite:
         raise DatasetExistsError(
             f"Minari dataset {config.dataset_id!r} already exists at {final}; "
             "pass --overwrite to replace it"
         )
-    staging = Path(tempfile.mkdtemp(prefix=".collect-", dir=root))
+    owner = f"{STAGING_PREFIX}{socket.gethostname()}-{os.getpid()}-"
+    staging = Path(tempfile.mkdtemp(prefix=owner, dir=root))
     try:
         with _datasets_root(staging), warnings.catch_warnings():
             # Minari warns about each optional metadata field left empty (eval_env,

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import csv
 import json
+import pickle
 import time
+import zipfile
+import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,12 +26,29 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from src.utils.io import atomic_path
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST_CHECKPOINT = "latest.json"
+# The checkpoint before the latest one, kept as the way back when the latest is damaged.
+PREVIOUS_CHECKPOINT = "previous.json"
+# What reading a damaged (truncated, overwritten) checkpoint file raises: the zip and npz
+# readers, zlib, torch's weights-only unpickler, JSON.
+UNREADABLE_FILE_ERRORS = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    RuntimeError,
+    zipfile.BadZipFile,
+    zlib.error,
+    pickle.UnpicklingError,
+)
+# The step counters of an SB3 model that a resumed run continues from.
+STEP_COUNTERS = ("num_timesteps", "_n_updates", "_episode_num")
 # Every evaluation of a run, one row each (see SuccessEvalCallback): what compare reads
 # and what a study commits.
 EVALUATIONS_CSV = "evaluations.csv"
@@ -293,25 +313,53 @@ def save_normalization(vec_normalize: VecNormalize, path: Path) -> None:
 
 def load_normalization(vec_normalize: VecNormalize, path: Path) -> None:
     """Restore :func:`save_normalization`'s statistics into a VecNormalize built from the
-    run's config; a file of another layout is a ``ValueError``."""
-    with np.load(path, allow_pickle=False) as arrays:
-        saved = set(arrays.files)
-        for name, rms in _running_stats(vec_normalize).items():
-            fields = {field: f"{name}.{field}" for field in ("mean", "var", "count")}
-            if not set(fields.values()) <= saved or arrays[fields["mean"]].shape != rms.mean.shape:
-                raise ValueError(
-                    f"{path} does not hold statistics for {name} of shape {rms.mean.shape} "
-                    f"(it has {sorted(saved)}); was it saved with another config?"
-                )
-            rms.mean = arrays[fields["mean"]].copy()
-            rms.var = arrays[fields["var"]].copy()
-            rms.count = float(arrays[fields["count"]])
+    run's config; a file of another layout or a damaged one is a ``ValueError``."""
+    try:
+        with np.load(path, allow_pickle=False) as arrays:
+            saved = {name: arrays[name] for name in arrays.files}
+    except UNREADABLE_FILE_ERRORS as error:
+        raise damaged_checkpoint_error(Path(path), error) from error
+    for name, rms in _running_stats(vec_normalize).items():
+        fields = {field: f"{name}.{field}" for field in ("mean", "var", "count")}
+        if not set(fields.values()) <= set(saved) or saved[fields["mean"]].shape != rms.mean.shape:
+            raise ValueError(
+                f"{path} does not hold statistics for {name} of shape {rms.mean.shape} "
+                f"(it has {sorted(saved)}); was it saved with another config?"
+            )
+        rms.mean = saved[fields["mean"]].copy()
+        rms.var = saved[fields["var"]].copy()
+        rms.count = float(saved[fields["count"]])
+
+
+def damaged_checkpoint_error(path: Path, error: BaseException | str) -> ValueError:
+    """The error for a checkpoint file that cannot be read, with the way back to the
+    previous checkpoint when one is kept beside it."""
+    previous_pointer = path.parent / PREVIOUS_CHECKPOINT
+    try:
+        previous = json.loads(previous_pointer.read_text())
+    except UNREADABLE_FILE_ERRORS:  # none kept, or its pointer is damaged too
+        previous = None
+    if isinstance(previous, dict) and path.name not in previous.values():
+        fix = (
+            f"to resume from the previous checkpoint (step {previous.get('step')}), copy "
+            f"{previous_pointer} over {path.parent / LATEST_CHECKPOINT} and run again with "
+            "--resume true"
+        )
+    else:
+        fix = "no earlier checkpoint is kept: start a new run (another --output_dir)"
+    return ValueError(f"{path} is damaged and cannot be read ({error}); {fix}")
+
+
+def _files(entry: Mapping[str, Any]) -> set[str]:
+    return {entry["model"], *([entry["normalization"]] if "normalization" in entry else [])}
 
 
 def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Path:
     """Model and VecNormalize statistics at the current step, then ``latest.json``
     pointing at them: every file is written atomically and the pointer last, so a run
-    killed at any moment leaves a complete previous checkpoint to resume from."""
+    killed at any moment leaves a complete previous checkpoint to resume from. The
+    checkpoint before it stays too, ``previous.json`` pointing at it: the way back when a
+    file of the latest is damaged later (a full disk, a broken copy)."""
     directory = Path(run_dir) / CHECKPOINT_DIR
     step = model.num_timesteps
     model_path = directory / f"model_{step:09d}.zip"
@@ -323,9 +371,17 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Pa
         stats_path = directory / f"normalization_{step:09d}.npz"
         save_normalization(vec_normalize, stats_path)
         entry["normalization"] = stats_path.name
-    with atomic_path(directory / LATEST_CHECKPOINT) as tmp:
+    latest, previous = directory / LATEST_CHECKPOINT, directory / PREVIOUS_CHECKPOINT
+    if latest.is_file():
+        last = json.loads(latest.read_text())
+        if last["step"] != step:  # the end of training saves the last due step again
+            with atomic_path(previous) as tmp:
+                tmp.write_text(json.dumps(last, indent=2) + "\n")
+    with atomic_path(latest) as tmp:
         tmp.write_text(json.dumps(entry, indent=2) + "\n")
-    keep = {entry["model"], entry.get("normalization"), LATEST_CHECKPOINT}
+    keep = {LATEST_CHECKPOINT, PREVIOUS_CHECKPOINT} | _files(entry)
+    if previous.is_file():
+        keep |= _files(json.loads(previous.read_text()))
     for old in directory.iterdir():
         if old.name not in keep and not old.name.startswith("."):
             old.unlink()
@@ -338,7 +394,10 @@ def load_latest_checkpoint(run_dir: Path) -> dict[str, Any] | None:
     pointer = directory / LATEST_CHECKPOINT
     if not pointer.is_file():
         return None
-    entry = json.loads(pointer.read_text())
+    try:
+        entry = json.loads(pointer.read_text())
+    except UNREADABLE_FILE_ERRORS as error:
+        raise damaged_checkpoint_error(pointer, error) from error
     if "vecnormalize" in entry:
         raise ValueError(
             f"{pointer} is from an older version that pickled VecNormalize over every flat "
@@ -348,6 +407,45 @@ def load_latest_checkpoint(run_dir: Path) -> dict[str, Any] | None:
     if "normalization" in entry:
         entry["normalization"] = directory / entry["normalization"]
     return entry
+
+
+def load_model_checkpoint(model: BaseAlgorithm, path: Path) -> dict[str, Any]:
+    """Restore into ``model``, built afresh from the run's config, what :func:`save_checkpoint`
+    saved: the state dicts of its networks and optimizers, its other torch variables
+    (SAC's entropy coefficient) and its step counters. Returns the zip's plain (JSON)
+    class attributes, hyperparameters among them.
+
+    Not ``model.load``: SB3 cloudpickles the code-like entries of its zip (schedules,
+    spaces, classes) and unpickles them on load, so a crafted file in a run directory would
+    run code. Here those come from the config; the zip's ``data`` is read as JSON only, and
+    its tensors by torch with ``weights_only``."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as archive:
+            saved = json.loads(archive.read("data"))
+        _, params, variables = load_from_zip_file(path, load_data=False, device=model.device)
+    except UNREADABLE_FILE_ERRORS as error:
+        raise damaged_checkpoint_error(path, error) from error
+    counters = {key: saved.get(key) for key in STEP_COUNTERS}
+    if not all(isinstance(value, int) for value in counters.values()):
+        raise damaged_checkpoint_error(path, f"step counters {counters}")
+    try:
+        model.set_parameters(params, exact_match=True, device=model.device)
+    except (RuntimeError, ValueError) as error:
+        raise ValueError(
+            f"{path} does not fit the model its run's config builds ({error}); was it saved "
+            "with another config?"
+        ) from error
+    for name, value in (variables or {}).items():
+        if value is not None:  # SAC with a fixed entropy coefficient saves None
+            recursive_setattr(model, f"{name}.data", value.data)
+    for key, value in counters.items():
+        setattr(model, key, value)
+    return {
+        key: value
+        for key, value in saved.items()
+        if not (isinstance(value, dict) and ":serialized:" in value)
+    }
 
 
 class CheckpointCallback(EveryEnvSteps):

@@ -128,9 +128,11 @@ class ExperimentConfig:
     checkpoint_freq: int = 10_000  # env steps
     # Default: runs/<variant>/seed<seed>
     output_dir: str | None = None
-    # Continue from the run's latest checkpoint (model, VecNormalize statistics, step count)
-    # up to total_timesteps; the algorithm's hyperparameters come from the checkpoint.
-    resume: bool = False
+    # true: continue from the run's latest checkpoint (weights, optimizer states,
+    # VecNormalize statistics, step count) up to total_timesteps, and fail when there is
+    # none (a mistyped output_dir must not silently start over); "auto": resume if there is
+    # one, else start a new run. The algorithm's hyperparameters must match the checkpoint's.
+    resume: bool | Literal["auto"] = False
     progress_bar: bool = True
     torch_threads: int = 1
     device: str = "cpu"

@@ -130,18 +130,20 @@ def plan(config: SweepConfig) -> list[Trial]:
             except ValueError as error:
                 raise ValueError(f"{spec.config} (seed {seed}): {error}") from error
             run_dir = (Path(config.output_root) / variant / f"seed{seed}").resolve()
-            argv += [
-                "--total_timesteps", str(config.total_timesteps),
-                "--output_dir", str(run_dir),
-                "--resume", "true",
-                "--progress_bar", "false",
-            ]  # fmt: skip
             checkpoint = load_latest_checkpoint(run_dir)
             step = checkpoint["step"] if checkpoint else 0
             if checkpoint is None:
                 status = "new"
             else:
                 status = "finished" if step >= config.total_timesteps else "resume"
+            # Resume exactly what was found: a run that appears or vanishes between plan
+            # and trial is an error of that trial, not a silent restart or overwrite.
+            argv += [
+                "--total_timesteps", str(config.total_timesteps),
+                "--output_dir", str(run_dir),
+                "--resume", "true" if status == "resume" else "false",
+                "--progress_bar", "false",
+            ]  # fmt: skip
             trials.append(Trial(variant, seed, run_dir, argv, status, step))
     names = [(trial.variant, trial.seed) for trial in trials]
     if len(set(names)) != len(names):

@@ -38,13 +38,16 @@ from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL, DreamerKitchenEnv
 from src.envs.wrappers import VecFlattenGoalObservation, make_dreamer_vec_env
 from src.kitchen.render import KitchenRenderer
 from src.rl.callbacks import (
+    CHECKPOINT_DIR,
     EVALUATIONS_CSV,
+    LATEST_CHECKPOINT,
     CheckpointCallback,
     HyperparameterCallback,
     RolloutGifCallback,
     RunClock,
     SuccessEvalCallback,
     load_latest_checkpoint,
+    load_model_checkpoint,
     load_normalization,
 )
 from src.rl.config import FRANKA_KITCHEN_ID, ExperimentConfig, parse_config
@@ -54,6 +57,9 @@ ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 # Evaluation episodes start from states the training envs never reset to.
 EVAL_SEED_OFFSET = 10_000
 GIF_RENDER_SIZE = 64
+# Hyperparameters that resuming sets itself: SAC refills its replay buffer from the
+# resumed step.
+SET_ON_RESUME = {"learning_starts"}
 
 
 class KitchenStateObservation(gym.Wrapper):
@@ -225,6 +231,30 @@ def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
     return SAC(config.policy.name, venv, **sac, **common)
 
 
+def resume_model(config: ExperimentConfig, venv: VecEnv, path: Path) -> BaseAlgorithm:
+    """The run's model, built from ``config``, in the state of the checkpoint at ``path``
+    (:func:`load_model_checkpoint`: nothing is unpickled). The algorithm's hyperparameters
+    must be the checkpoint's: a run trained half with one setting and half with another
+    is no run of either."""
+    model = build_model(config, venv)
+    saved = load_model_checkpoint(model, path)
+    changed = [
+        f"{config.algo}.{key} {saved[key]!r} in the checkpoint, {value!r} in the config"
+        for key, value in dataclasses.asdict(config.algo_config).items()
+        if key in saved and key not in SET_ON_RESUME and saved[key] != value
+    ]
+    if changed:
+        raise ValueError(
+            f"{path} was trained with other hyperparameters ({'; '.join(changed)}); resume "
+            "with the run's own settings, or start a new run with another --output_dir"
+        )
+    if config.algo == "sac":
+        # The replay buffer is not checkpointed (at full size it is many GB): refill
+        # learning_starts fresh steps before updating again.
+        model.learning_starts = model.num_timesteps + config.sac.learning_starts
+    return model
+
+
 def reward_type_of(config: ExperimentConfig) -> str:
     """The DreamerKitchen-v0 reward of ``config``, the env's default when unset."""
     default = inspect.signature(DreamerKitchenEnv).parameters["reward_type"].default
@@ -259,8 +289,14 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(config_yaml)
+    if checkpoint is None and config.resume is True:
+        print(
+            f"error: --resume true, but {run_dir} holds no checkpoint (no "
+            f"{CHECKPOINT_DIR}/{LATEST_CHECKPOINT}); check --output_dir, or pass --resume auto "
+            "to start a new run where there is none",
+            file=sys.stderr,
+        )
+        return 2
 
     set_random_seed(config.seed)
     try:
@@ -271,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
             evaluation=False,
             normalization_path=checkpoint.get("normalization") if checkpoint else None,
         )
-    except ValueError as error:  # a subgoal model or saved statistics that do not fit
+    except (ValueError, FileNotFoundError) as error:
+        # A subgoal model that is missing or does not fit, saved statistics that do not.
         print(f"error: {error}", file=sys.stderr)
         return 2
     eval_seed = config.seed + EVAL_SEED_OFFSET
@@ -280,14 +317,17 @@ def main(argv: list[str] | None = None) -> int:
     if checkpoint is None:
         model = build_model(config, train_env)
     else:
-        model = ALGORITHMS[config.algo].load(
-            checkpoint["model"], env=train_env, device=config.device
-        )
-        if config.algo == "sac":
-            # The replay buffer is not checkpointed (at full size it is many GB): refill
-            # learning_starts fresh steps before updating again.
-            model.learning_starts = model.num_timesteps + config.sac.learning_starts
+        try:
+            model = resume_model(config, train_env, checkpoint["model"])
+        except ValueError as error:  # a damaged checkpoint, or one of another config
+            train_env.close()
+            eval_env.close()
+            print(f"error: {error}", file=sys.stderr)
+            return 2
         print(f"resuming {run_dir} from step {model.num_timesteps}")
+    # Written once the run is known to start: a refused resume keeps the run's own config.
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(config_yaml)
     model.set_logger(configure(str(run_dir), ["stdout", "tensorboard"]))
 
     clock = RunClock(checkpoint["elapsed_s"] if checkpoint else 0.0)

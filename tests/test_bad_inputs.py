@@ -1,0 +1,337 @@
+"""Bad inputs and faults a user can run into: each gets a clear answer (issue 13)."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import cloudpickle
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.save_util import json_to_data
+from test_rl import CONFIGS, TINY, TINY_ALGO
+from test_sweep import _config as sweep_config
+
+import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
+from src.cli import DEBUG_ENV
+from src.cli import main as cli_main
+from src.diffusion.predictor import SubgoalPredictor
+from src.kitchen.collect import CollectConfig, collect_dataset
+from src.rl import sweep
+from src.rl.train import main as rl_main
+
+REPO = Path(__file__).resolve().parents[1]
+TINY_DIFFUSION = str(REPO / "configs" / "diffusion" / "tiny.yaml")
+
+
+def _state_run(algo: str) -> list[str]:
+    return ["--config", str(CONFIGS / f"{algo}_state.yaml"), *TINY, *TINY_ALGO[algo]]
+
+
+STATE_RUN = _state_run("ppo")
+
+
+def _exit_code(argv: list[str]) -> int:
+    """``python -m src.cli`` status; argparse-style parsers exit instead of returning."""
+    try:
+        return cli_main(argv)
+    except SystemExit as exit_info:
+        return exit_info.code
+
+
+# -- resume that finds nothing ---------------------------------------------------------
+
+
+def test_rl_resume_true_without_a_checkpoint_names_the_directory(tmp_path, capsys):
+    run_dir = tmp_path / "typo"
+    assert rl_main([*STATE_RUN, "--output_dir", str(run_dir), "--resume", "true"]) == 2
+    err = capsys.readouterr().err
+    assert str(run_dir) in err and "--resume auto" in err
+    assert not run_dir.exists()  # a refused run writes nothing
+    # "Resume if present", asked for explicitly: a new run, then a resumed one.
+    assert rl_main([*STATE_RUN, "--output_dir", str(run_dir), "--resume", "auto"]) == 0
+    longer = [*STATE_RUN, "--output_dir", str(run_dir), "--total_timesteps", "48"]
+    assert rl_main([*longer, "--resume", "auto"]) == 0
+    assert "resuming" in capsys.readouterr().out
+    assert json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"] == 48
+
+
+def test_sweep_resumes_only_the_runs_it_found(tmp_path):
+    directory = tmp_path / "runs" / "ppo_state" / "seed1" / "checkpoints"
+    directory.mkdir(parents=True)
+    (directory / "latest.json").write_text(json.dumps({"step": 16, "model": "m.zip"}))
+    resume = {
+        t.seed: t.argv[t.argv.index("--resume") + 1] for t in sweep.plan(sweep_config(tmp_path))
+    }
+    assert resume == {0: "false", 1: "true"}
+
+
+@pytest.fixture
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_fit_ckpt_path_last_without_a_checkpoint_names_the_directory(
+    tmp_path, monkeypatch, capsys, one_thread
+):
+    monkeypatch.chdir(tmp_path)
+    args = ["fit", "--config", TINY_DIFFUSION, "--data", "test_diffusion.MovingSquaresDataModule"]
+    assert cli_main([*args, "--ckpt_path", "last"]) == 2
+    err = capsys.readouterr().err
+    assert "runs/diffusion/tiny/checkpoints" in err and "--allow_missing_ckpt" in err
+    assert not Path("runs/diffusion/tiny/checkpoints").exists()
+    last = ["--ckpt_path", "last", "--allow_missing_ckpt", "true", "--trainer.max_steps", "4"]
+    assert cli_main([*args, *last]) == 0
+    assert Path("runs/diffusion/tiny/checkpoints/last.ckpt").is_file()
+
+
+# -- resuming runs no code from the run directory --------------------------------------
+
+
+class _WritesMarker:
+    """Unpickling this writes a file: what a crafted checkpoint could do instead."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return exec, (f"open({str(self.marker)!r}, 'w').write('ran')",)
+
+
+def _craft(zip_path: Path, marker: Path) -> None:
+    """Make every cloudpickled entry of an SB3 zip's ``data``, and one more, run code."""
+    payload = {":serialized:": base64.b64encode(cloudpickle.dumps(_WritesMarker(marker))).decode()}
+    with zipfile.ZipFile(zip_path) as archive:
+        entries = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(entries["data"])
+    serialized = [
+        key for key, value in data.items() if isinstance(value, dict) and ":serialized:" in value
+    ]
+    assert "lr_schedule" in serialized
+    crafted = {**data, **{key: payload for key in serialized}, "crafted": payload}
+    entries["data"] = json.dumps(crafted).encode()
+    with zipfile.ZipFile(zip_path, "w") as archive:
+        for name, content in entries.items():
+            archive.writestr(name, content)
+    # The payload is live: SB3's own reader (what PPO.load calls) runs it.
+    json_to_data(entries["data"].decode())
+    assert marker.read_text() == "ran"
+    marker.unlink()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_resume_runs_no_code_from_a_crafted_model_zip(algo, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    args = [*_state_run(algo), "--output_dir", str(run_dir)]
+    assert rl_main(args) == 0
+    marker = tmp_path / "marker"
+    _craft(run_dir / "checkpoints" / "model_000000032.zip", marker)
+    assert rl_main([*args, "--total_timesteps", "48", "--resume", "true"]) == 0
+    assert not marker.exists()
+    assert "resuming" in capsys.readouterr().out
+    assert json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"] == 48
+
+
+def test_resume_refuses_other_hyperparameters(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    args = [*STATE_RUN, "--output_dir", str(run_dir)]
+    assert rl_main(args) == 0
+    config = (run_dir / "config.yaml").read_text()
+    other = [*args, "--total_timesteps", "48", "--ppo.ent_coef", "0.5", "--resume", "true"]
+    assert rl_main(other) == 2
+    assert "ppo.ent_coef 0.01 in the checkpoint, 0.5 in the config" in capsys.readouterr().err
+    assert (run_dir / "config.yaml").read_text() == config  # the run keeps its own
+
+
+# -- a damaged RL checkpoint -----------------------------------------------------------
+
+
+def test_damaged_rl_checkpoint_names_the_file_and_the_way_back(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    args = [*STATE_RUN, "--output_dir", str(run_dir)]
+    assert rl_main(args) == 0
+    directory = run_dir / "checkpoints"
+    assert json.loads((directory / "previous.json").read_text())["step"] == 16
+    resume = [*args, "--total_timesteps", "48", "--resume", "true"]
+    for name in ("normalization_000000032.npz", "model_000000032.zip", "latest.json"):
+        path = directory / name
+        intact = path.read_bytes()
+        path.write_bytes(intact[: len(intact) // 2])
+        assert rl_main(resume) == 2
+        err = capsys.readouterr().err
+        assert str(path) in err and "damaged" in err, name
+        assert "previous checkpoint (step 16)" in err and str(directory / "previous.json") in err
+        path.write_bytes(intact)
+    (directory / "model_000000032.zip").write_bytes(b"")
+    # The way back the message gives.
+    shutil.copy(directory / "previous.json", directory / "latest.json")
+    assert rl_main(resume) == 0
+    assert "from step 16" in capsys.readouterr().out
+    assert json.loads((directory / "latest.json").read_text())["step"] == 48
+
+
+# -- a model file and its config -------------------------------------------------------
+
+
+def _export(tmp_path: Path) -> Path:
+    from conftest import untrained_predictor
+
+    predictor = untrained_predictor(32, steps=1)
+    predictor.data_config = {"image_size": 32}
+    return predictor.save_weights(tmp_path / "model.safetensors")
+
+
+def _edit_config(path: Path, net=None, data=None) -> Path:
+    config_path = path.with_suffix(".json")
+    meta = json.loads(config_path.read_text())
+    meta["net"].update(net or {})
+    meta["data"].update(data or {})
+    config_path.write_text(json.dumps(meta))
+    return config_path
+
+
+@pytest.mark.parametrize(
+    "damage,named,message",
+    [
+        ("image_size", "json", "data.image_size is 64"),
+        ("channels", "safetensors", "conv_in.weight (16, 2, 3, 3) where the config makes (16, 6"),
+        ("bad_size", "json", "must be divisible"),
+        ("truncated_json", "json", "is not valid JSON"),
+        ("truncated_weights", "safetensors", "not a readable safetensors file"),
+    ],
+)
+def test_an_export_and_its_config_are_checked_together(tmp_path, damage, named, message):
+    path = _export(tmp_path)
+    config_path = path.with_suffix(".json")
+    if damage == "image_size":
+        _edit_config(path, data={"image_size": 64})
+    elif damage == "channels":
+        _edit_config(path, net={"image_channels": 3})
+    elif damage == "bad_size":
+        _edit_config(path, net={"sample_size": 31}, data={"image_size": 31})
+    else:
+        damaged = config_path if damage == "truncated_json" else path
+        damaged.write_bytes(damaged.read_bytes()[:-20])
+    with pytest.raises(ValueError, match=re.escape(message)) as error:
+        SubgoalPredictor.from_checkpoint(path, device="cpu")
+    assert str(error.value).startswith(str(config_path if named == "json" else path))
+
+
+def test_a_random_bytes_ckpt_gets_no_advice_to_unpickle(tmp_path):
+    path = tmp_path / "model.ckpt"
+    path.write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(ValueError, match="not a subgoal-model checkpoint") as error:
+        SubgoalPredictor.from_checkpoint(path, device="cpu")
+    assert str(path) in str(error.value) and "weights_only" not in str(error.value)
+
+
+# -- collect killed mid-run ------------------------------------------------------------
+
+
+def test_collect_removes_staging_dirs_of_dead_runs_only(tmp_path, monkeypatch):
+    root = tmp_path / "datasets"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
+    host = socket.gethostname()
+    stale = root / f".collect-{host}-{int(dead.stdout)}-abc123"
+    live = root / f".collect-{host}-{os.getpid()}-def456"
+    elsewhere = root / f".collect-some-other-host-{int(dead.stdout)}-ghi789"
+    for directory in (stale, live, elsewhere):
+        (directory / "dreamer").mkdir(parents=True)
+    config = CollectConfig(
+        dataset_id="dreamer/kitchen-test-v0",
+        tasks=["kettle"],
+        episodes=1,
+        max_steps=80,
+        progress=False,
+    )
+    with pytest.warns(UserWarning, match="left behind by a collect run that was killed"):
+        collect_dataset(config)
+    assert not stale.exists() and live.exists() and elsewhere.exists()
+    assert sorted(p.name for p in root.iterdir()) == sorted(["dreamer", live.name, elsewhere.name])
+
+
+# -- bad actions and frames ------------------------------------------------------------
+
+
+def test_env_step_refuses_nan_and_wrong_length_actions():
+    env = gym.make("DreamerKitchen-v0", goal_source="none", reward_type="sparse")
+    env.reset(seed=0)
+    size = env.action_space.shape[0]
+    with pytest.raises(
+        ValueError, match=rf"action must have shape \({size},\).*got \({size - 1},\)"
+    ):
+        env.step(np.zeros(size - 1, np.float32))
+    action = np.zeros(size, np.float32)
+    action[2] = np.nan
+    with pytest.raises(ValueError, match="action must be finite"):
+        env.step(action)
+    env.step(np.zeros(size, np.float32))  # the env is still usable
+    env.close()
+
+
+def test_predict_refuses_nan_frames(tiny_predictor):
+    frames = torch.zeros(2, 1, 32, 32)
+    frames[1, 0, 3, 4] = float("nan")
+    with pytest.raises(ValueError, match="NaN"):
+        tiny_predictor.predict(frames)
+
+
+# -- CLI errors ------------------------------------------------------------------------
+
+
+def test_cli_prints_errors_raised_on_purpose_without_a_traceback(minari_store, monkeypatch, capsys):
+    missing_model = "/nonexistent/model.safetensors"
+    cases = {
+        "k must be": ["pairs", "--pairs.k", "0"],
+        "not in the local Minari store": ["pairs", "--pairs.dataset_id", "nope/none-v0"],
+        missing_model: [
+            "rl",
+            "--config",
+            str(CONFIGS / "ppo_dreamer.yaml"),
+            "--env.kwargs.checkpoint",
+            missing_model,
+        ],
+    }
+    for message, argv in cases.items():
+        assert cli_main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and message in err and "Traceback" not in err, argv
+    with pytest.raises(ValueError, match="k must be"):
+        cli_main(["--debug", "pairs", "--pairs.k", "0"])
+    monkeypatch.setenv(DEBUG_ENV, "1")
+    with pytest.raises(ValueError, match="k must be"):
+        cli_main(["pairs", "--pairs.k", "0"])
+
+
+def test_cli_keeps_the_traceback_of_a_library_error(monkeypatch):
+    from src import cli
+
+    # ipaddress raises a ValueError of its own on a bad address: not one of ours.
+    monkeypatch.setitem(cli.COMMANDS, "address", ("ipaddress", "ip_address", ""))
+    with pytest.raises(ValueError, match="does not appear to be an IPv4 or IPv6 address"):
+        cli_main(["address", "nowhere"])
+
+
+@pytest.mark.parametrize("command", ["rl", "collect", "sweep", "fit"])
+def test_malformed_yaml_names_the_file(command, tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("seed: [1\n  oops: : x\n")
+    assert _exit_code([command, "--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert 'in "bad.yaml", line 1' in err and "<unicode string>" not in err

@@ -62,6 +62,8 @@ def test_datamodule_trains_on_collected_expert_data(expert_dataset, tmp_path):
     assert np.isin(dm.pairs.pair_episode, dm.val_episodes).sum() == len(dm.val_dataset)
 
 
+# Collect, render pairs and roll out for real: ≈ 50 s on 2 busy cores.
+@pytest.mark.slow
 def test_quickstart_end_to_end(minari_store, tiny_models, tmp_path, capsys):
     from src.cli import main
 

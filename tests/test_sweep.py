@@ -111,6 +111,8 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
     assert len((results / "commit.txt").read_text().split()[0]) == 40
 
 
+# These two start a local Ray cluster on every core: ≈ 25 s each with both cores busy.
+@pytest.mark.slow
 def test_two_trial_sweep_on_ray(tmp_path):
     assert sweep.main(_sweep_args(tmp_path)) == 0
     for seed in (0, 1):
@@ -123,6 +125,7 @@ def test_two_trial_sweep_on_ray(tmp_path):
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["ppo_state"]
 
 
+@pytest.mark.slow
 def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
     assert rl_main(_smoke_rl_args(tmp_path, 0, 32)) == 0
     assert rl_main(_smoke_rl_args(tmp_path, 1, 16)) == 0  # as if stopped at its checkpoint

@@ -3,7 +3,8 @@
 #
 # - Subgoals from the shipped default model (checkpoints/subgoal_cpu.safetensors, 64 px);
 #   another one with --env.kwargs.checkpoint PATH. A new subgoal every 5 steps, the
-#   horizon the model was trained to imagine (pairs k = 5).
+#   horizon the model was trained to imagine (pairs k = 5), toward the task in progress,
+#   imagined with the env's defaults (sampler, steps, precision: README, bench sampler).
 # - Trained on the pixel reward only, evaluated like every variant on the kitchen's
 #   sparse success (eval/success_rate).
 # - Hyperparameters: the paper's PPO (DESIGN.md); VecNormalize on the state only, the
@@ -21,8 +22,6 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: pixel
-    sampler: ddim
-    sampler_steps: 5
   observation: flat
   observation_keys: [observation, desired_goal]
   n_envs: 1

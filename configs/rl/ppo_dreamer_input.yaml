@@ -31,8 +31,6 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: sparse
-    sampler: ddim
-    sampler_steps: 5
   observation: flat
   observation_keys: [observation, desired_goal]
   n_envs: 1

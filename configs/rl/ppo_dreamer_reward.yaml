@@ -33,8 +33,6 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: pixel
-    sampler: ddim
-    sampler_steps: 5
   observation: flat
   observation_keys: [observation]
   n_envs: 1

@@ -30,8 +30,6 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: pixel+sparse
-    sampler: ddim
-    sampler_steps: 5
   observation: flat
   observation_keys: [observation, desired_goal]
   n_envs: 1

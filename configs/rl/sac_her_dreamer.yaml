@@ -26,8 +26,6 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: pixel
-    sampler: ddim
-    sampler_steps: 5
   observation: dict
   n_envs: 1
   vec_env: dummy

@@ -18,6 +18,7 @@ import json
 import sys
 import tempfile
 from pathlib import Path
+from typing import Literal
 
 from jsonargparse import ArgumentParser
 
@@ -29,6 +30,8 @@ from src.utils.report import emit_report
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "rl"
 VARIANTS = ("ppo_state", "ppo_image", "ppo_dreamer")
 PAPER_BATCH_SIZE = 64
+COLUMNS = ("variant", "n_envs", "vec_env", "env_steps", "train_s", "env_steps_per_s")
+COLUMNS += ("ratio_vs_state",)
 
 
 def variant_args(variant: str, args, output_dir: Path) -> list[str]:
@@ -36,6 +39,10 @@ def variant_args(variant: str, args, output_dir: Path) -> list[str]:
     config_args = ["--config", str(CONFIGS / f"{variant}.yaml")]
     if args.checkpoint is not None and variant == "ppo_dreamer":
         config_args += ["--env.kwargs.checkpoint", args.checkpoint]
+    if args.n_envs is not None:
+        config_args += ["--env.n_envs", str(args.n_envs)]
+    if args.vec_env is not None:
+        config_args += ["--env.vec_env", args.vec_env]
     config, _ = parse_config(config_args)
     rollout = args.n_steps * config.env.n_envs
     steps = args.rollouts * rollout
@@ -68,6 +75,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--checkpoint", type=str | None, default=None, help="ppo_dreamer's subgoal model"
     )
+    parser.add_argument(
+        "--n_envs", type=int | None, default=None, help="envs per variant (default: configs')"
+    )
+    parser.add_argument(
+        "--vec_env",
+        type=Literal["dummy", "subproc"] | None,
+        default=None,
+        help="dummy (one process) or subproc (env workers); default: the configs'",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.rollouts < 2:
@@ -86,9 +102,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"error: rl for {variant} exited with status {code}", file=sys.stderr)
                 return code
             latest = json.loads((run_dir / CHECKPOINT_DIR / LATEST_CHECKPOINT).read_text())
+            config, _ = parse_config(rl_argv)
             rows.append(
                 {
                     "variant": variant,
+                    "n_envs": config.env.n_envs,
+                    "vec_env": config.env.vec_env,
                     "env_steps": latest["step"],
                     "train_s": round(latest["elapsed_s"], 2),
                     "env_steps_per_s": round(latest["step"] / latest["elapsed_s"], 2),
@@ -105,8 +124,12 @@ def main(argv: list[str] | None = None) -> int:
         "n_steps": args.n_steps,
         "rollouts": args.rollouts,
         "eval_episodes": args.eval_episodes,
+        "n_envs": [row["n_envs"] for row in rows],
+        "vec_env": [row["vec_env"] for row in rows],
     }
     emit_report(
-        summary, rows, ["variant", "env_steps", "train_s", "env_steps_per_s", "ratio_vs_state"]
+        summary,
+        rows,
+        COLUMNS,
     )
     return 0

@@ -22,9 +22,14 @@ import numpy as np
 import torch
 from jsonargparse import ArgumentParser
 
-from src.rl.callbacks import load_latest_checkpoint, play_episodes, write_gif
+from src.rl.callbacks import (
+    load_latest_checkpoint,
+    load_model_checkpoint,
+    play_episodes,
+    write_gif,
+)
 from src.rl.config import parse_config
-from src.rl.train import ALGORITHMS, EVAL_SEED_OFFSET, make_env
+from src.rl.train import EVAL_SEED_OFFSET, build_model, make_env
 from src.utils.report import emit_report
 
 RUN_MODEL = re.compile(r"model_(\d+)")
@@ -86,7 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    model = ALGORITHMS[config.algo].load(model_path, env=env, device=config.device)
+    # Built from the config and filled with the zip's weights: a policy file someone
+    # handed over runs no code when it is loaded (SB3's own .load unpickles).
+    model = build_model(config, env)
+    load_model_checkpoint(model, model_path)
 
     played = play_episodes(
         model,

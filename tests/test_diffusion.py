@@ -13,11 +13,12 @@ import numpy as np
 import pytest
 import torch
 from conftest import TINY_NET
+from lightning.pytorch.plugins.io import TorchCheckpointIO
 from torch.utils.data import DataLoader, TensorDataset
 
 from src.diffusion.bench_sampler import main as bench_main
-from src.diffusion.cli import AtomicCheckpointIO, make_cli
 from src.diffusion.cli import main as cli_main
+from src.diffusion.cli import make_cli
 from src.diffusion.module import SubgoalDDPM
 from src.diffusion.predictor import SubgoalPredictor
 from src.diffusion.sampling import SAMPLERS, make_scheduler, make_training_scheduler, sample_subgoal
@@ -265,7 +266,7 @@ def test_print_config_round_trips(tmp_path, capsys):
         return capsys.readouterr().out
 
     first = printed(TINY_CONFIG)
-    assert "AtomicCheckpointIO" in first and "ConditionalUNet" in first
+    assert "ConditionalUNet" in first
     (tmp_path / "printed.yaml").write_text(first)
     assert printed(str(tmp_path / "printed.yaml")) == first
 
@@ -274,23 +275,39 @@ def test_cli_trainer_uses_atomic_checkpoints_and_trains_in_bf16(tmp_path, monkey
     monkeypatch.chdir(tmp_path)
     args = ["--config", TINY_CONFIG, "--data", DATA, "--trainer.precision", "bf16-mixed"]
     cli = make_cli([*args, "--trainer.max_steps", "4", "--trainer.logger", "false"], run=False)
-    assert isinstance(cli.trainer.strategy.checkpoint_io, AtomicCheckpointIO)
+    assert type(cli.trainer.strategy.checkpoint_io) is TorchCheckpointIO
     cli.trainer.fit(cli.model, cli.datamodule)
     assert cli.trainer.global_step == 4  # one epoch, then validation
     assert torch.isfinite(cli.trainer.callback_metrics["val/psnr"])
 
 
-def test_checkpoints_are_written_atomically(tmp_path):
-    io = AtomicCheckpointIO()
+def test_lightnings_checkpoint_io_writes_atomically(tmp_path, monkeypatch):
+    """Why the project has no checkpoint IO of its own: Lightning's default serialises to
+    memory and writes through an fsspec transaction (temp file, then a move), so neither
+    a failed serialisation nor a write that dies halfway touches the previous file."""
+    from fsspec.implementations.local import LocalFileOpener
+
+    io = TorchCheckpointIO()
     target = tmp_path / "last.ckpt"
     io.save_checkpoint({"step": 1}, target)
 
     class Unpicklable:
         def __reduce__(self):
-            raise RuntimeError("disk full")
+            raise RuntimeError("cannot pickle")
 
-    with pytest.raises(RuntimeError, match="disk full"):
+    with pytest.raises(RuntimeError, match="cannot pickle"):
         io.save_checkpoint({"step": 2, "bad": Unpicklable()}, target)
+    assert _load(target) == {"step": 1}
+
+    write = LocalFileOpener.write
+
+    def dies_halfway(self, data):
+        write(self, data[: len(data) // 2])
+        raise OSError("disk full")
+
+    monkeypatch.setattr(LocalFileOpener, "write", dies_halfway)
+    with pytest.raises(OSError, match="disk full"):
+        io.save_checkpoint({"step": 3, "payload": torch.zeros(10_000)}, target)
     assert _load(target) == {"step": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["last.ckpt"]
 

@@ -3,8 +3,10 @@
 The model class is fixed (:class:`SubgoalDDPM`); the data module is named by class
 path in the config (``data: {class_path: src.data.FramePairDataModule, ...}``), so
 this module imports the data stage only when a config asks for it. Every checkpoint
-is written atomically: a crash mid-write leaves the previous ``last.ckpt`` intact,
-and ``fit --ckpt_path last`` can always resume. Where there is no last checkpoint,
+is written atomically by Lightning's own ``TorchCheckpointIO`` (it serialises to memory,
+then writes through an fsspec transaction: a temporary file moved into place), so a
+crash mid-write leaves the previous ``last.ckpt`` intact and ``fit --ckpt_path last``
+can always resume. Where there is no last checkpoint,
 ``--ckpt_path last`` is an error naming the directory (Lightning only warns and trains
 from step 0, so a wrong directory would silently start over); ``--allow_missing_ckpt
 true`` asks for "resume if present".
@@ -12,29 +14,10 @@ true`` asks for "resume if present".
 
 from __future__ import annotations
 
-import os
-from typing import Any
-
-import torch
-from lightning.fabric.utilities.types import _PATH
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
-from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from src.diffusion.module import SubgoalDDPM
-from src.utils.io import atomic_path
-
-
-class AtomicCheckpointIO(TorchCheckpointIO):
-    """``torch.save`` to a temporary file beside the target, then ``os.replace`` it."""
-
-    def save_checkpoint(
-        self, checkpoint: dict[str, Any], path: _PATH, storage_options: Any | None = None
-    ) -> None:
-        if storage_options is not None:
-            raise TypeError(f"{type(self).__name__} takes no storage_options")
-        with atomic_path(os.fspath(path), suffix=".ckpt.tmp") as tmp:
-            torch.save(checkpoint, tmp)
 
 
 class SubgoalCLI(LightningCLI):
@@ -77,7 +60,6 @@ def make_cli(argv: list[str], run: bool = True) -> LightningCLI:
         SubgoalDDPM,
         datamodule_class=None,
         subclass_mode_data=True,
-        trainer_defaults={"plugins": {"class_path": f"{__name__}.AtomicCheckpointIO"}},
         # The configuration is written beside each run; a resumed run may reuse its dir.
         save_config_kwargs={"overwrite": True},
         auto_configure_optimizers=False,

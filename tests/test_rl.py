@@ -72,6 +72,20 @@ def _events(run_dir: Path) -> EventAccumulator:
     return accumulator
 
 
+def _plugin_tags(run_dir, plugin: str) -> set[str]:
+    """Tags of ``plugin``'s summaries in a run's event files (EventAccumulator does not
+    list the hparams plugin's)."""
+    from tensorboard.backend.event_processing.event_file_loader import EventFileLoader
+
+    return {
+        value.tag
+        for path in run_dir.glob("events.out.tfevents.*")
+        for event in EventFileLoader(str(path)).Load()
+        for value in event.summary.value
+        if value.metadata.plugin_data.plugin_name == plugin
+    }
+
+
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_shipped_config_trains_and_logs_eval_metrics(variant, tiny_models, tmp_path):
     run_dir = tmp_path / variant / "seed0"
@@ -83,6 +97,7 @@ def test_shipped_config_trains_and_logs_eval_metrics(variant, tiny_models, tmp_p
         assert tag in scalars, tag
     assert [event.step for event in events.Scalars("eval/success_rate")] == [16, 32]
     assert "hyperparameters/text_summary" in events.Tags()["tensors"]
+    assert "_hparams_/experiment" in _plugin_tags(run_dir, "hparams")  # the HParams view
     if variant in ("ppo_state", "sac_state"):
         assert "eval/frames" not in events.Tags()["images"]
     else:  # current | imagined | reached, side by side

@@ -24,7 +24,7 @@ import imageio.v3 as iio
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Image
+from stable_baselines3.common.logger import HParam, Image
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
@@ -463,32 +463,49 @@ class CheckpointCallback(EveryEnvSteps):
         save_checkpoint(self.model, self.run_dir, self.clock.elapsed())
 
 
-def hyperparameter_table(config: Mapping[str, Any]) -> str:
-    """A Markdown table of a nested config, one dotted key per row (CleanRL's layout)."""
-    rows = []
+def flat_hyperparameters(config: Mapping[str, Any]) -> dict[str, Any]:
+    """A nested config as ``{dotted.key: value}``, values as TensorBoard's HParams view
+    takes them (numbers, booleans and strings; anything else as its text)."""
+    flat: dict[str, Any] = {}
 
     def walk(prefix: str, value: Any) -> None:
         if isinstance(value, Mapping) and value:
             for key, item in value.items():
                 walk(f"{prefix}.{key}" if prefix else str(key), item)
         else:
-            rows.append(f"|{prefix}|{value}|")
+            flat[prefix] = value if isinstance(value, (bool, int, float, str)) else str(value)
 
     walk("", config)
+    return flat
+
+
+def hyperparameter_table(config: Mapping[str, Any]) -> str:
+    """A Markdown table of a nested config, one dotted key per row (CleanRL's layout)."""
+    rows = [f"|{key}|{value}|" for key, value in flat_hyperparameters(config).items()]
     return "|param|value|\n|-|-|\n" + "\n".join(rows)
 
 
 class HyperparameterCallback(BaseCallback):
-    """Writes the run's config into TensorBoard as a text table when training starts."""
+    """Writes the run's config into TensorBoard when training starts: as a text table,
+    and through SB3's ``HParam`` for TensorBoard's HParams view, where runs can be
+    filtered and sorted by any setting against their evaluation success."""
 
     def __init__(self, config: Mapping[str, Any]) -> None:
         super().__init__()
+        self.hyperparameters = flat_hyperparameters(config)
         self.table = hyperparameter_table(config)
 
     def _on_training_start(self) -> None:
         # Written with the logger's next dump: dumping now would hand the stdout table
         # an empty row (the text is TensorBoard-only).
         self.logger.record("hyperparameters", self.table, exclude=TENSORBOARD_ONLY)
+        # The HParams view pairs the settings with the scalars logged under these tags;
+        # the zeros only name them (SB3's HParam convention: TensorBoard shows the logged
+        # values).
+        metrics = {"eval/success_rate": 0.0, "eval/sparse_return": 0.0}
+        self.logger.record(
+            "hparams", HParam(self.hyperparameters, metrics), exclude=TENSORBOARD_ONLY
+        )
 
     def _on_step(self) -> bool:
         return True

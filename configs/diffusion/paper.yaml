@@ -75,7 +75,7 @@ model:
 data:
   class_path: src.data.FramePairDataModule
   init_args:
-    dataset_id: dreamer/kitchen-expert-v0
+    dataset_id: dreamer/kitchen-expert-v1
     k: 5
     num_episodes: 5
     image_size: 120

@@ -369,3 +369,17 @@ def test_bench_env_runs_in_a_tiny_form(tiny_models, capsys):
     assert report["kitchen_sps"] > 0 and report["ratio"] > 0
     assert report["n_envs"] == 2 and report["dreamer_subproc_sps"] > 0
     assert report["render_preset"] == "lite"  # an untrained model records none: the default
+
+
+def test_env_frames_and_training_frames_come_from_the_same_preset(tiny_predictor):
+    from src.data import FramePairDataModule
+    from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer
+
+    data = FramePairDataModule(image_size=SIZE)
+    env = _make(tiny_predictor)  # a model that records no preset: the default
+    assert data.spec.render_preset == env.unwrapped.render_preset == DEFAULT_RENDER_PRESET
+    observation, _ = env.reset(seed=0)
+    with KitchenRenderer(SIZE, data.spec.render_preset) as renderer:
+        training_frame = renderer.render_env(env.unwrapped.kitchen)
+    np.testing.assert_array_equal(observation["achieved_goal"][0], training_frame)
+    env.close()

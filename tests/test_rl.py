@@ -405,3 +405,14 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
     (shipped / "policy.npz").unlink()
     assert evaluate.main(["--policy", str(shipped / "policy.zip"), *args]) == 2
     assert "no saved statistics" in capsys.readouterr().err
+
+
+def test_bench_train_compares_env_layouts(tiny_models, capsys):
+    from src.rl import bench_train
+
+    args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
+    args += ["--n_envs", "2", "--vec_env", "subproc", "--checkpoint", str(tiny_models[32])]
+    assert bench_train.main(args) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["n_envs"] == [2, 2, 2] and report["vec_env"] == ["subproc"] * 3
+    assert all(row["env_steps"] == 64 for row in report["rows"])  # 2 rollouts × 16 × 2 envs

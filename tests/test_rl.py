@@ -35,6 +35,10 @@ VARIANTS = (
 )
 # A few dozen env steps: two evaluations, a checkpoint, a GIF.
 TINY = [
+    # One env in this process: the shipped configs' subprocess workers are exercised by
+    # test_state_variant_trains_in_subprocess_envs and the bench train layout test.
+    "--env.n_envs", "1",
+    "--env.vec_env", "dummy",
     "--total_timesteps", "32",
     "--env.max_episode_steps", "8",
     "--eval.freq", "16",
@@ -273,12 +277,8 @@ def test_shipped_configs_keep_the_paper_ppo_hyperparameters(variant):
     assert config.env.tasks == ["kettle"]
     if config.algo == "ppo":
         ppo = config.ppo
-        assert (ppo.learning_rate, ppo.gamma, ppo.gae_lambda, ppo.n_steps) == (
-            3e-4,
-            0.99,
-            0.95,
-            2048,
-        )
+        assert (ppo.learning_rate, ppo.gamma, ppo.gae_lambda) == (3e-4, 0.99, 0.95)
+        assert ppo.n_steps * config.env.n_envs == 2048  # the paper's rollout per update
         assert (ppo.batch_size, ppo.n_epochs, ppo.clip_range, ppo.ent_coef) == (64, 10, 0.2, 0.01)
         assert config.policy.net_arch == {"pi": [256, 256], "vf": [256, 256]}
         assert config.env.normalize
@@ -359,7 +359,9 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     rows = report["rows"]
     assert [row["variant"] for row in rows] == ["ppo_state", "ppo_image", "ppo_dreamer"]
-    assert all(row["env_steps"] == 32 and row["env_steps_per_s"] > 0 for row in rows)
+    # 2 rollouts of 16 steps per env, with the configs' own env count.
+    assert all(row["env_steps"] == 2 * 16 * row["n_envs"] for row in rows)
+    assert all(row["env_steps_per_s"] > 0 for row in rows)
     assert rows[0]["ratio_vs_state"] == 1.0
     assert report["dreamer_steps_per_s"] == rows[2]["env_steps_per_s"]
     assert report["dreamer_ratio"] == rows[2]["ratio_vs_state"]

@@ -4,7 +4,6 @@ unconditioned model, guidance combines the two, and old unconditioned models sti
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,13 +11,13 @@ import torch
 from conftest import TINY_NET
 
 from src.diffusion.module import SubgoalDDPM
-from src.diffusion.predictor import SubgoalPredictor
+from src.diffusion.predictor import SHIPPED_CHECKPOINT, SubgoalPredictor
 from src.diffusion.sampling import make_training_scheduler
 from src.diffusion.unet import ConditionalUNet
 from src.kitchen.tasks import NO_TASK, TASKS
 
 VOCABULARY = ["kettle", "microwave"]
-SHIPPED = Path(__file__).resolve().parents[1] / "checkpoints" / "subgoal_cpu.safetensors"
+SHIPPED = SHIPPED_CHECKPOINT
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -140,11 +139,21 @@ def test_unconditioned_models_still_load_and_predict(tmp_path):
     del meta["net"]["task_vocabulary"]
     config.write_text(json.dumps(meta))
     assert "task_vocabulary" not in config.read_text()
-    for model_path in (path, SHIPPED):
-        loaded = SubgoalPredictor.from_checkpoint(model_path, device="cpu", steps=1)
-        assert loaded.task_vocabulary is None
-        size = loaded.image_size
-        out = loaded.predict(np.zeros((2, size, size), np.uint8))
-        assert out.shape == (2, size, size) and out.dtype == np.uint8
-        with pytest.raises(ValueError, match="not task-conditioned"):
-            loaded.predict(np.zeros((1, size, size), np.uint8), tasks=["kettle"])
+    loaded = SubgoalPredictor.from_checkpoint(path, device="cpu", steps=1)
+    assert loaded.task_vocabulary is None
+    size = loaded.image_size
+    out = loaded.predict(np.zeros((2, size, size), np.uint8))
+    assert out.shape == (2, size, size) and out.dtype == np.uint8
+    with pytest.raises(ValueError, match="not task-conditioned"):
+        loaded.predict(np.zeros((1, size, size), np.uint8), tasks=["kettle"])
+
+
+def test_the_shipped_model_dreams_toward_the_experts_tasks():
+    from src.kitchen.expert import SOLVABLE_TASKS
+
+    shipped = SubgoalPredictor.from_checkpoint(SHIPPED, device="cpu", steps=1)
+    assert sorted(shipped.task_vocabulary) == sorted(SOLVABLE_TASKS)
+    assert shipped.data_config["render_preset"] == "lite"
+    frames = np.zeros((2, shipped.image_size, shipped.image_size), np.uint8)
+    out = shipped.predict(frames, torch.Generator().manual_seed(0), tasks=["kettle", None])
+    assert out.shape == frames.shape and out.dtype == np.uint8

@@ -24,15 +24,18 @@ env:
     reward_type: pixel
   observation: flat
   observation_keys: [observation, desired_goal]
-  n_envs: 1
-  vec_env: dummy
+  # Both cores: the kitchen and its renderer step in 2 worker processes while this one
+  # imagines (one batch for both) and learns; bench train measured 1.12x (ppo_state),
+  # 1.45x (ppo_image) and 1.43x (ppo_dreamer) the env steps/s of 1 env in 1 process.
+  n_envs: 2
+  vec_env: subproc
   normalize: true
 policy:
   name: MlpPolicy
   net_arch: {pi: [256, 256], vf: [256, 256]}
 ppo:
   learning_rate: 3.0e-4
-  n_steps: 2048
+  n_steps: 1024  # per env: 2 × 1024 = the paper's 2,048-step rollout per update
   batch_size: 64
   n_epochs: 10
   gamma: 0.99

@@ -13,9 +13,10 @@
 #   default model: all as in the configs, so no overrides here. 150k env steps each
 #   (PPO runs finish their last 2,048-step rollout: 151,552), evaluated every 16,384 steps
 #   on 10 episodes, ≤ 20 % of the training steps (see the configs).
-# - Each trial holds one CPU: on this 2-core machine two trials run at once. Rerun the
-#   command to continue after an interruption: finished runs are skipped, interrupted ones
-#   resume from their last checkpoint (every 10k steps).
+# - Each PPO trial steps 2 envs in 2 worker processes (the configs' env.n_envs), so a
+#   trial holds 2 CPUs: on this 2-core machine one trial runs at a time, on a cluster as
+#   many as its CPUs allow. Rerun the command to continue after an interruption: finished
+#   runs are skipped, interrupted ones resume from their last checkpoint (every 10k steps).
 # - Results: results/figure4/ (learning_curves.png, summary.md/.csv, runs/<variant>/seed<k>.csv,
 #   sweep.yaml, commit.txt); full runs and checkpoints stay in runs/, out of git.
 study: figure4
@@ -37,7 +38,7 @@ variants:
     seeds: [0, 1]
   - config: configs/rl/sac_her_dreamer.yaml
     seeds: [0, 1]
-cpus_per_trial: 1
+cpus_per_trial: 2
 output_root: runs
 results_dir: results
 threshold: 0.9

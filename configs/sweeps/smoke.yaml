@@ -9,6 +9,10 @@ variants:
   - config: configs/rl/ppo_state.yaml
     seeds: [0, 1]
 overrides:
+  # One env in the trial's own process: the shipped configs' 2 workers would only slow
+  # a 32-step smoke run down.
+  env.n_envs: 1
+  env.vec_env: dummy
   env.max_episode_steps: 8
   eval.freq: 16
   eval.episodes: 1

@@ -38,9 +38,13 @@ CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
 PRECISIONS = ("32", "bf16")
 # The default subgoal model that ships with the project (see checkpoints/README.md),
-# and how it imagines unless told otherwise (chosen with bench sampler and bench env).
+# and how it imagines unless told otherwise, chosen with bench sampler and bench env:
+# the residual x0 model is close to deterministic, so DDIM-1 (one network pass from pure
+# noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (README);
+# bf16 autocast is ≈1.5× faster on these CPUs; guidance (w ≠ 1, a second pass) did not
+# raise the task-direction score.
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[2] / "checkpoints" / "subgoal_cpu.safetensors"
-INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 5, "precision": "bf16", "guidance_scale": 1.0}
+INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 1, "precision": "bf16", "guidance_scale": 1.0}
 # The data-module settings that define the frames and the validation split.
 DATA_CONFIG_KEYS = (
     "dataset_id",

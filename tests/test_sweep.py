@@ -32,7 +32,7 @@ def _smoke_rl_args(tmp_path: Path, seed: int, total: int) -> list[str]:
     smoke = yaml.safe_load(SMOKE.read_text())
     args = ["--config", str(REPO / smoke["variants"][0]["config"]), "--seed", str(seed)]
     for key, value in smoke["overrides"].items():
-        args += [f"--{key}", json.dumps(value)]
+        args += sweep._option(key, value)  # exactly as the sweep passes them
     run_dir = tmp_path / "runs" / "ppo_state" / f"seed{seed}"
     return [*args, "--total_timesteps", str(total), "--output_dir", str(run_dir),
             "--progress_bar", "false"]  # fmt: skip

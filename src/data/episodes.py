@@ -27,7 +27,7 @@ def missing_dataset_message(dataset_id: str) -> str:
         f"Minari dataset {dataset_id!r} is not in the local Minari store "
         f"(MINARI_DATASETS_PATH, default ~/.minari/datasets). Make it here with "
         f"`python -m src.cli collect --config configs/data/kitchen_expert.yaml` "
-        f"(the scripted expert, id dreamer/kitchen-expert-v0), or on a machine with "
+        f"(the scripted expert, id dreamer/kitchen-expert-v1), or on a machine with "
         f"internet run `minari download {dataset_id}` and copy the folder into the store."
     )
 

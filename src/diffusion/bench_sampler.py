@@ -339,14 +339,14 @@ def run_benchmark(
         rows.append(measure(*default, len(held_out), timing_repeats))
     chosen = next(r for r in rows if (r["sampler"], r["steps"]) == default)
     copy = rows[0]
+    best = max(rows[1:], key=lambda r: r["psnr"])
     targets: dict[str, Any] = {
         "beats_copy_psnr": chosen["psnr"] > copy["psnr"],
         "beats_copy_psnr_moving": chosen["psnr_moving"] > copy["psnr_moving"],
         "psnr_gain_over_copy": chosen["psnr"] - copy["psnr"],
         "psnr_moving_gain_over_copy": chosen["psnr_moving"] - copy["psnr_moving"],
-        "best_psnr_row": max(rows[1:], key=lambda r: r["psnr"])["sampler"]
-        + f"-{max(rows[1:], key=lambda r: r['psnr'])['steps']}",
-        "psnr_gap_to_best": max(r["psnr"] for r in rows[1:]) - chosen["psnr"],
+        "best_psnr_row": f"{best['sampler']}-{best['steps']}",
+        "psnr_gap_to_best": best["psnr"] - chosen["psnr"],
     }
     if ddpm_pairs:
         rows.insert(1, measure("ddpm", ddpm_steps, ddpm_pairs, 1))

@@ -33,8 +33,8 @@ def held_out_reset_frame(predictor: SubgoalPredictor, split: str, episode: int, 
 
     data = FramePairDataModule(**predictor.data_config, cache_dir=cache_dir)
     data.setup("test")
-    episodes = data.test_episodes if split == "test" and len(data.test_episodes) else None
-    episodes = episodes if episodes is not None else data.val_episodes
+    # The split's own pair indices: "test" falls back to "val" as the data module does.
+    episodes = np.unique(data.pairs.pair_episode[data.split_pair_indices(split)])
     if not 0 <= episode < len(episodes):
         raise ValueError(f"--episode must be in [0, {len(episodes)}) for the {split} split")
     episode_id = int(episodes[episode])

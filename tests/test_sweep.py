@@ -73,6 +73,24 @@ def test_plan_gives_each_trial_its_rl_command_and_what_it_owes(tmp_path):
     ]
 
 
+def test_plan_runs_every_variants_first_seed_before_any_second_seed(tmp_path):
+    # A sweep cut short must leave as many seeds of each variant, not all of the first.
+    variants = json.dumps(
+        [
+            {"config": str(REPO / "configs/rl/ppo_state.yaml"), "seeds": [0, 1, 2]},
+            {"config": str(REPO / "configs/rl/ppo_image.yaml"), "seeds": [5, 6]},
+        ]
+    )
+    trials = sweep.plan(_config(tmp_path, "--variants", variants))
+    assert [(t.variant, t.seed) for t in trials] == [
+        ("ppo_state", 0),
+        ("ppo_image", 5),
+        ("ppo_state", 1),
+        ("ppo_image", 6),
+        ("ppo_state", 2),
+    ]
+
+
 @pytest.mark.parametrize(
     "extra,message",
     [

@@ -89,6 +89,8 @@ class Trial:
     # "finished" (skipped), "resume" or "new"; after the sweep "done" or "failed".
     status: str
     step: int = 0
+    # Position of the seed in its variant's list: trials run in order of rank.
+    rank: int = 0
 
 
 def build_parser() -> ArgumentParser:
@@ -114,14 +116,19 @@ def _option(key: str, value: Any) -> list[str]:
 
 def plan(config: SweepConfig) -> list[Trial]:
     """Every trial of the study with its ``rl`` argv and what it owes; each argv is
-    parsed here, so a bad key fails before Ray starts (``ValueError`` naming it)."""
+    parsed here, so a bad key fails before Ray starts (``ValueError`` naming it).
+
+    Trials come seed by seed: every variant's first seed, then every variant's second,
+    and so on. Tune starts them in this order, so a sweep cut short (a session's end,
+    a machine given back) leaves the same number of seeds of each variant, not five
+    seeds of the first variant and none of the last."""
     trials = []
     for spec in config.variants:
         overrides = {**config.overrides, **spec.overrides}
         for key in overrides:
             if key in TRIAL_KEYS:
                 raise ValueError(f"overrides: {key} is set by the sweep (study settings)")
-        for seed in spec.seeds:
+        for rank, seed in enumerate(spec.seeds):
             argv = ["--config", str(Path(spec.config).resolve()), "--seed", str(seed)]
             for key, value in overrides.items():
                 argv += _option(key, value)
@@ -144,7 +151,8 @@ def plan(config: SweepConfig) -> list[Trial]:
                 "--resume", "true" if status == "resume" else "false",
                 "--progress_bar", "false",
             ]  # fmt: skip
-            trials.append(Trial(variant, seed, run_dir, argv, status, step))
+            trials.append(Trial(variant, seed, run_dir, argv, status, step, rank))
+    trials.sort(key=lambda trial: trial.rank)  # stable: variants keep the YAML's order
     names = [(trial.variant, trial.seed) for trial in trials]
     if len(set(names)) != len(names):
         raise ValueError("a (variant, seed) appears twice in the study")

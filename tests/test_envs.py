@@ -330,6 +330,47 @@ def test_subprocess_vec_env_shares_one_predictor(tiny_predictor):
     flat.close()
 
 
+def test_in_env_imagination_dreams_in_each_subprocess_worker(tiny_models):
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    from src.envs.wrappers import BatchedImagination, make_dreamer_vec_env
+
+    def goals_after_reset_and_step(seed: int) -> tuple[np.ndarray, np.ndarray]:
+        venv = make_dreamer_vec_env(
+            n_envs=2,
+            env_kwargs={"checkpoint": str(tiny_models[32]), "sampler_steps": 1},
+            seed=seed,
+            vec_env_cls=SubprocVecEnv,
+            max_episode_steps=10,
+            imagination="in_env",
+            torch_threads=1,
+        )
+        try:
+            # Each worker holds its own model: no wrapper imagines for it.
+            assert not isinstance(venv, BatchedImagination)
+            assert venv.get_attr("external_imagination") == [False, False]
+            first = venv.reset()["desired_goal"]
+            np.testing.assert_array_equal(first, np.stack(venv.get_attr("_goal")))
+            venv.step(np.zeros((2, *venv.action_space.shape), np.float32))
+            return first, venv.get_attr("_goal")
+        finally:
+            venv.close()
+
+    first, after = goals_after_reset_and_step(seed=0)
+    assert first.shape == (2, 1, SIZE, SIZE) and first.std() > 0
+    # Each env's dream noise follows its own seed: the same seed, the same dreams.
+    again, _ = goals_after_reset_and_step(seed=0)
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first[0], first[1])
+
+
+def test_make_dreamer_vec_env_rejects_an_unknown_imagination_mode(tiny_predictor):
+    from src.envs.wrappers import make_dreamer_vec_env
+
+    with pytest.raises(ValueError, match="imagination must be one of batched, in_env"):
+        make_dreamer_vec_env(env_kwargs={"predictor": tiny_predictor}, imagination="gpu")
+
+
 def test_make_with_no_kwargs_uses_the_shipped_model():
     from src.envs.dreamer_kitchen import DEFAULT_CHECKPOINT
 

@@ -355,10 +355,13 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     from src.rl import bench_train
 
     args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
+    args += ["--imagination", "batched", "in_env"]
     assert bench_train.main([*args, "--checkpoint", str(tiny_models[32])]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     rows = report["rows"]
-    assert [row["variant"] for row in rows] == ["ppo_state", "ppo_image", "ppo_dreamer"]
+    variants = [row["variant"] for row in rows]
+    assert variants == ["ppo_state", "ppo_image", "ppo_dreamer", "ppo_dreamer"]
+    assert report["imagination"] == ["", "", "batched", "in_env"]
     # 2 rollouts of 16 steps per env, with the configs' own env count.
     assert all(row["env_steps"] == 2 * 16 * row["n_envs"] for row in rows)
     assert all(row["env_steps_per_s"] > 0 for row in rows)

@@ -126,7 +126,38 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
         committed = results / "runs" / "ppo_state" / f"seed{seed}.csv"
         assert [r["step"] for r in read_evaluations(committed)] == [16, 32]
     assert yaml.safe_load((results / "sweep.yaml").read_text())["study"] == "smoke"
-    assert len((results / "commit.txt").read_text().split()[0]) == 40
+    # Runs this invocation did not train, and that no earlier one recorded.
+    assert (results / "commit.txt").read_text().splitlines() == [
+        "ppo_state/seed0 unknown (finished before this sweep)",
+        "ppo_state/seed1 unknown (finished before this sweep)",
+    ]
+
+
+def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(
+    tmp_path, monkeypatch, capsys
+):
+    # Session 1 finished both seeds and committed results/; session 2, on a new machine,
+    # has the results but no runs/: nothing is retrained, and compare still sees both.
+    for seed in (0, 1):
+        assert rl_main(_smoke_rl_args(tmp_path, seed, 32)) == 0
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    import shutil
+
+    shutil.rmtree(tmp_path / "runs")
+    results = tmp_path / "results" / "smoke"
+    commits = (results / "commit.txt").read_text()
+    trials = sweep.plan(_config(tmp_path))
+    assert [(t.status, t.step) for t in trials] == [("finished", 32), ("finished", 32)]
+    assert trials[0].source == results / "runs" / "ppo_state" / "seed0.csv"
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    with (results / "summary.csv").open() as handle:
+        (row,) = csv.DictReader(handle)
+    assert row["seeds"] == "2"
+    assert (results / "commit.txt").read_text() == commits
+    # A committed run that stopped short is trained again from the start.
+    short = _config(tmp_path, "--total_timesteps", "48")
+    assert [t.status for t in sweep.plan(short)] == ["new", "new"]
 
 
 # These two start a local Ray cluster on every core: ≈ 25 s each with both cores busy.

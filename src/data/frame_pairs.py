@@ -200,9 +200,7 @@ def load_frame_pairs(path: str | Path, expected: dict | None = None) -> FramePai
     (a subset of header fields)."""
     try:
         with np.load(path, allow_pickle=False) as archive:
-            arrays = {
-                name: archive[name] for name in ARRAY_NAMES
-            }
+            arrays = {name: archive[name] for name in ARRAY_NAMES}
             header = json.loads(str(archive["header"]))
     except (
         OSError,

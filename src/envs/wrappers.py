@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import gymnasium as gym
@@ -11,6 +12,9 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from src.utils.frames import frames_to_unit_range
+
+# Where make_dreamer_vec_env's envs get their subgoals imagined.
+IMAGINATION_MODES = ("batched", "in_env")
 
 
 def _flat_goal_space(
@@ -139,9 +143,15 @@ def make_dreamer_vec_env(
     max_episode_steps: int | None = None,
     wrapper_class=None,
     monitor_dir: str | None = None,
+    imagination: str = "batched",
+    torch_threads: int | None = None,
 ) -> VecEnv:
-    """n ``DreamerKitchen-v0`` envs as an SB3 VecEnv; with ``goal_source="diffusion"``
-    they share one subgoal model through :class:`BatchedImagination`."""
+    """n ``DreamerKitchen-v0`` envs as an SB3 VecEnv. With ``goal_source="diffusion"``
+    and ``imagination="batched"`` they share one subgoal model through
+    :class:`BatchedImagination`, in this process; with ``imagination="in_env"`` each env
+    loads its own copy and imagines its own subgoals, which in subprocess workers
+    (``vec_env_cls=SubprocVecEnv``) runs in parallel with the other workers' stepping
+    and imagining. ``torch_threads`` sets torch's thread count in each worker."""
     from stable_baselines3.common.env_util import make_vec_env
 
     from src.envs import make_dreamer_kitchen
@@ -151,11 +161,18 @@ def make_dreamer_vec_env(
         load_subgoal_predictor,
     )
 
+    if imagination not in IMAGINATION_MODES:
+        raise ValueError(
+            f"imagination must be one of {', '.join(IMAGINATION_MODES)}, got {imagination!r}"
+        )
     kwargs = dict(env_kwargs or {})
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = max_episode_steps
+    factory = make_dreamer_kitchen
+    if torch_threads is not None:
+        factory = functools.partial(_make_with_torch_threads, torch_threads)
     predictor = None
-    if kwargs.get("goal_source", "diffusion") == "diffusion":
+    if kwargs.get("goal_source", "diffusion") == "diffusion" and imagination == "batched":
         predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(
             **{arg: kwargs[key] for key, arg in PREDICTOR_KWARGS.items() if key in kwargs}
         )
@@ -172,7 +189,7 @@ def make_dreamer_vec_env(
     venv = make_vec_env(
         # A module-level factory, not the id: subprocess workers unpickle it by name,
         # which imports src.envs and so registers the id there too.
-        make_dreamer_kitchen,
+        factory,
         n_envs=n_envs,
         seed=seed,
         env_kwargs=kwargs,
@@ -181,3 +198,12 @@ def make_dreamer_vec_env(
         monitor_dir=monitor_dir,
     )
     return BatchedImagination(venv, predictor, seed=seed) if predictor is not None else venv
+
+
+def _make_with_torch_threads(torch_threads: int, **kwargs) -> gym.Env:
+    """``make_dreamer_kitchen`` after setting torch's thread count, which is per process:
+    a subprocess worker that imagines would otherwise take every core for itself."""
+    from src.envs import make_dreamer_kitchen
+
+    torch.set_num_threads(torch_threads)
+    return make_dreamer_kitchen(**kwargs)

@@ -8,6 +8,8 @@ rollouts of ``--n_steps`` steps per env (so at least two PPO updates), one evalu
 its training wall-clock, which counts rollouts, updates, the evaluation and the final
 checkpoint, not building the envs or loading the subgoal model. ``ratio_vs_state`` is
 each rate ÷ ppo_state's, measured in the same run (higher is better).
+``--imagination batched in_env`` trains ppo_dreamer once per imagination layout
+(``env.imagination``), so the two are compared in the same run.
 """
 
 from __future__ import annotations
@@ -30,15 +32,19 @@ from src.utils.report import emit_report
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "rl"
 VARIANTS = ("ppo_state", "ppo_image", "ppo_dreamer")
 PAPER_BATCH_SIZE = 64
-COLUMNS = ("variant", "n_envs", "vec_env", "env_steps", "train_s", "env_steps_per_s")
+COLUMNS = ("variant", "n_envs", "vec_env", "imagination", "env_steps", "train_s")
+COLUMNS += ("env_steps_per_s",)
 COLUMNS += ("ratio_vs_state",)
 
 
-def variant_args(variant: str, args, output_dir: Path) -> list[str]:
-    """The ``rl`` argv of one benchmarked variant."""
+def variant_args(variant: str, args, output_dir: Path, imagination: str | None = None) -> list[str]:
+    """The ``rl`` argv of one benchmarked variant (``imagination``: ppo_dreamer's
+    ``env.imagination``, default the config's)."""
     config_args = ["--config", str(CONFIGS / f"{variant}.yaml")]
     if args.checkpoint is not None and variant == "ppo_dreamer":
         config_args += ["--env.kwargs.checkpoint", args.checkpoint]
+    if imagination is not None:
+        config_args += ["--env.imagination", imagination]
     if args.n_envs is not None:
         config_args += ["--env.n_envs", str(args.n_envs)]
     if args.vec_env is not None:
@@ -84,6 +90,13 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="dummy (one process) or subproc (env workers); default: the configs'",
     )
+    parser.add_argument(
+        "--imagination",
+        nargs="+",
+        choices=["batched", "in_env"],
+        default=None,
+        help="ppo_dreamer's env.imagination, one ppo_dreamer row each (default: the config's)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.rollouts < 2:
@@ -92,9 +105,11 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_train_") as scratch:
-        for variant in VARIANTS:
-            run_dir = Path(scratch) / variant
-            rl_argv = variant_args(variant, args, run_dir)
+        runs = [(variant, None) for variant in VARIANTS[:-1]]
+        runs += [("ppo_dreamer", mode) for mode in args.imagination or [None]]
+        for variant, imagination in runs:
+            run_dir = Path(scratch) / f"{variant}_{imagination}"
+            rl_argv = variant_args(variant, args, run_dir, imagination)
             # SB3's per-rollout tables would bury the benchmark's own table.
             with contextlib.redirect_stdout(io.StringIO()):
                 code = rl_main(rl_argv)
@@ -108,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                     "variant": variant,
                     "n_envs": config.env.n_envs,
                     "vec_env": config.env.vec_env,
+                    "imagination": config.env.imagination if variant == "ppo_dreamer" else "",
                     "env_steps": latest["step"],
                     "train_s": round(latest["elapsed_s"], 2),
                     "env_steps_per_s": round(latest["step"] / latest["elapsed_s"], 2),
@@ -116,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     state = rows[0]["env_steps_per_s"]
     for row in rows:
         row["ratio_vs_state"] = round(row["env_steps_per_s"] / state, 3)
+    # The first ppo_dreamer row: the config's layout, or the first --imagination.
     dreamer = rows[VARIANTS.index("ppo_dreamer")]
     summary = {
         "rows": rows,
@@ -126,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         "eval_episodes": args.eval_episodes,
         "n_envs": [row["n_envs"] for row in rows],
         "vec_env": [row["vec_env"] for row in rows],
+        "imagination": [row["imagination"] for row in rows],
     }
     emit_report(
         summary,

@@ -55,6 +55,12 @@ class EnvConfig:
     observation_keys: list[ObservationKey] | None = None
     n_envs: int = 1
     vec_env: Literal["dummy", "subproc"] = "dummy"
+    # Where DreamerKitchen-v0's subgoals are imagined. "batched": one model in the
+    # training process dreams for every env in one batch (BatchedImagination) while the
+    # env workers wait; "in_env": each env holds its own copy of the model, so with
+    # vec_env "subproc" every worker imagines its own subgoals in parallel with the
+    # others (one torch thread each). The evaluation env always imagines "batched".
+    imagination: Literal["batched", "in_env"] = "batched"
     normalize: bool = True
 
 

@@ -29,10 +29,13 @@ directory, as for ``rl --config``.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,13 +43,15 @@ from typing import Any
 
 from jsonargparse import ActionConfigFile, ArgumentError, ArgumentParser
 
-from src.rl.callbacks import load_latest_checkpoint
+from src.rl.callbacks import load_latest_checkpoint, read_evaluations
 from src.rl.config import parse_config
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
 REPO = Path(__file__).resolve().parents[2]
 TRIAL_LOG = "rl.log"
+# In <results_dir>/<study>/: "<variant>/seed<k> <commit>" for every finished run.
+COMMITS = "commit.txt"
 # rl options that the sweep sets for each trial.
 TRIAL_KEYS = ("config", "seed", "total_timesteps", "output_dir", "resume", "progress_bar")
 
@@ -91,6 +96,11 @@ class Trial:
     step: int = 0
     # Position of the seed in its variant's list: trials run in order of rank.
     rank: int = 0
+    # Where compare reads its evaluations: the run directory, or, for a run finished on
+    # another machine (no run directory here), its committed per-run CSV.
+    source: Path | None = None
+    # Trained (started or resumed) by this invocation of the sweep.
+    trained_here: bool = False
 
 
 def build_parser() -> ArgumentParser:
@@ -139,8 +149,18 @@ def plan(config: SweepConfig) -> list[Trial]:
             run_dir = (Path(config.output_root) / variant / f"seed{seed}").resolve()
             checkpoint = load_latest_checkpoint(run_dir)
             step = checkpoint["step"] if checkpoint else 0
-            if checkpoint is None:
-                status = "new"
+            source = run_dir
+            committed = committed_run_csv(config, variant, seed)
+            if checkpoint is None and committed.is_file():
+                # Finished in an earlier session or on another machine and committed:
+                # its results are here even though its run directory is not.
+                step = max((row["step"] for row in read_evaluations(committed)), default=0)
+                if step >= config.total_timesteps:
+                    source = committed
+            if source == committed:
+                status = "finished"
+            elif checkpoint is None:
+                status, step = "new", 0
             else:
                 status = "finished" if step >= config.total_timesteps else "resume"
             # Resume exactly what was found: a run that appears or vanishes between plan
@@ -151,12 +171,62 @@ def plan(config: SweepConfig) -> list[Trial]:
                 "--resume", "true" if status == "resume" else "false",
                 "--progress_bar", "false",
             ]  # fmt: skip
-            trials.append(Trial(variant, seed, run_dir, argv, status, step, rank))
+            trials.append(Trial(variant, seed, run_dir, argv, status, step, rank, source))
     trials.sort(key=lambda trial: trial.rank)  # stable: variants keep the YAML's order
     names = [(trial.variant, trial.seed) for trial in trials]
     if len(set(names)) != len(names):
         raise ValueError("a (variant, seed) appears twice in the study")
     return trials
+
+
+def committed_run_csv(config: SweepConfig, variant: str, seed: int) -> Path:
+    """The per-run CSV that ``compare`` writes for a run, under the study's results."""
+    return Path(config.results_dir) / config.study / "runs" / variant / f"seed{seed}.csv"
+
+
+def refresh_step(trial: Trial) -> None:
+    """Re-read how far a trial's run got, from its run directory, after Tune ran it."""
+    checkpoint = load_latest_checkpoint(trial.run_dir)
+    trial.step = checkpoint["step"] if checkpoint else 0
+
+
+def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> list[Path]:
+    """``compare`` over the finished trials into ``<results_dir>/<study>/``, beside the
+    sweep config and the commit each run came from (``commit.txt``: one line per run,
+    kept from earlier invocations for runs this one did not train). Raises ValueError
+    when no trial has finished."""
+    from src.rl.compare import compare
+
+    finished = [trial for trial in trials if trial.step >= config.total_timesteps]
+    if not finished:
+        raise ValueError("no finished runs to compare")
+    out = Path(config.results_dir) / config.study
+    with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
+        written = compare(
+            [trial.source for trial in finished],
+            out,
+            config.threshold,
+            config.baseline,
+            config.bootstrap_reps,
+        )
+    with atomic_path(out / "sweep.yaml") as tmp:
+        tmp.write_text(sweep_yaml)
+    commits = _read_commits(out / COMMITS)
+    commit = git_commit()
+    for trial in finished:
+        name = f"{trial.variant}/seed{trial.seed}"
+        if trial.trained_here or name not in commits:
+            commits[name] = commit if trial.trained_here else "unknown (finished before this sweep)"
+    with atomic_path(out / COMMITS) as tmp:
+        tmp.write_text("".join(f"{name} {commits[name]}\n" for name in sorted(commits)))
+    return [*written, out / "sweep.yaml", out / COMMITS]
+
+
+def _read_commits(path: Path) -> dict[str, str]:
+    if not path.is_file():
+        return {}
+    lines = (line.split(" ", 1) for line in path.read_text().splitlines() if " " in line)
+    return {name: commit for name, commit in lines}
 
 
 def run_trial(config: dict) -> None:
@@ -181,8 +251,14 @@ def run_trial(config: dict) -> None:
     tune.report({"env_steps": checkpoint["step"]})
 
 
-def run_on_ray(trials: list[Trial], config: SweepConfig, address: str | None) -> dict[str, str]:
-    """Run ``trials`` as Tune trials; returns the error of each failed one by name."""
+def run_on_ray(
+    trials: list[Trial],
+    config: SweepConfig,
+    address: str | None,
+    on_trial_done: Callable[[str], None] | None = None,
+) -> dict[str, str]:
+    """Run ``trials`` as Tune trials; returns the error of each failed one by name.
+    ``on_trial_done(name)`` is called in this process as each trial ends, failed or not."""
     import ray
     from ray import tune
 
@@ -196,6 +272,20 @@ def run_on_ray(trials: list[Trial], config: SweepConfig, address: str | None) ->
         for name, trial in by_name.items()
     ]
     storage = str(Path(config.ray_storage).expanduser().resolve()) if config.ray_storage else None
+    callbacks = []
+    if on_trial_done is not None:
+
+        class TrialDone(tune.Callback):
+            """The sweep's hook after each trial, so a finished seed's results are on
+            disk (to commit) while the rest of the sweep still runs."""
+
+            def on_trial_complete(self, iteration, trials, trial, **info) -> None:
+                on_trial_done(trial.config["trial"]["name"])
+
+            def on_trial_error(self, iteration, trials, trial, **info) -> None:
+                on_trial_done(trial.config["trial"]["name"])
+
+        callbacks.append(TrialDone())
     try:
         tuner = tune.Tuner(
             tune.with_resources(run_trial, {"cpu": config.cpus_per_trial}),
@@ -203,7 +293,9 @@ def run_on_ray(trials: list[Trial], config: SweepConfig, address: str | None) ->
             tune_config=tune.TuneConfig(
                 trial_name_creator=_trial_name, trial_dirname_creator=_trial_name
             ),
-            run_config=tune.RunConfig(name=config.study, storage_path=storage, verbose=1),
+            run_config=tune.RunConfig(
+                name=config.study, storage_path=storage, verbose=1, callbacks=callbacks
+            ),
         )
         results = tuner.fit()
     finally:
@@ -236,8 +328,8 @@ def git_commit() -> str:
             check=True,
         ).stdout
     except (OSError, subprocess.CalledProcessError):
-        return "unknown (not a git checkout)\n"
-    return commit + (" (with uncommitted changes)" if status.strip() else "") + "\n"
+        return "unknown (not a git checkout)"
+    return commit + (" (with uncommitted changes)" if status.strip() else "")
 
 
 def _print_trials(trials: list[Trial], total: int) -> None:
@@ -272,31 +364,35 @@ def main(argv: list[str] | None = None) -> int:
     _print_trials(trials, config.total_timesteps)
 
     pending = [trial for trial in trials if trial.status != "finished"]
-    errors = run_on_ray(pending, config, address) if pending else {}
-    for trial in pending:
-        checkpoint = load_latest_checkpoint(trial.run_dir)
-        trial.step = checkpoint["step"] if checkpoint else 0
-        failed = f"{trial.variant}_seed{trial.seed}" in errors
-        trial.status = "failed" if failed else "done"
+    by_name = {f"{trial.variant}_seed{trial.seed}": trial for trial in pending}
+    sweep_yaml = parser.dump(namespace)
+
+    def trial_done(name: str) -> None:
+        trial = by_name[name]
+        trial.trained_here = True
+        refresh_step(trial)
+        if trial.step >= config.total_timesteps:
+            try:
+                written = write_results(trials, config, sweep_yaml)
+            except ValueError as error:  # compare found nothing it can read
+                print(f"error: results not written after {name}: {error}", file=sys.stderr)
+            else:
+                print(f"{name} finished; results updated in {written[0].parent}", flush=True)
+
+    errors = run_on_ray(pending, config, address, trial_done) if pending else {}
+    for name, trial in by_name.items():
+        refresh_step(trial)
+        trial.status = "failed" if name in errors else "done"
     _print_trials(trials, config.total_timesteps)
     for name, error in errors.items():
         print(f"error: trial {name} failed: {error}", file=sys.stderr)
 
-    from src.rl.compare import compare
-
-    finished = [trial.run_dir for trial in trials if trial.step >= config.total_timesteps]
-    out = Path(config.results_dir) / config.study
-    if not finished:
-        print("error: no finished runs to compare", file=sys.stderr)
-        return 1
     try:
-        written = compare(finished, out, config.threshold, config.baseline, config.bootstrap_reps)
+        written = write_results(trials, config, sweep_yaml)
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
-    with atomic_path(out / "sweep.yaml") as tmp:
-        tmp.write_text(parser.dump(namespace))
-    with atomic_path(out / "commit.txt") as tmp:
-        tmp.write_text(git_commit())
-    print(f"{len(finished)}/{len(trials)} runs finished; wrote {len(written) + 2} files in {out}")
+    finished = sum(trial.step >= config.total_timesteps for trial in trials)
+    out = written[0].parent
+    print(f"{finished}/{len(trials)} runs finished; wrote {len(written)} files in {out}")
     return 1 if errors else 0

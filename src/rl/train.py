@@ -167,6 +167,8 @@ def make_env(
             seed=seed,
             vec_env_cls=vec_env_cls,
             max_episode_steps=env.max_episode_steps,
+            imagination="batched" if evaluation else env.imagination,
+            torch_threads=config.torch_threads,
         )
         if env.observation == "flat":
             flat_keys = config.flat_observation_keys

@@ -33,19 +33,11 @@ def minari_store(tmp_path_factory):
 def record_random_kitchen_dataset(dataset_id: str, episodes: int, steps: int, seed: int = 0):
     """A small FrankaKitchen dataset recorded through ``minari.DataCollector`` with
     random actions: real kitchen states, no downloads."""
-    import gymnasium as gym
-    import gymnasium_robotics
     from minari import DataCollector
 
-    gym.register_envs(gymnasium_robotics)
-    env = DataCollector(
-        gym.make(
-            "FrankaKitchen-v1",
-            tasks_to_complete=["kettle", "microwave"],
-            max_episode_steps=steps,
-            disable_env_checker=True,
-        )
-    )
+    from src.kitchen.env import make_franka_kitchen
+
+    env = DataCollector(make_franka_kitchen(["kettle", "microwave"], steps))
     env.action_space.seed(seed)
     for episode in range(episodes):
         env.reset(seed=seed + episode)

@@ -2,24 +2,16 @@
 
 from __future__ import annotations
 
-import warnings
-
 import gymnasium as gym
-import gymnasium_robotics
 import numpy as np
 import pytest
 
+from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import KitchenExpert, run_episode
-
-# Gymnasium's env checker warns that FrankaKitchen's reset and step share a buffer.
-pytestmark = pytest.mark.filterwarnings("ignore:.*share an object:UserWarning")
 
 
 def _kitchen(tasks: list[str], max_steps: int = 200) -> gym.Env:
-    gym.register_envs(gymnasium_robotics)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        return gym.make("FrankaKitchen-v1", tasks_to_complete=tasks, max_episode_steps=max_steps)
+    return make_franka_kitchen(tasks, max_steps)
 
 
 @pytest.mark.parametrize("task", ["kettle", "microwave"])

@@ -1,9 +1,8 @@
-import gymnasium as gym
-import gymnasium_robotics
 import mujoco
 import numpy as np
 import pytest
 
+from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert
 from src.kitchen.gl import configure_headless_gl
 from src.kitchen.render import (
@@ -21,8 +20,6 @@ from src.kitchen.state import (
 )
 from src.utils.frames import frames_to_unit_range, unit_range_to_frames
 
-gym.register_envs(gymnasium_robotics)
-
 LITE_MIN_PSNR_DB = 28.0  # issue 9's bar for lite against full geometry at 64 px
 
 
@@ -38,9 +35,7 @@ def private_mesh_cache(tmp_path_factory):
 @pytest.fixture(scope="module")
 def expert_observations():
     """A handful of dataset-like states: the arm reaching, kettle and microwave moving."""
-    env = gym.make(
-        "FrankaKitchen-v1", robot_noise_ratio=0.0, object_noise_ratio=0.0, disable_env_checker=True
-    )
+    env = make_franka_kitchen(robot_noise_ratio=0.0, object_noise_ratio=0.0)
     expert = KitchenExpert(env, SOLVABLE_TASKS)
     observation, _ = env.reset(seed=1)
     expert.reset(observation, rng=np.random.default_rng(1))
@@ -66,9 +61,7 @@ def _psnr(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def noiseless_env():
-    env = gym.make(
-        "FrankaKitchen-v1", robot_noise_ratio=0.0, object_noise_ratio=0.0, disable_env_checker=True
-    )
+    env = make_franka_kitchen(robot_noise_ratio=0.0, object_noise_ratio=0.0)
     env.reset(seed=3)
     env.action_space.seed(3)
     for _ in range(8):

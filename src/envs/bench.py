@@ -12,7 +12,6 @@ from __future__ import annotations
 import time
 
 import gymnasium as gym
-import gymnasium_robotics
 import numpy as np
 import torch
 from jsonargparse import ArgumentParser
@@ -28,10 +27,9 @@ from src.envs.dreamer_kitchen import (
     load_subgoal_predictor,
 )
 from src.envs.wrappers import make_dreamer_vec_env
+from src.kitchen.env import make_franka_kitchen
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer
 from src.utils.report import emit_report
-
-gym.register_envs(gymnasium_robotics)
 
 
 def _rate(step, steps: int) -> float:
@@ -92,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     preset = predictor.data_config.get("render_preset", DEFAULT_RENDER_PRESET)
     rows = []
 
-    kitchen = gym.make("FrankaKitchen-v1", tasks_to_complete=["kettle"], disable_env_checker=True)
+    kitchen = make_franka_kitchen(["kettle"])
     with KitchenRenderer(size, preset) as renderer:
         kitchen_sps = _single_env_rate(kitchen, renderer, args.steps, args.seed)
     kitchen.close()

@@ -1,4 +1,5 @@
-"""Wrappers around ``DreamerKitchen-v0``: the paper's flat MLP input, batched imagination."""
+"""Wrappers of the project's envs: FrankaKitchen-v1 as a state-only task, and around
+``DreamerKitchen-v0`` the paper's flat MLP input and batched imagination."""
 
 from __future__ import annotations
 
@@ -11,10 +12,57 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from src.kitchen.env import make_franka_kitchen
+from src.kitchen.render import KitchenRenderer
 from src.utils.frames import frames_to_unit_range
 
 # Where make_dreamer_vec_env's envs get their subgoals imagined.
 IMAGINATION_MODES = ("batched", "in_env")
+# Frames of KitchenStateObservation.render (rollout GIFs).
+GIF_RENDER_SIZE = 64
+
+
+class KitchenStateObservation(gym.Wrapper):
+    """FrankaKitchen-v1 as a state-only task: the 59-dim ``observation`` alone, and in
+    ``info`` the names DreamerKitchen-v0 uses — ``is_success`` (every requested task
+    done, by the kitchen's own test) and ``sparse_reward`` — so one evaluation scores
+    every variant. ``render`` uses the project's renderer: FrankaKitchen's own
+    ``rgb_array`` renders at ≈1.4 frames/s on a CPU (DESIGN.md)."""
+
+    def __init__(self, env: gym.Env, tasks: Sequence[str]) -> None:
+        super().__init__(env)
+        self.tasks = set(tasks)
+        self.observation_space = env.observation_space["observation"]
+        self._renderer: KitchenRenderer | None = None
+
+    def reset(self, **kwargs):
+        observation, info = self.env.reset(**kwargs)
+        return observation["observation"], {**info, "is_success": False}
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        done_tasks = set(info["episode_task_completions"])
+        info = {**info, "is_success": self.tasks <= done_tasks, "sparse_reward": float(reward)}
+        return observation["observation"], reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = KitchenRenderer(GIF_RENDER_SIZE, "fast")
+        gray = self._renderer.render_env(self.env)
+        return np.repeat(gray[:, :, None], 3, axis=2)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+        super().close()
+
+
+def make_kitchen_state_env(
+    tasks: Sequence[str], max_episode_steps: int, **kwargs
+) -> KitchenStateObservation:
+    """A module-level factory, so subprocess workers can unpickle it and register the
+    robotics envs themselves."""
+    return KitchenStateObservation(make_franka_kitchen(tasks, max_episode_steps, **kwargs), tasks)
 
 
 def _flat_goal_space(

@@ -11,27 +11,18 @@ import argparse
 import sys
 import time
 
-import gymnasium as gym
-import gymnasium_robotics
 import numpy as np
 
+from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert, run_episode, validate_solvable
 from src.utils.report import emit_report
 
 
 def benchmark(tasks: list[str], seeds: int, max_steps: int) -> dict[str, dict[str, float]]:
     """Success rate and mean steps to completion per task, over ``seeds`` episodes."""
-    gym.register_envs(gymnasium_robotics)
     results = {}
     for task in tasks:
-        env = gym.make(
-            "FrankaKitchen-v1",
-            tasks_to_complete=[task],
-            max_episode_steps=max_steps,
-            # FrankaKitchen-v1 returns one observation buffer from reset and step; the
-            # passive checker would warn about it on every episode.
-            disable_env_checker=True,
-        )
+        env = make_franka_kitchen([task], max_steps)
         expert = KitchenExpert(env, [task])
         steps = [run_episode(env, expert, seed).completions.get(task) for seed in range(seeds)]
         env.close()

@@ -21,8 +21,6 @@ import math
 import time
 from collections.abc import Callable
 
-import gymnasium as gym
-import gymnasium_robotics
 import minari
 import numpy as np
 import torch
@@ -32,24 +30,18 @@ from torchmetrics.functional.image import (
     structural_similarity_index_measure,
 )
 
+from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert
 from src.kitchen.render import DEFAULT_RENDER_PRESET, RENDER_PRESETS, KitchenRenderer
 from src.kitchen.state import observation_to_qpos, observation_to_qvel
 from src.utils.report import emit_report
-
-gym.register_envs(gymnasium_robotics)
 
 State = tuple[np.ndarray, np.ndarray]
 
 
 def expert_states(seed: int, max_steps: int) -> list[State]:
     """Every sim state of one scripted-expert episode doing all the tasks it solves."""
-    env = gym.make(
-        "FrankaKitchen-v1",
-        tasks_to_complete=list(SOLVABLE_TASKS),
-        max_episode_steps=max_steps,
-        disable_env_checker=True,
-    )
+    env = make_franka_kitchen(SOLVABLE_TASKS, max_steps)
     expert = KitchenExpert(env, SOLVABLE_TASKS)
     observation, _ = env.reset(seed=seed)
     expert.reset(observation, rng=np.random.default_rng(seed))
@@ -135,13 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     slow_indices = evenly_spaced(args.baseline_frames, len(states))
     slow_states = [states[i] for i in slow_indices]
 
-    baseline_env = gym.make(
-        "FrankaKitchen-v1",
-        render_mode="rgb_array",
-        width=args.size,
-        height=args.size,
-        disable_env_checker=True,
-    )
+    baseline_env = make_franka_kitchen(render_mode="rgb_array", width=args.size, height=args.size)
     baseline_env.reset(seed=args.seed)
     kitchen = baseline_env.unwrapped.robot_env
 

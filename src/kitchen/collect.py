@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import gymnasium as gym
-import gymnasium_robotics
 import minari
 import numpy as np
 from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentParser
@@ -36,6 +35,7 @@ from minari.namespace import NAMESPACE_METADATA_FILENAME
 from minari.storage.datasets_root_dir import get_dataset_path
 from tqdm import tqdm
 
+from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import (
     SOLVABLE_TASKS,
     EpisodeResult,
@@ -147,16 +147,11 @@ def _datasets_root(path: Path) -> Iterator[None]:
 
 
 def make_env(config: CollectConfig) -> gym.Env:
-    gym.register_envs(gymnasium_robotics)
-    return gym.make(
-        "FrankaKitchen-v1",
-        tasks_to_complete=list(config.tasks),
-        max_episode_steps=config.max_steps,
+    return make_franka_kitchen(
+        config.tasks,
+        config.max_steps,
         robot_noise_ratio=config.robot_noise_ratio,
         object_noise_ratio=config.object_noise_ratio,
-        # FrankaKitchen-v1 returns the same observation buffer from reset and step; the
-        # passive checker would warn about it on every episode (DataCollector copies).
-        disable_env_checker=True,
     )
 
 

@@ -17,7 +17,6 @@ from jsonargparse import ActionConfigFile, ArgumentParser
 
 from src.kitchen.tasks import validate_tasks
 
-FRANKA_KITCHEN_ID = "FrankaKitchen-v1"
 DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
 # The paper's multitask set; select it with
 # --env.tasks "[microwave, kettle, bottom burner, light switch]"

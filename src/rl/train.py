@@ -12,11 +12,8 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
-import gymnasium as gym
-import gymnasium_robotics
 import numpy as np
 import torch
 from gymnasium import spaces
@@ -25,7 +22,6 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.logger import configure
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import (
     DummyVecEnv,
@@ -35,8 +31,12 @@ from stable_baselines3.common.vec_env import (
 )
 
 from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL, DreamerKitchenEnv
-from src.envs.wrappers import VecFlattenGoalObservation, make_dreamer_vec_env
-from src.kitchen.render import KitchenRenderer
+from src.envs.wrappers import (
+    VecFlattenGoalObservation,
+    make_dreamer_vec_env,
+    make_kitchen_state_env,
+)
+from src.kitchen.env import FRANKA_KITCHEN_ID
 from src.rl.callbacks import (
     CHECKPOINT_DIR,
     EVALUATIONS_CSV,
@@ -50,79 +50,16 @@ from src.rl.callbacks import (
     load_model_checkpoint,
     load_normalization,
 )
-from src.rl.config import FRANKA_KITCHEN_ID, ExperimentConfig, parse_config
+from src.rl.config import ExperimentConfig, parse_config
+from src.rl.policies import FlattenDictExtractor
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 # Evaluation episodes start from states the training envs never reset to.
 EVAL_SEED_OFFSET = 10_000
-GIF_RENDER_SIZE = 64
 # Hyperparameters that resuming sets itself: SAC refills its replay buffer from the
 # resumed step.
 SET_ON_RESUME = {"learning_starts"}
-
-
-class KitchenStateObservation(gym.Wrapper):
-    """FrankaKitchen-v1 as a state-only task: the 59-dim ``observation`` alone, and in
-    ``info`` the names DreamerKitchen-v0 uses — ``is_success`` (every requested task
-    done, by the kitchen's own test) and ``sparse_reward`` — so one evaluation scores
-    every variant. ``render`` uses the project's renderer: FrankaKitchen's own
-    ``rgb_array`` renders at ≈1.4 frames/s on a CPU (DESIGN.md)."""
-
-    def __init__(self, env: gym.Env, tasks: Sequence[str]) -> None:
-        super().__init__(env)
-        self.tasks = set(tasks)
-        self.observation_space = env.observation_space["observation"]
-        self._renderer: KitchenRenderer | None = None
-
-    def reset(self, **kwargs):
-        observation, info = self.env.reset(**kwargs)
-        return observation["observation"], {**info, "is_success": False}
-
-    def step(self, action):
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        done_tasks = set(info["episode_task_completions"])
-        info = {**info, "is_success": self.tasks <= done_tasks, "sparse_reward": float(reward)}
-        return observation["observation"], reward, terminated, truncated, info
-
-    def render(self) -> np.ndarray:
-        if self._renderer is None:
-            self._renderer = KitchenRenderer(GIF_RENDER_SIZE, "fast")
-        gray = self._renderer.render_env(self.env)
-        return np.repeat(gray[:, :, None], 3, axis=2)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-        super().close()
-
-
-def make_franka_kitchen(
-    tasks: Sequence[str], max_episode_steps: int, **kwargs
-) -> KitchenStateObservation:
-    """A module-level factory, so subprocess workers can unpickle it and register the
-    robotics envs themselves."""
-    gym.register_envs(gymnasium_robotics)
-    env = gym.make(
-        FRANKA_KITCHEN_ID,
-        tasks_to_complete=list(tasks),
-        max_episode_steps=max_episode_steps,
-        **kwargs,
-    )
-    return KitchenStateObservation(env, tasks)
-
-
-class FlattenDictExtractor(BaseFeaturesExtractor):
-    """Every key of a Dict observation flattened into one vector: the paper's MLP input
-    for a Dict policy (HER needs Dict observations). SB3 has already scaled uint8 frames
-    to [0, 1]. Unlike NatureCNN, it works at any frame size."""
-
-    def __init__(self, observation_space: spaces.Dict) -> None:
-        super().__init__(observation_space, features_dim=spaces.flatdim(observation_space))
-        self.keys = list(observation_space.spaces)
-
-    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
-        return torch.cat([torch.flatten(observations[key], 1) for key in self.keys], dim=1)
 
 
 def make_env(
@@ -147,7 +84,7 @@ def make_env(
     flat_keys = None
     if env.id == FRANKA_KITCHEN_ID:
         venv = make_vec_env(
-            make_franka_kitchen,
+            make_kitchen_state_env,
             n_envs=n_envs,
             seed=seed,
             env_kwargs={

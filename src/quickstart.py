@@ -12,7 +12,6 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
-import imageio.v3 as iio
 import minari
 import numpy as np
 from jsonargparse import ArgumentParser
@@ -23,7 +22,7 @@ from src.data.preview import save_pair_preview
 from src.kitchen.collect import CollectConfig, collect_dataset
 from src.kitchen.collect import build_parser as build_collect_parser
 from src.kitchen.expert import KitchenExpert
-from src.utils.io import atomic_path
+from src.utils.panels import side_by_side, write_gif
 
 GIF_SCALE = 3  # 64 px frames are small on a screen
 
@@ -40,15 +39,13 @@ def rollout_gif(path: Path, checkpoint: str | None, steps: int, seed: int) -> di
     expert.reset(rng=np.random.default_rng(seed))
     panels, distances, info = [], [], {"is_success": False}
     for _ in range(steps):
-        panels.append(np.hstack([observation["achieved_goal"][0], observation["desired_goal"][0]]))
+        panels.append(side_by_side(observation["achieved_goal"][0], observation["desired_goal"][0]))
         observation, _, terminated, truncated, info = env.step(expert.act())
         distances.append(info["pixel_distance"])
         if terminated or truncated:
             break
     env.close()
-    frames = [np.kron(p, np.ones((GIF_SCALE, GIF_SCALE), np.uint8)) for p in panels]
-    with atomic_path(path, suffix=".gif") as tmp:
-        iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=100, loop=0)
+    write_gif(panels, path, upscale=GIF_SCALE, fps=10)
     return {"steps": len(distances), "success": bool(info["is_success"]),
             "mean_pixel_distance": float(np.mean(distances))}  # fmt: skip
 

@@ -26,6 +26,7 @@ from src.envs.rewards import pixel_distance
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
 from src.kitchen.state import OBS_DIM
 from src.kitchen.tasks import validate_tasks
+from src.utils.panels import gray_to_rgb, side_by_side
 
 GOAL_SOURCES = ("diffusion", "current", "none")
 REWARD_TYPES = ("sparse", "pixel", "pixel+sparse")
@@ -284,8 +285,7 @@ class DreamerKitchenEnv(gym.Env):
             if self._view_renderer is None:
                 self._view_renderer = KitchenRenderer(DEFAULT_IMAGE_SIZE, self.render_preset)
             panels = [self._view_renderer.render_env(self.kitchen)]
-        gray = np.concatenate(panels, axis=1)
-        return np.repeat(gray[:, :, None], 3, axis=2)
+        return gray_to_rgb(side_by_side(*panels))
 
     def close(self) -> None:
         for renderer in (self.renderer, self._view_renderer):

@@ -15,6 +15,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from src.kitchen.env import make_franka_kitchen
 from src.kitchen.render import KitchenRenderer
 from src.utils.frames import frames_to_unit_range
+from src.utils.panels import gray_to_rgb
 
 # Where make_dreamer_vec_env's envs get their subgoals imagined.
 IMAGINATION_MODES = ("batched", "in_env")
@@ -48,8 +49,7 @@ class KitchenStateObservation(gym.Wrapper):
     def render(self) -> np.ndarray:
         if self._renderer is None:
             self._renderer = KitchenRenderer(GIF_RENDER_SIZE, "fast")
-        gray = self._renderer.render_env(self.env)
-        return np.repeat(gray[:, :, None], 3, axis=2)
+        return gray_to_rgb(self._renderer.render_env(self.env))
 
     def close(self) -> None:
         if self._renderer is not None:

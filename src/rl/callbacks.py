@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import imageio.v3 as iio
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
@@ -30,6 +29,7 @@ from stable_baselines3.common.save_util import load_from_zip_file, recursive_set
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from src.utils.io import atomic_path
+from src.utils.panels import side_by_side, write_gif
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST_CHECKPOINT = "latest.json"
@@ -227,7 +227,7 @@ class SuccessEvalCallback(EveryEnvSteps):
         if len(played.frames) == 2:  # the first episode lasted goal_interval steps
             start, reached = played.frames
             size = start.shape[0]
-            frames = np.concatenate([start, reached[:, :size]], axis=1)
+            frames = side_by_side(start, reached[:, :size])
             self.logger.record("eval/frames", Image(frames, "HWC"), exclude=TENSORBOARD_ONLY)
         self.logger.dump(self.num_timesteps)
         self._last_eval_step = self.num_timesteps
@@ -277,14 +277,6 @@ class RolloutGifCallback(EveryEnvSteps):
         path = self.directory / f"step_{self.num_timesteps:09d}.gif"
         write_gif(played.frames, path)
         self.written.append(path)
-
-
-def write_gif(frames: list[np.ndarray], path: Path, upscale: int = 2, fps: int = 12) -> None:
-    """RGB frames as a looping GIF, written atomically. Frames are 32-120 px:
-    nearest-neighbour upscaling keeps their pixels visible."""
-    clip = np.stack(frames).repeat(upscale, axis=1).repeat(upscale, axis=2)
-    with atomic_path(path, suffix=".gif") as tmp:
-        iio.imwrite(tmp, clip, duration=1000 / fps, loop=0)
 
 
 def _running_stats(vec_normalize: VecNormalize) -> dict[str, RunningMeanStd]:

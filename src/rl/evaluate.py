@@ -26,10 +26,10 @@ from src.rl.callbacks import (
     load_latest_checkpoint,
     load_model_checkpoint,
     play_episodes,
-    write_gif,
 )
 from src.rl.config import parse_config
 from src.rl.train import EVAL_SEED_OFFSET, build_model, make_env
+from src.utils.panels import write_gif
 from src.utils.report import emit_report
 
 RUN_MODEL = re.compile(r"model_(\d+)")

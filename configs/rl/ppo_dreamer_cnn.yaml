@@ -20,11 +20,13 @@ env:
     goal_interval: 5
     reward_type: pixel
   observation: dict
-  # Both cores: the kitchen and its renderer step in 2 worker processes while this one
-  # imagines (one batch for both) and learns; bench train measured 1.12x (ppo_state),
-  # 1.45x (ppo_image) and 1.43x (ppo_dreamer) the env steps/s of 1 env in 1 process.
+  # Both cores: 2 envs in 2 worker processes, each imagining its own subgoals with its
+  # own copy of the model while the other steps (imagination in_env); this process
+  # only learns. bench train --imagination batched in_env: in_env 1.19x the env
+  # steps/s of one batched model in this process, which leaves the workers idle.
   n_envs: 2
   vec_env: subproc
+  imagination: in_env
   normalize: true
 policy:
   name: MultiInputPolicy

@@ -383,8 +383,8 @@ def test_weights_only_export_round_trips(predictor, tmp_path):
 def test_bench_sampler_prints_table_then_json(tiny_run, capsys):
     checkpoint = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
     args = ["--checkpoint", str(checkpoint), "--datamodule", DATA, "--dataset", "synthetic"]
-    args += ["--pairs", "8", "--ddpm-pairs", "4", "--ddpm-steps", "8", "--steps", "2", "4"]
-    args += ["--default-steps", "4", "--timing-repeats", "1"]
+    args += ["--pairs", "8", "--ddpm_pairs", "4", "--ddpm_steps", "8", "--steps", "2", "4"]
+    args += ["--default_steps", "4", "--timing_repeats", "1"]
     assert bench_main(args) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[0].startswith("| sampler")
@@ -415,7 +415,7 @@ def test_bench_sampler_defaults_and_no_ddpm(tiny_run, capsys):
     assert _parser().parse_args([]).checkpoint == str(SHIPPED_CHECKPOINT)
     checkpoint = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
     args = ["--checkpoint", str(checkpoint), "--datamodule", DATA, "--pairs", "4"]
-    args += ["--ddpm-pairs", "0", "--steps", "1", "--default-steps", "1", "--timing-repeats", "1"]
+    args += ["--ddpm_pairs", "0", "--steps", "1", "--default_steps", "1", "--timing_repeats", "1"]
     assert bench_main(args) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert [r["sampler"] for r in report["rows"]] == ["copy", "ddim", "dpmsolver"]
@@ -436,8 +436,8 @@ def test_checkpoint_records_its_training_data(tiny_run, tmp_path, capsys):
     assert exported.data_config == predictor.data_config
     # bench sampler scores the model's own validation split unless told otherwise.
     args = ["--checkpoint", str(checkpoint), "--datamodule", DATA, "--pairs", "4"]
-    args += ["--ddpm-pairs", "2", "--ddpm-steps", "4", "--steps", "2", "--default-steps", "2"]
-    assert bench_main([*args, "--timing-repeats", "1"]) == 0
+    args += ["--ddpm_pairs", "2", "--ddpm_steps", "4", "--steps", "2", "--default_steps", "2"]
+    assert bench_main([*args, "--timing_repeats", "1"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert report["dataset"] == predictor.data_config["dataset_id"]
 
@@ -510,3 +510,16 @@ def test_sample_prediction_type_trains_on_x0_and_travels_to_the_predictor(tmp_pa
     assert predictor.noise_scheduler_config["prediction_type"] == "sample"
     with pytest.raises(ValueError, match="prediction_type"):
         SubgoalDDPM(ConditionalUNet(**TINY_NET), prediction_type="velocity")
+
+
+def test_bench_sampler_flags_take_underscores_and_the_old_dashed_spelling():
+    # One flag style across commands (--total_timesteps, --trainer.max_steps); the dashed
+    # spellings that older READMEs used still parse, to the same options.
+    from src.diffusion.bench_sampler import _parser
+
+    parser = _parser()
+    new = parser.parse_args(["--default_steps", "2", "--ddpm_pairs", "0", "--cache_dir", "c"])
+    old = parser.parse_args(["--default-steps", "2", "--ddpm-pairs", "0", "--cache-dir", "c"])
+    assert vars(new) == vars(old)
+    assert (new.default_steps, new.ddpm_pairs, new.cache_dir) == (2, 0, "c")
+    assert "--default_steps" in parser.format_help()

@@ -111,9 +111,9 @@ def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(
     from src.diffusion.bench_sampler import main as bench_main
 
     path = conditioned_model
-    args = ["--checkpoint", str(path), "--cache-dir", str(tmp_path / "cache"), "--pairs", "16"]
-    args += ["--ddpm-pairs", "0", "--samplers", "ddim", "--steps", "1", "--default-steps", "1"]
-    assert bench_main([*args, "--direction-pairs", "6", "--timing-repeats", "1"]) == 0
+    args = ["--checkpoint", str(path), "--cache_dir", str(tmp_path / "cache"), "--pairs", "16"]
+    args += ["--ddpm_pairs", "0", "--samplers", "ddim", "--steps", "1", "--default_steps", "1"]
+    assert bench_main([*args, "--direction_pairs", "6", "--timing_repeats", "1"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     report = json.loads(out[-1])
     assert report["condition"] == "task" and report["split"] == "val"
@@ -131,7 +131,7 @@ def test_dreams_gallery_shows_each_task_from_a_held_out_reset(conditioned_model,
 
     out = tmp_path / "dreams.png"
     argv = ["dreams", "--checkpoint", str(conditioned_model), "--out", str(out), "--chain", "2"]
-    assert main([*argv, "--steps", "1", "--cache-dir", str(tmp_path / "cache")]) == 0
+    assert main([*argv, "--steps", "1", "--cache_dir", str(tmp_path / "cache")]) == 0
     import imageio.v3 as iio
 
     image = iio.imread(out)

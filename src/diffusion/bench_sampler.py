@@ -75,14 +75,16 @@ def _parser() -> argparse.ArgumentParser:
     # training data and split), so "held-out episodes" means the ones it never saw.
     parser.add_argument("--dataset", default=UNSET, help="Minari id (default: the model's)")
     parser.add_argument("--k", type=int, default=UNSET, help="frames between I_t and I_{t+k}")
-    parser.add_argument("--num-episodes", type=_episode_count, default=UNSET, help="N or 'all'")
+    parser.add_argument(
+        "--num_episodes", "--num-episodes", type=_episode_count, default=UNSET, help="N or 'all'"
+    )
     parser.add_argument("--tasks", nargs="*", default=UNSET)
-    parser.add_argument("--val-fraction", type=float, default=UNSET)
-    parser.add_argument("--test-fraction", type=float, default=UNSET)
-    parser.add_argument("--split-seed", type=int, default=UNSET)
-    parser.add_argument("--render-preset", default=UNSET)
+    parser.add_argument("--val_fraction", "--val-fraction", type=float, default=UNSET)
+    parser.add_argument("--test_fraction", "--test-fraction", type=float, default=UNSET)
+    parser.add_argument("--split_seed", "--split-seed", type=int, default=UNSET)
+    parser.add_argument("--render_preset", "--render-preset", default=UNSET)
     parser.add_argument("--split", choices=["val", "test"], default="val", help="held-out split")
-    parser.add_argument("--cache-dir", default=".cache/frame_pairs")
+    parser.add_argument("--cache_dir", "--cache-dir", default=".cache/frame_pairs")
     parser.add_argument(
         "--datamodule",
         default="src.data.FramePairDataModule",
@@ -92,14 +94,21 @@ def _parser() -> argparse.ArgumentParser:
         "--pairs", type=_positive, default=128, help="held-out pairs, spread over the split"
     )
     parser.add_argument(
-        "--ddpm-pairs", type=_non_negative, default=8, help="subset scored by DDPM (0: skip)"
+        "--ddpm_pairs",
+        "--ddpm-pairs",
+        type=_non_negative,
+        default=8,
+        help="subset scored by DDPM (0: skip)",
     )
-    parser.add_argument("--ddpm-steps", type=_positive, default=None, help="default: all (T)")
+    parser.add_argument(
+        "--ddpm_steps", "--ddpm-steps", type=_positive, default=None, help="default: all (T)"
+    )
     parser.add_argument("--samplers", nargs="+", default=["ddim", "dpmsolver"])
     parser.add_argument("--steps", nargs="+", type=_positive, default=[1, 2, 5, 10])
-    parser.add_argument("--default-sampler", default="ddim")
-    parser.add_argument("--default-steps", type=_positive, default=10)
+    parser.add_argument("--default_sampler", "--default-sampler", default="ddim")
+    parser.add_argument("--default_steps", "--default-steps", type=_positive, default=10)
     parser.add_argument(
+        "--guidance_scale",
         "--guidance-scale",
         type=float,
         default=1.0,
@@ -113,13 +122,20 @@ def _parser() -> argparse.ArgumentParser:
         "is task-conditioned)",
     )
     parser.add_argument(
+        "--direction_pairs",
         "--direction-pairs",
         type=_non_negative,
         default=64,
         help="held-out states with ≥ 2 tasks left for the task-direction score (0: skip)",
     )
-    parser.add_argument("--moving-threshold", type=float, default=0.1)
-    parser.add_argument("--timing-repeats", type=_positive, default=3, help="batch-1 timing runs")
+    parser.add_argument("--moving_threshold", "--moving-threshold", type=float, default=0.1)
+    parser.add_argument(
+        "--timing_repeats",
+        "--timing-repeats",
+        type=_positive,
+        default=3,
+        help="batch-1 timing runs",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto")
     parser.add_argument("--precision", default="32", choices=["32", "bf16"])

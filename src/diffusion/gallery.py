@@ -108,8 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--chain", type=int, default=3, help="dreams chained per task")
     parser.add_argument("--sampler", default=INFERENCE_DEFAULTS["sampler"])
     parser.add_argument("--steps", type=int, default=INFERENCE_DEFAULTS["steps"])
-    parser.add_argument("--guidance-scale", type=float, default=1.0)
-    parser.add_argument("--cache-dir", default=".cache/frame_pairs")
+    parser.add_argument("--guidance_scale", "--guidance-scale", type=float, default=1.0)
+    parser.add_argument("--cache_dir", "--cache-dir", default=".cache/frame_pairs")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.chain < 1:

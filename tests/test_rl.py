@@ -137,6 +137,13 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
         "normalization_000000064.npz",
         "previous.json",
     ]
+    # The code of each start, from the step it started at; the refused start left none.
+    from src.rl.callbacks import RUN_COMMITS, read_run_commits
+    from src.utils.provenance import git_commit
+
+    starts = (run_dir / RUN_COMMITS).read_text().splitlines()
+    assert [line.split(" ", 1) for line in starts] == [["0", git_commit()], ["32", git_commit()]]
+    assert read_run_commits(run_dir) == [git_commit()]
 
 
 def test_resumed_evaluations_csv_drops_rows_past_the_checkpoint(tiny_models, tmp_path):

@@ -126,11 +126,10 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
         committed = results / "runs" / "ppo_state" / f"seed{seed}.csv"
         assert [r["step"] for r in read_evaluations(committed)] == [16, 32]
     assert yaml.safe_load((results / "sweep.yaml").read_text())["study"] == "smoke"
-    # Runs this invocation did not train, and that no earlier one recorded.
-    assert (results / "commit.txt").read_text().splitlines() == [
-        "ppo_state/seed0 unknown (finished before this sweep)",
-        "ppo_state/seed1 unknown (finished before this sweep)",
-    ]
+    # Each run's commit, as the run recorded it when it started.
+    lines = (results / "commit.txt").read_text().splitlines()
+    assert [line.split()[0] for line in lines] == ["ppo_state/seed0", "ppo_state/seed1"]
+    assert all(len(line.split()[1]) == 40 for line in lines)
 
 
 def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(

@@ -30,6 +30,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_nor
 
 from src.utils.io import atomic_path
 from src.utils.panels import side_by_side, write_gif
+from src.utils.provenance import git_commit
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST_CHECKPOINT = "latest.json"
@@ -52,8 +53,28 @@ STEP_COUNTERS = ("num_timesteps", "_n_updates", "_episode_num")
 # Every evaluation of a run, one row each (see SuccessEvalCallback): what compare reads
 # and what a study commits.
 EVALUATIONS_CSV = "evaluations.csv"
+# The code each start of a run ran: "<step it started from> <git commit>" per line.
+RUN_COMMITS = "commits.txt"
 # Text and images go to TensorBoard only; the stdout table is for scalars.
 TENSORBOARD_ONLY = ("stdout", "log", "json", "csv")
+
+
+def record_run_commit(run_dir: Path, step: int) -> None:
+    """Append this checkout's commit to the run's :data:`RUN_COMMITS`, as the code of the
+    run from ``step`` on (a resumed run may continue on newer code)."""
+    path = run_dir / RUN_COMMITS
+    before = path.read_text() if path.is_file() else ""
+    with atomic_path(path) as tmp:
+        tmp.write_text(f"{before}{step} {git_commit()}\n")
+
+
+def read_run_commits(run_dir: Path) -> list[str]:
+    """The distinct commits a run was trained from, in order ([] when it recorded none)."""
+    path = run_dir / RUN_COMMITS
+    if not path.is_file():
+        return []
+    commits = [line.split(" ", 1)[1] for line in path.read_text().splitlines() if " " in line]
+    return list(dict.fromkeys(commits))
 
 
 class RunClock:

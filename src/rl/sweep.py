@@ -33,7 +33,6 @@ import contextlib
 import io
 import json
 import os
-import subprocess
 import sys
 from collections.abc import Callable
 from contextlib import redirect_stderr, redirect_stdout
@@ -43,12 +42,11 @@ from typing import Any
 
 from jsonargparse import ActionConfigFile, ArgumentError, ArgumentParser
 
-from src.rl.callbacks import load_latest_checkpoint, read_evaluations
+from src.rl.callbacks import load_latest_checkpoint, read_evaluations, read_run_commits
 from src.rl.config import parse_config
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
-REPO = Path(__file__).resolve().parents[2]
 TRIAL_LOG = "rl.log"
 # In <results_dir>/<study>/: "<variant>/seed<k> <commit>" for every finished run.
 COMMITS = "commit.txt"
@@ -99,8 +97,6 @@ class Trial:
     # Where compare reads its evaluations: the run directory, or, for a run finished on
     # another machine (no run directory here), its committed per-run CSV.
     source: Path | None = None
-    # Trained (started or resumed) by this invocation of the sweep.
-    trained_here: bool = False
 
 
 def build_parser() -> ArgumentParser:
@@ -192,9 +188,9 @@ def refresh_step(trial: Trial) -> None:
 
 def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> list[Path]:
     """``compare`` over the finished trials into ``<results_dir>/<study>/``, beside the
-    sweep config and the commit each run came from (``commit.txt``: one line per run,
-    kept from earlier invocations for runs this one did not train). Raises ValueError
-    when no trial has finished."""
+    sweep config and the commits each run was trained from (``commit.txt``: one line per
+    run, from the run's own ``commits.txt``; a run committed as a CSV keeps its line).
+    Raises ValueError when no trial has finished."""
     from src.rl.compare import compare
 
     finished = [trial for trial in trials if trial.step >= config.total_timesteps]
@@ -212,11 +208,13 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
     with atomic_path(out / "sweep.yaml") as tmp:
         tmp.write_text(sweep_yaml)
     commits = _read_commits(out / COMMITS)
-    commit = git_commit()
     for trial in finished:
         name = f"{trial.variant}/seed{trial.seed}"
-        if trial.trained_here or name not in commits:
-            commits[name] = commit if trial.trained_here else "unknown (finished before this sweep)"
+        recorded = read_run_commits(trial.run_dir)
+        if recorded:
+            commits[name] = " then ".join(recorded)
+        else:  # committed earlier (kept), or a run from before runs recorded their code
+            commits.setdefault(name, "unknown (the run did not record it)")
     with atomic_path(out / COMMITS) as tmp:
         tmp.write_text("".join(f"{name} {commits[name]}\n" for name in sorted(commits)))
     return [*written, out / "sweep.yaml", out / COMMITS]
@@ -312,26 +310,6 @@ def _trial_name(trial) -> str:
     return trial.config["trial"]["name"]
 
 
-def git_commit() -> str:
-    """The commit the code ran from, marked when the tree had uncommitted changes."""
-    try:
-        commit = subprocess.run(
-            ["git", "-C", str(REPO), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-        status = subprocess.run(
-            ["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown (not a git checkout)"
-    return commit + (" (with uncommitted changes)" if status.strip() else "")
-
-
 def _print_trials(trials: list[Trial], total: int) -> None:
     rows = [
         {
@@ -369,7 +347,6 @@ def main(argv: list[str] | None = None) -> int:
 
     def trial_done(name: str) -> None:
         trial = by_name[name]
-        trial.trained_here = True
         refresh_step(trial)
         if trial.step >= config.total_timesteps:
             try:

@@ -3,7 +3,8 @@
 Read :func:`main` top to bottom: parse and check the config, build the training and
 evaluation envs, build (or resume) the agent, attach the callbacks, learn. A run lands in
 ``runs/<variant>/seed<k>/``: TensorBoard events, ``config.yaml``, ``evaluations.csv``
-(one row per evaluation), ``checkpoints/`` and ``gifs/``, so ``tensorboard --logdir runs``
+(one row per evaluation), ``commits.txt`` (the code of each start), ``checkpoints/`` and
+``gifs/``, so ``tensorboard --logdir runs``
 shows the variants side by side.
 """
 
@@ -49,6 +50,7 @@ from src.rl.callbacks import (
     load_latest_checkpoint,
     load_model_checkpoint,
     load_normalization,
+    record_run_commit,
 )
 from src.rl.config import ExperimentConfig, parse_config
 from src.rl.policies import FlattenDictExtractor
@@ -267,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     # Written once the run is known to start: a refused resume keeps the run's own config.
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(config_yaml)
+    record_run_commit(run_dir, model.num_timesteps)
     model.set_logger(configure(str(run_dir), ["stdout", "tensorboard"]))
 
     clock = RunClock(checkpoint["elapsed_s"] if checkpoint else 0.0)

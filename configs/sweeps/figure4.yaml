@@ -22,11 +22,13 @@
 study: figure4
 total_timesteps: 150000
 variants:
+  # Trials run seed by seed in this order: the method and its baseline come first, so
+  # each round of seeds answers the main question before the ablations.
   - config: configs/rl/ppo_state.yaml
     seeds: [0, 1, 2, 3, 4]
-  - config: configs/rl/ppo_image.yaml
-    seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_image.yaml
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer_input.yaml
     seeds: [0, 1, 2]

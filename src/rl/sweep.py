@@ -89,7 +89,8 @@ class Trial:
     seed: int
     run_dir: Path
     argv: list[str]
-    # "finished" (skipped), "resume" or "new"; after the sweep "done" or "failed".
+    # "finished" (skipped), "resume" or "new"; after the sweep "finished", "unfinished"
+    # (the sweep stopped before the trial ended) or "failed".
     status: str
     step: int = 0
     # Position of the seed in its variant's list: trials run in order of rank.
@@ -359,7 +360,10 @@ def main(argv: list[str] | None = None) -> int:
     errors = run_on_ray(pending, config, address, trial_done) if pending else {}
     for name, trial in by_name.items():
         refresh_step(trial)
-        trial.status = "failed" if name in errors else "done"
+        if name in errors:
+            trial.status = "failed"
+        else:  # a sweep stopped early (Ctrl-C) leaves trials unstarted or part-done
+            trial.status = "finished" if trial.step >= config.total_timesteps else "unfinished"
     _print_trials(trials, config.total_timesteps)
     for name, error in errors.items():
         print(f"error: trial {name} failed: {error}", file=sys.stderr)

@@ -1,0 +1,62 @@
+study: figure4
+variants:
+- config: configs/rl/ppo_state.yaml
+  seeds:
+  - 0
+  - 1
+  - 2
+  - 3
+  - 4
+  overrides: {}
+- config: configs/rl/ppo_dreamer.yaml
+  seeds:
+  - 0
+  - 1
+  - 2
+  - 3
+  - 4
+  overrides: {}
+- config: configs/rl/ppo_image.yaml
+  seeds:
+  - 0
+  - 1
+  - 2
+  - 3
+  - 4
+  overrides: {}
+- config: configs/rl/ppo_dreamer_input.yaml
+  seeds:
+  - 0
+  - 1
+  - 2
+  overrides: {}
+- config: configs/rl/ppo_dreamer_reward.yaml
+  seeds:
+  - 0
+  - 1
+  - 2
+  overrides: {}
+- config: configs/rl/ppo_dreamer_sparse.yaml
+  seeds:
+  - 0
+  - 1
+  - 2
+  overrides: {}
+- config: configs/rl/sac_state.yaml
+  seeds:
+  - 0
+  - 1
+  overrides: {}
+- config: configs/rl/sac_her_dreamer.yaml
+  seeds:
+  - 0
+  - 1
+  overrides: {}
+total_timesteps: 150000
+overrides: {}
+cpus_per_trial: 2.0
+output_root: runs
+results_dir: results
+threshold: 0.9
+baseline: ppo_state
+bootstrap_reps: 2000

@@ -220,10 +220,14 @@ def make_dreamer_vec_env(
     if torch_threads is not None:
         factory = functools.partial(_make_with_torch_threads, torch_threads)
     predictor = None
-    if kwargs.get("goal_source", "diffusion") == "diffusion" and imagination == "batched":
-        predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(
-            **{arg: kwargs[key] for key, arg in PREDICTOR_KWARGS.items() if key in kwargs}
-        )
+    dreams = kwargs.get("goal_source", "diffusion") == "diffusion"
+    predictor_args = {arg: kwargs[key] for key, arg in PREDICTOR_KWARGS.items() if key in kwargs}
+    if dreams and imagination == "in_env" and kwargs.get("predictor") is None:
+        # Each env loads its own copy, in its worker; a missing or unfitting model is
+        # found here first, with its own message, not as a worker's dropped connection.
+        check_model_fit(load_subgoal_predictor(**predictor_args), kwargs)
+    if dreams and imagination == "batched":
+        predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(**predictor_args)
         kwargs["external_imagination"] = True
         # The envs hold no model: what they would read from it is settled here.
         check_model_fit(predictor, kwargs)

@@ -63,6 +63,64 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
     return Path(model), config, normalization
 
 
+def evaluate_policy(
+    policy: Path,
+    episodes: int,
+    seed: int,
+    config: Path | None = None,
+    gif: Path | None = None,
+    gif_episodes: int = 1,
+    deterministic: bool = True,
+    gif_upscale: int = 2,
+) -> tuple[dict, list[dict]]:
+    """Score the saved ``policy`` on ``episodes`` episodes seeded from ``seed``; returns
+    (summary, one row per episode) and writes the first ``gif_episodes`` to ``gif``.
+    ``ValueError`` names what is missing or wrong."""
+    if episodes < 1:
+        raise ValueError(f"--episodes must be ≥ 1, got {episodes}")
+    model_path, config_path, normalization = policy_files(policy, config)
+    experiment, _ = parse_config(["--config", str(config_path)])
+    if experiment.env.normalize and normalization is None:
+        raise ValueError(
+            f"{config_path} trains with VecNormalize but {policy} has no saved "
+            "statistics (normalization_<step>.npz or <name>.npz)"
+        )
+    torch.set_num_threads(experiment.torch_threads)
+    env = make_env(experiment, 1, seed, evaluation=True, normalization_path=normalization)
+    # Built from the config and filled with the zip's weights: a policy file someone
+    # handed over runs no code when it is loaded (SB3's own .load unpickles).
+    model = build_model(experiment, env)
+    load_model_checkpoint(model, model_path)
+    played = play_episodes(
+        model,
+        env,
+        episodes,
+        seed,
+        deterministic,
+        lambda episode, _: gif is not None and episode < gif_episodes,
+    )
+    env.close()
+    if gif is not None:
+        write_gif(played.frames, gif, upscale=gif_upscale)
+    rows = [
+        {"episode": index, "success": success, "sparse_return": sparse_return, "length": length}
+        for index, (success, sparse_return, length) in enumerate(
+            zip(played.successes, played.sparse_returns, played.lengths, strict=True)
+        )
+    ]
+    summary = {
+        "policy": str(model_path),
+        "variant": experiment.variant,
+        "episodes": episodes,
+        "seed": seed,
+        "success_rate": float(np.mean(played.successes)),
+        "sparse_return": float(np.mean(played.sparse_returns)),
+        "episode_length": float(np.mean(played.lengths)),
+        "gif": str(gif) if gif is not None else None,
+    }
+    return summary, rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m src.cli evaluate", description=__doc__)
     parser.add_argument("--policy", type=Path, required=True, help="a run directory or a .zip")
@@ -75,53 +133,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--gif_episodes", type=int, default=1)
     parser.add_argument("--deterministic", type=bool, default=True)
     args = parser.parse_args(argv)
-    if args.episodes < 1:
-        print(f"error: --episodes must be ≥ 1, got {args.episodes}", file=sys.stderr)
-        return 2
     try:
-        model_path, config_path, normalization = policy_files(args.policy, args.config)
-        config, _ = parse_config(["--config", str(config_path)])
-        if config.env.normalize and normalization is None:
-            raise ValueError(
-                f"{config_path} trains with VecNormalize but {args.policy} has no saved "
-                "statistics (normalization_<step>.npz or <name>.npz)"
-            )
-        torch.set_num_threads(config.torch_threads)
-        env = make_env(config, 1, args.seed, evaluation=True, normalization_path=normalization)
+        summary, rows = evaluate_policy(
+            args.policy,
+            args.episodes,
+            args.seed,
+            config=args.config,
+            gif=args.gif,
+            gif_episodes=args.gif_episodes,
+            deterministic=args.deterministic,
+        )
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    # Built from the config and filled with the zip's weights: a policy file someone
-    # handed over runs no code when it is loaded (SB3's own .load unpickles).
-    model = build_model(config, env)
-    load_model_checkpoint(model, model_path)
-
-    played = play_episodes(
-        model,
-        env,
-        args.episodes,
-        args.seed,
-        args.deterministic,
-        lambda episode, _: args.gif is not None and episode < args.gif_episodes,
-    )
-    env.close()
-    if args.gif is not None:
-        write_gif(played.frames, args.gif)
-    rows = [
-        {"episode": index, "success": success, "sparse_return": sparse_return, "length": length}
-        for index, (success, sparse_return, length) in enumerate(
-            zip(played.successes, played.sparse_returns, played.lengths, strict=True)
-        )
-    ]
-    summary = {
-        "policy": str(model_path),
-        "variant": config.variant,
-        "episodes": args.episodes,
-        "seed": args.seed,
-        "success_rate": float(np.mean(played.successes)),
-        "sparse_return": float(np.mean(played.sparse_returns)),
-        "episode_length": float(np.mean(played.lengths)),
-        "gif": str(args.gif) if args.gif is not None else None,
-    }
     emit_report(summary, rows, ["episode", "success", "sparse_return", "length"])
     return 0

@@ -18,10 +18,12 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
 - **What it leaves.** Each trial's output goes to ``rl.log`` in its run directory; Ray
   Tune's own experiment state to ``ray_storage`` (default ``~/ray_results/<study>``),
   out of the repository; Ray's session files to ``/tmp/ray``. The small results go to
-  ``<results_dir>/<study>/``: ``compare``'s outputs over the finished runs
-  (``learning_curves.png``, ``summary.md``, ``summary.csv``, ``runs/<variant>/seed<k>.csv``),
-  the sweep config that ran, overrides included (``sweep.yaml``), and the commit it ran
-  from (``commit.txt``).
+  ``<results_dir>/<study>/``, rewritten after each trial that finishes: ``compare``'s
+  outputs over the finished runs (``learning_curves.png``, ``summary.md``,
+  ``summary.csv``, ``runs/<variant>/seed<k>.csv``), the sweep config that ran, overrides
+  included (``sweep.yaml``), and the commits each run was trained from (``commit.txt``).
+  A run whose committed ``runs/<variant>/seed<k>.csv`` reached the budget counts as
+  finished even without its run directory, so a fresh clone does not train it again.
 
 Paths in the YAML (variant configs, output_root, results_dir) are relative to the working
 directory, as for ``rl --config``.

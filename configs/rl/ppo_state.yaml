@@ -45,4 +45,6 @@ eval:
   episodes: 10
   gif_freq: 65536
 total_timesteps: 100000
-checkpoint_freq: 10000
+# Every 4 PPO rollouts of 2,048 (and so on the 16,384-step evaluation grid): a resumed
+# run restarts at a rollout boundary and keeps evaluating on the same steps as the others.
+checkpoint_freq: 8192

@@ -20,9 +20,9 @@ def make_franka_kitchen(
     noise ratios, ``render_mode``, ``width``, ``height``).
 
     Gymnasium's passive checker is off unless ``disable_env_checker=False`` is passed:
-    FrankaKitchen-v1 returns one observation buffer from reset and step, which the
-    checker reports as a warning on every env (callers that keep observations, such as
-    ``minari.DataCollector``, copy them)."""
+    FrankaKitchen-v1 hands out the same ``desired_goal`` arrays (constant task goals) from
+    reset and every step, which the checker reports as a warning on every env; the
+    ``observation`` state is a fresh array each step."""
     # Gymnasium 1.x loads no plugin entry points: the robotics ids exist once this runs.
     gym.register_envs(gymnasium_robotics)
     if tasks is not None:

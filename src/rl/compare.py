@@ -383,6 +383,12 @@ def write_run_csv(run: Run, path: Path) -> None:
             )
 
 
+def run_csv_path(out: Path, variant: str, name: str) -> Path:
+    """Where :func:`compare` writes a run's evaluations under ``out``: what a study
+    commits, and what a later sweep reads back as a finished run."""
+    return out / "runs" / variant / f"{name}.csv"
+
+
 def compare(
     paths: list[Path],
     out: Path,
@@ -412,7 +418,7 @@ def compare(
     plot_learning_curves(variants, threshold, budget[1], written[0], reps)
     write_tables(rows, baseline if reference else None, written[1], written[2])
     for run in every_run:
-        path = out / "runs" / run.variant / f"{run.name}.csv"
+        path = run_csv_path(out, run.variant, run.name)
         write_run_csv(run, path)
         written.append(path)
     print((out / "summary.md").read_text(), end="")

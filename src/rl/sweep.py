@@ -180,7 +180,9 @@ def plan(config: SweepConfig) -> list[Trial]:
 
 def committed_run_csv(config: SweepConfig, variant: str, seed: int) -> Path:
     """The per-run CSV that ``compare`` writes for a run, under the study's results."""
-    return Path(config.results_dir) / config.study / "runs" / variant / f"seed{seed}.csv"
+    from src.rl.compare import run_csv_path
+
+    return run_csv_path(Path(config.results_dir) / config.study, variant, f"seed{seed}")
 
 
 def refresh_step(trial: Trial) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -144,6 +145,20 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
     starts = (run_dir / RUN_COMMITS).read_text().splitlines()
     assert [line.split(" ", 1) for line in starts] == [["0", git_commit()], ["32", git_commit()]]
     assert read_run_commits(run_dir) == [git_commit()]
+
+
+def test_checkpoint_holds_the_update_of_the_rollout_it_ends(tiny_models, tmp_path):
+    # 16-step rollouts, a checkpoint every 16 steps: the one at 16 must come after the
+    # first update, or a run resumed from it never learns from those 16 steps.
+    run_dir = tmp_path / "run"
+    assert main([*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]) == 0
+    directory = run_dir / "checkpoints"
+    updates = {}
+    for pointer in ("previous.json", "latest.json"):
+        entry = json.loads((directory / pointer).read_text())
+        with zipfile.ZipFile(directory / entry["model"]) as archive:
+            updates[entry["step"]] = json.loads(archive.read("data"))["_n_updates"]
+    assert updates == {16: 1, 32: 2}  # one epoch per rollout
 
 
 def test_resumed_evaluations_csv_drops_rows_past_the_checkpoint(tiny_models, tmp_path):

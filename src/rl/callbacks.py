@@ -100,10 +100,13 @@ class EveryEnvSteps(BaseCallback):
         self._next_due = (self.num_timesteps // self.freq + 1) * self.freq
 
     def _on_step(self) -> bool:
+        self._call_if_due()
+        return True
+
+    def _call_if_due(self) -> None:
         if self.num_timesteps >= self._next_due:
             self._next_due = (self.num_timesteps // self.freq + 1) * self.freq
             self._on_due()
-        return True
 
     def _on_due(self) -> None:
         raise NotImplementedError
@@ -462,12 +465,24 @@ def load_model_checkpoint(model: BaseAlgorithm, path: Path) -> dict[str, Any]:
 
 
 class CheckpointCallback(EveryEnvSteps):
-    """:func:`save_checkpoint` every ``freq`` env steps and when training ends."""
+    """:func:`save_checkpoint` every ``freq`` env steps and when training ends.
+
+    Checked when a rollout starts, not at each step: that is after the update that used
+    the steps collected so far (SB3 trains between rollouts, PPO and SAC alike). Saved
+    at the rollout's last step instead, a checkpoint would hold the weights from before
+    that rollout's update, and a run resumed from it would never learn from the rollout.
+    """
 
     def __init__(self, run_dir: Path, freq: int, clock: RunClock) -> None:
         super().__init__(freq)
         self.run_dir = Path(run_dir)
         self.clock = clock
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        self._call_if_due()
 
     def _on_due(self) -> None:
         save_checkpoint(self.model, self.run_dir, self.clock.elapsed())

@@ -34,6 +34,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "compare": ("src.rl.compare", "main", "IQM learning curves and a table at a common budget"),
     "sweep": ("src.rl.sweep", "main", "(variant × seed) rl runs on Ray Tune, then compare"),
     "evaluate": ("src.rl.evaluate", "main", "score a saved policy on seeded episodes, a GIF"),
+    "export_policy": ("src.rl.export_policy", "main", "a run's policy alone, small, to ship"),
 }
 
 BENCHMARKS: dict[str, tuple[str, str, str]] = {
@@ -57,10 +58,10 @@ _JSONARGPARSE_YAML_LOAD = get_loader("yaml")
 def _usage() -> str:
     lines = ["usage: python -m src.cli [--debug] <command> [options]", "", "commands:"]
     for name in LIGHTNING_SUBCOMMANDS:
-        lines.append(f"  {name:<12} LightningCLI {name} of the subgoal diffusion model")
+        lines.append(f"  {name:<14} LightningCLI {name} of the subgoal diffusion model")
     for name, (_, _, text) in COMMANDS.items():
-        lines.append(f"  {name:<12} {text}")
-    lines.append(f"  {'bench':<12} benchmarks: " + ", ".join(BENCHMARKS))
+        lines.append(f"  {name:<14} {text}")
+    lines.append(f"  {'bench':<14} benchmarks: " + ", ".join(BENCHMARKS))
     for name, (_, _, text) in BENCHMARKS.items():
         lines.append(f"    bench {name:<8} {text}")
     return "\n".join(lines)

@@ -2,8 +2,10 @@
 
 1. Record the scripted-expert Minari dataset (skipped when it already exists).
 2. Render and cache its frame pairs; write a preview PNG of pairs.
-3. Roll out ``DreamerKitchen-v0`` with the shipped subgoal model, the scripted expert
-   at the controls, and save a GIF of current | imagined frames.
+3. Roll out ``DreamerKitchen-v0`` with the shipped subgoal model and the shipped PPO
+   agent at the controls (``--agent policy``: it acts from the state and the imagined
+   subgoal), or the scripted expert (``--agent expert``), and save a GIF of current |
+   imagined frames.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ from src.kitchen.expert import KitchenExpert
 from src.utils.panels import side_by_side, write_gif
 
 GIF_SCALE = 3  # 64 px frames are small on a screen
+AGENTS = ("policy", "expert")
 
 
-def rollout_gif(path: Path, checkpoint: str | None, steps: int, seed: int) -> dict:
+def expert_rollout_gif(path: Path, checkpoint: str | None, steps: int, seed: int) -> dict:
     """Drive DreamerKitchen-v0 with the scripted expert and record what it sees and what
     the model imagines; returns a summary of the episode."""
     from src.envs import ENV_ID
@@ -50,6 +53,15 @@ def rollout_gif(path: Path, checkpoint: str | None, steps: int, seed: int) -> di
             "mean_pixel_distance": float(np.mean(distances))}  # fmt: skip
 
 
+def policy_rollout_gif(path: Path, policy: Path, seed: int) -> dict:
+    """One episode of the saved ``policy`` in its own evaluation env (the subgoal model it
+    was trained with), recorded as current | imagined; returns a summary of it."""
+    from src.rl.evaluate import evaluate_policy
+
+    summary, _ = evaluate_policy(policy, 1, seed, gif=path, gif_upscale=GIF_SCALE)
+    return {"steps": int(summary["episode_length"]), "success": bool(summary["success_rate"])}
+
+
 def _step(number: int, text: str) -> float:
     print(f"\n[{number}] {text}", flush=True)
     return time.perf_counter()
@@ -60,9 +72,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--collect_config", type=str, default="configs/data/kitchen_expert.yaml")
     parser.add_argument("--pairs_config", type=str, default="configs/data/frame_pairs.yaml")
     parser.add_argument("--out", type=str, default="outputs/quickstart")
-    parser.add_argument("--checkpoint", type=str | None, default=None, help="default: shipped")
-    parser.add_argument("--rollout_steps", type=int, default=80)
+    parser.add_argument(
+        "--agent", type=str, default="policy", choices=AGENTS, help="who acts in the rollout"
+    )
+    parser.add_argument(
+        "--policy", type=str | None, default=None, help="--agent policy: default shipped"
+    )
+    parser.add_argument(
+        "--checkpoint", type=str | None, default=None, help="--agent expert: subgoal model"
+    )
+    parser.add_argument("--rollout_steps", type=int, default=80, help="--agent expert")
     args = parser.parse_args(argv)
+    if args.agent == "policy" and args.checkpoint is not None:
+        raise ValueError(
+            "--checkpoint sets the subgoal model of --agent expert; the trained agent dreams "
+            "with the model of its own config (--policy)"
+        )
+    if args.agent == "expert" and args.policy is not None:
+        raise ValueError("--policy is the agent of --agent policy; drop it, or drop --agent expert")
+    policy = None
+    if args.agent == "policy":
+        from src.rl.evaluate import SHIPPED_POLICY, policy_files
+
+        policy = Path(args.policy) if args.policy is not None else SHIPPED_POLICY
+        policy_files(policy)  # a missing file fails now, not after steps 1 and 2
     out = Path(args.out)
     start = time.perf_counter()
 
@@ -89,12 +122,19 @@ def main(argv: list[str] | None = None) -> int:
         f"{time.perf_counter() - t:.0f} s\n    cache   {cache}\n    preview {preview}"
     )
 
-    t = _step(3, "DreamerKitchen-v0 rollout (expert at the controls): current | imagined")
-    summary = rollout_gif(out / "rollout.gif", args.checkpoint, args.rollout_steps, seed=0)
+    rollout = out / "rollout.gif"
+    if policy is not None:
+        text = f"DreamerKitchen-v0 rollout ({policy.name} at the controls): current | imagined"
+        t = _step(3, text)
+        summary = policy_rollout_gif(rollout, policy, seed=0)
+        detail = ""
+    else:
+        t = _step(3, "DreamerKitchen-v0 rollout (expert at the controls): current | imagined")
+        summary = expert_rollout_gif(rollout, args.checkpoint, args.rollout_steps, seed=0)
+        detail = f", mean pixel distance to the subgoal {summary['mean_pixel_distance']:.3f}"
     print(
-        f"    {summary['steps']} steps, tasks {'done' if summary['success'] else 'not done'}, "
-        f"mean pixel distance to the subgoal {summary['mean_pixel_distance']:.3f}, "
-        f"in {time.perf_counter() - t:.0f} s\n    gif     {out / 'rollout.gif'}"
+        f"    {summary['steps']} steps, tasks {'done' if summary['success'] else 'not done'}"
+        f"{detail}, in {time.perf_counter() - t:.0f} s\n    gif     {rollout}"
     )
 
     print(f"\nquickstart done in {time.perf_counter() - start:.0f} s; outputs in {out}/")

@@ -295,7 +295,9 @@ def test_predict_refuses_nan_frames(tiny_predictor):
 # -- CLI errors ------------------------------------------------------------------------
 
 
-def test_cli_prints_errors_raised_on_purpose_without_a_traceback(minari_store, monkeypatch, capsys):
+def test_cli_prints_errors_raised_on_purpose_without_a_traceback(
+    minari_store, monkeypatch, capsys, tmp_path
+):
     missing_model = "/nonexistent/model.safetensors"
     cases = {
         "k must be": ["pairs", "--pairs.k", "0"],
@@ -306,7 +308,21 @@ def test_cli_prints_errors_raised_on_purpose_without_a_traceback(minari_store, m
             str(CONFIGS / "ppo_dreamer.yaml"),
             "--env.kwargs.checkpoint",
             missing_model,
+            "--output_dir",  # not the repository's runs/, which may hold a real run
+            str(tmp_path / "run"),
         ],
+        # Refused before the quickstart records or renders anything.
+        "--checkpoint sets the subgoal model of --agent expert": [
+            "quickstart",
+            "--checkpoint",
+            missing_model,
+        ],
+        "--policy /nonexistent/policy.zip: no such run directory": [
+            "quickstart",
+            "--policy",
+            "/nonexistent/policy.zip",
+        ],
+        "--policy /nonexistent: no such run directory": ["evaluate", "--policy", "/nonexistent"],
     }
     for message, argv in cases.items():
         assert cli_main(argv) == 2

@@ -1,5 +1,6 @@
-"""A non-editable install carries every subpackage and the shipped model, and
-``gym.make("DreamerKitchen-v0")`` works from it with no repository in sight."""
+"""A non-editable install carries every subpackage, the shipped model and the shipped
+agent: ``gym.make("DreamerKitchen-v0")`` works from it with no repository in sight, and
+the agent acts in it."""
 
 from __future__ import annotations
 
@@ -28,8 +29,15 @@ from src.diffusion.predictor import SHIPPED_CHECKPOINT
 env = gym.make("DreamerKitchen-v0")
 observation, _ = env.reset(seed=0)
 env.step(env.action_space.sample())
+
+from src.rl.evaluate import SHIPPED_POLICY, load_policy
+
+model, venv, _, _ = load_policy(SHIPPED_POLICY, seed=0)
+action, _ = model.predict(venv.reset(), deterministic=True)
+venv.step(action)
 print(json.dumps({"src": src.__file__, "model": str(SHIPPED_CHECKPOINT),
-                  "goal": list(observation["desired_goal"].shape)}))
+                  "goal": list(observation["desired_goal"].shape),
+                  "policy": str(SHIPPED_POLICY)}))
 """
 
 
@@ -81,4 +89,5 @@ def test_non_editable_install_finds_the_shipped_model(tmp_path):
     report = json.loads(result.stdout.strip().splitlines()[-1])
     assert Path(report["src"]).is_relative_to(target)
     assert Path(report["model"]) == installed_model
+    assert Path(report["policy"]) == target / "src" / "checkpoints" / "ppo_dreamer_kettle.zip"
     assert report["goal"][0] == 1

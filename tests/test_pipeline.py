@@ -74,7 +74,7 @@ def test_quickstart_end_to_end(minari_store, tiny_models, tmp_path, capsys):
     argv = [
         "quickstart", "--collect_config", "configs/data/quickstart.yaml",
         "--pairs_config", str(pairs_config), "--out", str(tmp_path / "out"),
-        "--checkpoint", str(tiny_models[32]), "--rollout_steps", "12",
+        "--agent", "expert", "--checkpoint", str(tiny_models[32]), "--rollout_steps", "12",
     ]  # fmt: skip
     assert main(argv) == 0
     assert (tmp_path / "out" / "pairs.png").read_bytes().startswith(b"\x89PNG")

@@ -393,8 +393,6 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
 
 
 def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, capsys):
-    import shutil
-
     import imageio.v3 as iio
 
     from src.rl import evaluate
@@ -416,22 +414,83 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
     # 8th ends it), current | subgoal side by side, upscaled 2x.
     assert iio.imread(gif).shape == (8, 64, 128, 3)
 
-    # A shipped policy: <name>.zip beside <name>.yaml and <name>.npz; the same score.
-    shipped = tmp_path / "shipped"
-    shipped.mkdir()
-    checkpoints = run_dir / "checkpoints"
-    shutil.copy(checkpoints / "model_000000032.zip", shipped / "policy.zip")
-    shutil.copy(checkpoints / "normalization_000000032.npz", shipped / "policy.npz")
-    shutil.copy(run_dir / "config.yaml", shipped / "policy.yaml")
-    for policy in (checkpoints / "model_000000032.zip", shipped / "policy.zip"):
+    # Exported: <name>.zip (the policy alone) beside <name>.yaml and <name>.npz; the
+    # same score as the checkpoint it comes from.
+    from src.rl import export_policy
+
+    checkpoint = run_dir / "checkpoints" / "model_000000032.zip"
+    exported = tmp_path / "shipped" / "policy.zip"
+    assert export_policy.main(["--policy", str(checkpoint), "--out", str(exported)]) == 0
+    capsys.readouterr()
+    with zipfile.ZipFile(exported) as archive:
+        assert sorted(n for n in archive.namelist() if n.endswith(".pth")) == ["policy.pth"]
+        data = json.loads(archive.read("data"))
+    assert not any(isinstance(v, dict) and ":serialized:" in v for v in data.values())
+    assert (data["num_timesteps"], data["source"]["step"]) == (32, 32)
+    assert exported.stat().st_size < checkpoint.stat().st_size / 2  # no Adam moments
+    shipped_config = parse_config(["--config", str(exported.with_suffix(".yaml"))])[0]
+    assert shipped_config.variant == "ppo_dreamer" and "output_dir" not in (
+        exported.with_suffix(".yaml").read_text()
+    )
+    for policy in (checkpoint, exported):
         assert evaluate.main(["--policy", str(policy), *args]) == 0
         again = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert again["success_rate"] == report["success_rate"]
         assert again["sparse_return"] == report["sparse_return"]
 
-    (shipped / "policy.npz").unlink()
-    assert evaluate.main(["--policy", str(shipped / "policy.zip"), *args]) == 2
+    # quickstart's rollout with that agent at the controls: one episode, current | subgoal.
+    from src.quickstart import GIF_SCALE, policy_rollout_gif
+
+    summary = policy_rollout_gif(tmp_path / "quickstart.gif", exported, seed=3)
+    assert summary["steps"] == 8
+    assert iio.imread(tmp_path / "quickstart.gif").shape == (8, 32 * GIF_SCALE, 64 * GIF_SCALE, 3)
+
+    # A sampling policy replays too: the seed fixes its action draws (the GIFs show the
+    # arm where those actions moved it).
+    sampled = [tmp_path / "sampled_a.gif", tmp_path / "sampled_b.gif"]
+    for path in sampled:
+        evaluate.evaluate_policy(exported, 1, 3, gif=path, deterministic=False)
+    assert np.array_equal(iio.imread(sampled[0]), iio.imread(sampled[1]))
+
+    exported.with_suffix(".npz").unlink()
+    assert evaluate.main(["--policy", str(exported), *args]) == 2
     assert "no saved statistics" in capsys.readouterr().err
+    assert export_policy.main(["--policy", str(checkpoint), "--out", str(tmp_path / "p.pt")]) == 2
+    assert "expected a path ending in .zip" in capsys.readouterr().err
+
+
+def test_the_shipped_agent_fits_its_config_and_acts():
+    from src.rl.evaluate import SHIPPED_POLICY, load_policy
+
+    model, env, config, _ = load_policy(SHIPPED_POLICY, seed=0)
+    assert config.variant == "ppo_dreamer" and config.env.tasks == ["kettle"]
+    observation = env.reset()
+    for _ in range(3):
+        action, _ = model.predict(observation, deterministic=config.eval.deterministic)
+        assert np.all(np.abs(action) <= 1)
+        observation, *_ = env.step(action)
+    env.close()
+
+
+def test_a_policy_missing_weights_is_refused_not_loaded_half(tiny_models, tmp_path):
+    from stable_baselines3.common.save_util import save_to_zip_file
+
+    from src.rl.callbacks import load_model_checkpoint
+
+    config, _ = parse_config(["--config", str(CONFIGS / "ppo_state.yaml"), *TINY])
+    env = make_env(config, 1, 0, evaluation=True)
+    model = build_model(config, env)
+    weights = model.policy.state_dict()
+    weights.pop(next(iter(weights)))
+    path = tmp_path / "policy.zip"
+    counters = {"num_timesteps": 0, "_n_updates": 0, "_episode_num": 0}
+    save_to_zip_file(path, data=counters, params={"policy": weights})
+    with pytest.raises(ValueError, match="does not fit the model"):
+        load_model_checkpoint(model, path, policy_only=True)
+    save_to_zip_file(path, data=counters, params={"other": weights})
+    with pytest.raises(ValueError, match="holds no policy weights"):
+        load_model_checkpoint(model, path, policy_only=True)
+    env.close()
 
 
 def test_bench_train_compares_env_layouts(tiny_models, capsys):

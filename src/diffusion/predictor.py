@@ -9,7 +9,6 @@ project ships its default model.
 
 from __future__ import annotations
 
-import importlib.resources
 import json
 import pickle
 from collections.abc import Mapping, Sequence
@@ -30,6 +29,7 @@ from src.diffusion.sampling import (
 from src.diffusion.unet import ConditionalUNet
 from src.utils.frames import frames_to_unit_range, unit_range_to_frames
 from src.utils.io import atomic_path
+from src.utils.shipped import shipped_file
 
 # A SubgoalDDPM checkpoint carries this entry (architecture and noise schedule); the
 # weights-only export carries the same dict as JSON. Its presence marks the file as ours.
@@ -41,24 +41,13 @@ PRECISIONS = ("32", "bf16")
 SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 
 
-def _shipped_checkpoint() -> Path:
-    """The shipped model's path. An installed package holds it as package data,
-    ``src/checkpoints/`` (pyproject.toml maps the repository's ``checkpoints/`` there);
-    a clone or an editable install reads the repository's ``checkpoints/`` itself, the
-    one copy of the files."""
-    packaged = importlib.resources.files("src") / "checkpoints" / SHIPPED_MODEL_NAME
-    if packaged.is_file():
-        return Path(str(packaged))
-    return Path(__file__).resolve().parents[2] / "checkpoints" / SHIPPED_MODEL_NAME
-
-
 # The default subgoal model that ships with the project (see checkpoints/README.md),
 # and how it imagines unless told otherwise, chosen with bench sampler and bench env:
 # the residual x0 model is close to deterministic, so DDIM-1 (one network pass from pure
 # noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (README);
 # bf16 autocast is ≈1.5× faster on these CPUs; guidance (w ≠ 1, a second pass) did not
 # raise the task-direction score.
-SHIPPED_CHECKPOINT = _shipped_checkpoint()
+SHIPPED_CHECKPOINT = shipped_file(SHIPPED_MODEL_NAME)
 INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 1, "precision": "bf16", "guidance_scale": 1.0}
 # The data-module settings that define the frames and the validation split.
 DATA_CONFIG_KEYS = (

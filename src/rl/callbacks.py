@@ -25,7 +25,11 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HParam, Image
 from stable_baselines3.common.running_mean_std import RunningMeanStd
-from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
+from stable_baselines3.common.save_util import (
+    load_from_zip_file,
+    recursive_setattr,
+    save_to_zip_file,
+)
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
 from src.utils.io import atomic_path
@@ -425,11 +429,15 @@ def load_latest_checkpoint(run_dir: Path) -> dict[str, Any] | None:
     return entry
 
 
-def load_model_checkpoint(model: BaseAlgorithm, path: Path) -> dict[str, Any]:
+def load_model_checkpoint(
+    model: BaseAlgorithm, path: Path, policy_only: bool = False
+) -> dict[str, Any]:
     """Restore into ``model``, built afresh from the run's config, what :func:`save_checkpoint`
     saved: the state dicts of its networks and optimizers, its other torch variables
     (SAC's entropy coefficient) and its step counters. Returns the zip's plain (JSON)
-    class attributes, hyperparameters among them.
+    class attributes, hyperparameters among them. ``policy_only`` restores the policy's
+    networks and the counters alone, all that acting needs: it also reads what
+    :func:`save_policy` wrote.
 
     Not ``model.load``: SB3 cloudpickles the code-like entries of its zip (schedules,
     spaces, classes) and unpickles them on load, so a crafted file in a run directory would
@@ -446,7 +454,15 @@ def load_model_checkpoint(model: BaseAlgorithm, path: Path) -> dict[str, Any]:
     if not all(isinstance(value, int) for value in counters.values()):
         raise damaged_checkpoint_error(path, f"step counters {counters}")
     try:
-        model.set_parameters(params, exact_match=True, device=model.device)
+        if policy_only:
+            if "policy" not in params:
+                raise ValueError(f"it holds no policy weights (policy.pth), only {sorted(params)}")
+            # Not set_parameters(exact_match=False): that loads modules non-strictly,
+            # and a policy missing some of its weights must not act half-initialised.
+            model.policy.load_state_dict(params["policy"])
+            variables = None
+        else:
+            model.set_parameters(params, exact_match=True, device=model.device)
     except (RuntimeError, ValueError) as error:
         raise ValueError(
             f"{path} does not fit the model its run's config builds ({error}); was it saved "
@@ -462,6 +478,20 @@ def load_model_checkpoint(model: BaseAlgorithm, path: Path) -> dict[str, Any]:
         for key, value in saved.items()
         if not (isinstance(value, dict) and ":serialized:" in value)
     }
+
+
+def save_policy(model: BaseAlgorithm, path: Path, source: Mapping[str, Any]) -> Path:
+    """The policy's weights and step counters alone, as an SB3-layout zip (``data`` and
+    ``policy.pth``) that :func:`load_model_checkpoint` reads with ``policy_only``: what
+    a trained agent needs to act, without the optimizer state that doubles a checkpoint
+    (PPO's Adam moments) or the code-like entries SB3 would pickle. ``source`` (plain
+    JSON: where the weights come from) is kept in ``data``. Written atomically."""
+    data: dict[str, Any] = {key: getattr(model, key) for key in STEP_COUNTERS}
+    data["source"] = dict(source)
+    json.dumps(data)  # plain JSON only: anything else SB3 would cloudpickle
+    with atomic_path(Path(path), suffix=".zip") as tmp:
+        save_to_zip_file(tmp, data=data, params={"policy": model.policy.state_dict()})
+    return Path(path)
 
 
 class CheckpointCallback(EveryEnvSteps):

@@ -3,13 +3,14 @@ score a saved policy on N seeded episodes, the way training evaluates it.
 
 ``--policy`` is a run directory (its ``config.yaml`` and latest checkpoint) or a model
 ``.zip``: one inside a run's ``checkpoints/`` (``model_<step>.zip``, statistics
-``normalization_<step>.npz`` beside it, the run's ``config.yaml`` above), or a shipped
+``normalization_<step>.npz`` beside it, the run's ``config.yaml`` above), or an exported
 policy ``<name>.zip`` with ``<name>.yaml`` (its config) and ``<name>.npz`` (its
-VecNormalize statistics) beside it. The env is the evaluation env of the policy's config,
-seeded with ``--seed``: the same seed gives every policy the same initial states. Scored
-by the kitchen's own success test and sparse task reward; ``--gif`` writes the first
-``--gif_episodes`` episodes (for DreamerKitchen-v0: current | imagined subgoal). Prints a
-table of episodes, then one JSON line.
+VecNormalize statistics) beside it, as ``export_policy`` writes them. The default is the
+shipped agent, ``checkpoints/ppo_dreamer_kettle.zip``. The env is the evaluation env of
+the policy's config, seeded with ``--seed``: the same seed gives every policy the same
+initial states. Scored by the kitchen's own success test and sparse task reward;
+``--gif`` writes the first ``--gif_episodes`` episodes (for DreamerKitchen-v0: current |
+imagined subgoal). Prints a table of episodes, then one JSON line.
 """
 
 from __future__ import annotations
@@ -21,23 +22,30 @@ from pathlib import Path
 import numpy as np
 import torch
 from jsonargparse import ArgumentParser
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecEnv
 
 from src.rl.callbacks import (
     load_latest_checkpoint,
     load_model_checkpoint,
     play_episodes,
 )
-from src.rl.config import parse_config
+from src.rl.config import ExperimentConfig, parse_config
 from src.rl.train import EVAL_SEED_OFFSET, build_model, make_env
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
+from src.utils.shipped import shipped_file
 
 RUN_MODEL = re.compile(r"model_(\d+)")
+# The trained agent that ships with the project (checkpoints/README.md says which run).
+SHIPPED_POLICY = shipped_file("ppo_dreamer_kettle.zip")
 
 
 def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Path | None]:
     """(model zip, config YAML, normalisation statistics or None) of a saved policy;
     ``ValueError`` naming what is missing."""
+    if not path.exists():
+        raise ValueError(f"--policy {path}: no such run directory or model .zip")
     if path.is_dir():
         checkpoint = load_latest_checkpoint(path)
         if checkpoint is None:
@@ -63,22 +71,14 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
     return Path(model), config, normalization
 
 
-def evaluate_policy(
-    policy: Path,
-    episodes: int,
-    seed: int,
-    config: Path | None = None,
-    gif: Path | None = None,
-    gif_episodes: int = 1,
-    deterministic: bool = True,
-    gif_upscale: int = 2,
-) -> tuple[dict, list[dict]]:
-    """Score the saved ``policy`` on ``episodes`` episodes seeded from ``seed``; returns
-    (summary, one row per episode) and writes the first ``gif_episodes`` to ``gif``.
-    ``ValueError`` names what is missing or wrong."""
-    if episodes < 1:
-        raise ValueError(f"--episodes must be ≥ 1, got {episodes}")
-    model_path, config_path, normalization = policy_files(policy, config)
+def load_policy(
+    policy: Path, seed: int, config: Path | None = None
+) -> tuple[BaseAlgorithm, VecEnv, ExperimentConfig, Path]:
+    """The saved ``policy`` ready to act: (model, its evaluation env seeded with ``seed``,
+    its config, the model zip). The model is built from the config and filled with the
+    zip's policy weights: a policy file someone handed over runs no code when it is
+    loaded (SB3's own ``.load`` unpickles). ``ValueError`` names what is missing or wrong."""
+    model_path, config_path, normalization = policy_files(Path(policy), config)
     experiment, _ = parse_config(["--config", str(config_path)])
     if experiment.env.normalize and normalization is None:
         raise ValueError(
@@ -87,10 +87,35 @@ def evaluate_policy(
         )
     torch.set_num_threads(experiment.torch_threads)
     env = make_env(experiment, 1, seed, evaluation=True, normalization_path=normalization)
-    # Built from the config and filled with the zip's weights: a policy file someone
-    # handed over runs no code when it is loaded (SB3's own .load unpickles).
-    model = build_model(experiment, env)
-    load_model_checkpoint(model, model_path)
+    try:
+        model = build_model(experiment, env)
+        load_model_checkpoint(model, model_path, policy_only=True)
+    except ValueError:
+        env.close()
+        raise
+    return model, env, experiment, model_path
+
+
+def evaluate_policy(
+    policy: Path,
+    episodes: int,
+    seed: int,
+    config: Path | None = None,
+    gif: Path | None = None,
+    gif_episodes: int = 1,
+    deterministic: bool | None = None,
+    gif_upscale: int = 2,
+) -> tuple[dict, list[dict]]:
+    """Score the saved ``policy`` on ``episodes`` episodes seeded from ``seed``; returns
+    (summary, one row per episode) and writes the first ``gif_episodes`` to ``gif``.
+    ``deterministic`` None acts as the policy's config evaluates (``eval.deterministic``).
+    ``ValueError`` names what is missing or wrong."""
+    if episodes < 1:
+        raise ValueError(f"--episodes must be ≥ 1, got {episodes}")
+    model, env, experiment, model_path = load_policy(policy, seed, config)
+    if deterministic is None:
+        deterministic = experiment.eval.deterministic
+    # A sampling policy's draws replay too: building the model seeded torch (SB3's seed=).
     played = play_episodes(
         model,
         env,
@@ -113,6 +138,7 @@ def evaluate_policy(
         "variant": experiment.variant,
         "episodes": episodes,
         "seed": seed,
+        "deterministic": deterministic,
         "success_rate": float(np.mean(played.successes)),
         "sparse_return": float(np.mean(played.sparse_returns)),
         "episode_length": float(np.mean(played.lengths)),
@@ -123,7 +149,12 @@ def evaluate_policy(
 
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m src.cli evaluate", description=__doc__)
-    parser.add_argument("--policy", type=Path, required=True, help="a run directory or a .zip")
+    parser.add_argument(
+        "--policy",
+        type=Path,
+        default=SHIPPED_POLICY,
+        help="a run directory or a .zip; default: shipped",
+    )
     parser.add_argument("--config", type=Path | None, default=None, help="the policy's rl config")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument(
@@ -131,7 +162,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--gif", type=Path | None, default=None)
     parser.add_argument("--gif_episodes", type=int, default=1)
-    parser.add_argument("--deterministic", type=bool, default=True)
+    parser.add_argument(
+        "--deterministic",
+        type=bool | None,
+        default=None,
+        help="act with the mean action (true) or sample (false); default: the policy "
+        "config's eval.deterministic",
+    )
     args = parser.parse_args(argv)
     try:
         summary, rows = evaluate_policy(

@@ -1,0 +1,91 @@
+"""``python -m src.cli export_policy --policy RUN_OR_ZIP --out checkpoints/<name>.zip``:
+a trained agent as a small file to ship, the way ``evaluate`` and ``quickstart`` read it.
+
+Writes three files side by side:
+
+- ``<name>.zip``: the policy's weights and step counters alone (SB3's zip layout,
+  :func:`save_policy`): no optimizer state, which makes a PPO checkpoint three times as
+  big, and nothing pickled;
+- ``<name>.npz``: the VecNormalize statistics it acts with (when its config normalises);
+- ``<name>.yaml``: its rl config, headed by where the weights come from (run, step, the
+  commits that trained it). ``output_dir`` is dropped: it names a directory of the
+  machine that trained it. ``--deterministic`` sets how the policy acts when
+  ``evaluate`` and ``quickstart`` run it (its ``eval.deterministic``; default: the run's).
+
+The policy is loaded into the model its config builds before anything is written, so a
+checkpoint that does not fit its config is refused. A subgoal model named in the config
+(``env.kwargs.checkpoint``) must travel with the policy; the default, shipped one does.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import yaml
+from jsonargparse import ArgumentParser
+
+from src.rl.callbacks import read_run_commits, save_policy
+from src.rl.evaluate import RUN_MODEL, load_policy, policy_files
+from src.utils.io import atomic_path
+
+
+def export_policy(
+    policy: Path, out: Path, config: Path | None = None, deterministic: bool | None = None
+) -> dict:
+    """Write ``out`` (.zip) and its .npz and .yaml from the saved ``policy``; returns what
+    was written. ``ValueError`` names what is missing or wrong."""
+    out = Path(out)
+    if out.suffix != ".zip":
+        raise ValueError(f"--out {out}: expected a path ending in .zip (the policy's file)")
+    model_path, config_path, normalization = policy_files(Path(policy), config)
+    model, env, experiment, _ = load_policy(policy, seed=0, config=config)
+    env.close()
+    run_dir = model_path.parent.parent if RUN_MODEL.fullmatch(model_path.stem) else None
+    commits = read_run_commits(run_dir) if run_dir is not None else []
+    source = {"model": str(model_path), "step": int(model.num_timesteps), "commits": commits}
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_policy(model, out, source)
+    written = {"policy": str(out), "step": source["step"], "variant": experiment.variant}
+    written["deterministic"] = (
+        experiment.eval.deterministic if deterministic is None else deterministic
+    )
+    if normalization is not None:
+        with atomic_path(out.with_suffix(".npz"), suffix=".npz") as tmp:
+            shutil.copyfile(normalization, tmp)
+        written["normalization"] = str(out.with_suffix(".npz"))
+    values = yaml.safe_load(config_path.read_text())
+    values.pop("output_dir", None)
+    values["resume"] = False
+    if deterministic is not None:
+        values["eval"]["deterministic"] = deterministic
+    header = (
+        f"# {experiment.variant} policy exported by `python -m src.cli export_policy`\n"
+        f"# from {model_path} (step {source['step']}),\n"
+        f"# trained from commit(s) {', '.join(commits) or 'unknown'}.\n"
+    )
+    with atomic_path(out.with_suffix(".yaml"), suffix=".yaml") as tmp:
+        tmp.write_text(header + yaml.safe_dump(values, sort_keys=False))
+    written["config"] = str(out.with_suffix(".yaml"))
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = ArgumentParser(prog="python -m src.cli export_policy", description=__doc__)
+    parser.add_argument("--policy", type=Path, required=True, help="a run directory or a .zip")
+    parser.add_argument("--out", type=Path, required=True, help="<name>.zip to write")
+    parser.add_argument("--config", type=Path | None, default=None, help="the policy's rl config")
+    parser.add_argument(
+        "--deterministic", type=bool | None, default=None, help="how it acts; default: the run's"
+    )
+    args = parser.parse_args(argv)
+    try:
+        written = export_policy(args.policy, args.out, args.config, args.deterministic)
+    except ValueError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    print(json.dumps(written))
+    return 0

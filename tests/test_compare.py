@@ -8,7 +8,7 @@ import pytest
 from torch.utils.tensorboard import SummaryWriter
 
 from src.rl.callbacks import EVALUATION_COLUMNS, EVALUATIONS_CSV
-from src.rl.compare import main
+from src.rl.compare import RUN_CSV_COLUMNS, main
 
 STEPS = [1000, 2000, 3000, 4000]
 # variant -> seed -> success at env steps 1000, 2000, …; slow seed 1 stopped at 3000, so
@@ -86,7 +86,7 @@ def test_per_run_csvs_hold_every_evaluation_and_compare_again(runs, tmp_path):
     assert main([str(runs), "--out", str(out), *FAST]) == 0
     with (out / "runs" / "fast" / "seed3.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert tuple(rows[0]) == EVALUATION_COLUMNS
+    assert tuple(rows[0]) == RUN_CSV_COLUMNS
     assert [int(row["step"]) for row in rows] == STEPS  # past the budget too
     assert float(rows[-1]["success_rate"]) == 0.5 and float(rows[-1]["wall_clock_s"]) == 40
 
@@ -94,6 +94,46 @@ def test_per_run_csvs_hold_every_evaluation_and_compare_again(runs, tmp_path):
     assert main([str(out / "runs"), "--out", str(again), *FAST]) == 0
     assert (again / "summary.csv").read_text() == (out / "summary.csv").read_text()
     assert "p_improvement_vs_ppo_state" not in (out / "summary.csv").read_text()
+
+
+def test_training_rollout_success_is_a_second_metric_kept_in_the_run_csvs(tmp_path, capsys):
+    # Evaluations say 0 throughout; the training rollouts (logged every 500 steps, as
+    # PPO logs each rollout) reach 0.9 at 1500, which the evaluation at 2000 sees.
+    run_dir = tmp_path / "runs" / "v" / "seed0"
+    _write_run(run_dir, [0.0, 0.0, 0.0], steps=[1000, 2000, 3000])
+    writer = SummaryWriter(str(run_dir))
+    for step, value in zip([500, 1000, 1500, 2500, 3000], [0.1, 0.2, 0.9, 1.0, 0.8], strict=True):
+        writer.add_scalar("rollout/success_rate", value, step)
+    writer.close()
+    (run_dir / EVALUATIONS_CSV).write_text(
+        ",".join(EVALUATION_COLUMNS) + "\n1000,0,0,280,10\n2000,0,0,280,20\n3000,0,0,280,30\n"
+    )
+    out = tmp_path / "results"
+    args = [str(tmp_path / "runs"), "--out", str(out), "--metric", "rollout_success_rate", *FAST]
+    assert main(args) == 0
+    row = _rows(out / "summary.csv")["v"]
+    assert float(row["steps_to_threshold_iqm"]) == 2000
+    assert float(row["final_success_iqm"]) == pytest.approx(0.8)
+    assert "training-rollout success" in (out / "summary.md").read_text()
+    with (out / "runs" / "v" / "seed0.csv").open() as handle:
+        rollout = [float(r["rollout_success_rate"]) for r in csv.DictReader(handle)]
+    assert rollout == pytest.approx([0.2, 0.9, 0.8])
+    # The committed CSV compares again by either metric, with no events in sight.
+    again = tmp_path / "again"
+    assert (
+        main([str(out / "runs"), "--out", str(again), "--metric", "rollout_success_rate", *FAST])
+        == 0
+    )
+    assert (again / "summary.csv").read_text() == (out / "summary.csv").read_text()
+
+    # A per-run CSV from before the column has no rollout success: named, not guessed.
+    old = tmp_path / "old" / "v"
+    old.mkdir(parents=True)
+    (old / "seed0.csv").write_text(",".join(EVALUATION_COLUMNS) + "\n1000,0,0,280,10\n")
+    capsys.readouterr()
+    args = [str(old), "--out", str(tmp_path / "r"), "--metric", "rollout_success_rate", *FAST]
+    assert main(args) == 1
+    assert "no rollout_success_rate at every evaluation of v/seed0" in capsys.readouterr().err
 
 
 def test_a_runs_evaluations_csv_wins_over_its_events(tmp_path):
@@ -128,3 +168,17 @@ def test_runs_without_common_steps_are_an_error(tmp_path, capsys):
 def test_no_runs_is_an_error(tmp_path, capsys):
     assert main([str(tmp_path), "--out", str(tmp_path / "results")]) == 1
     assert "no runs" in capsys.readouterr().err
+
+
+def test_intervals_do_not_depend_on_numpys_global_generator():
+    import numpy as np
+
+    from src.rl.compare import _interval_estimates, _iqm
+
+    scores = np.array([0.5, 0.24, 0.75, 0.0, 0.31, 0.9, 0.62, 0.13])[:, None]
+    np.random.seed(1)
+    first = _interval_estimates(scores, _iqm, 200, 0)[1]
+    np.random.seed(2)  # rliable resamples from the global generator
+    state = np.random.get_state()
+    assert np.array_equal(_interval_estimates(scores, _iqm, 200, 0)[1], first)
+    assert np.array_equal(np.random.get_state()[1], state[1])  # and it is put back

@@ -124,7 +124,14 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
     assert "steps_to_threshold_iqm" in row and "p_improvement_vs_ppo_state" in row
     for seed in (0, 1):
         committed = results / "runs" / "ppo_state" / f"seed{seed}.csv"
-        assert [r["step"] for r in read_evaluations(committed)] == [16, 32]
+        rows = read_evaluations(committed)
+        assert [r["step"] for r in rows] == [16, 32]
+        assert all(0 <= r["rollout_success_rate"] <= 1 for r in rows)  # from the events
+    # The same runs by their training-rollout success, beside the evaluations' figures.
+    with (results / "rollout_success_rate" / "summary.csv").open() as handle:
+        (rollout_row,) = csv.DictReader(handle)
+    assert (rollout_row["variant"], rollout_row["seeds"]) == ("ppo_state", "2")
+    assert not (results / "rollout_success_rate" / "runs").exists()
     assert yaml.safe_load((results / "sweep.yaml").read_text())["study"] == "smoke"
     # Each run's commit, as the run recorded it when it started.
     lines = (results / "commit.txt").read_text().splitlines()
@@ -150,9 +157,10 @@ def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(
     assert [(t.status, t.step) for t in trials] == [("finished", 32), ("finished", 32)]
     assert trials[0].source == results / "runs" / "ppo_state" / "seed0.csv"
     assert sweep.main(_sweep_args(tmp_path)) == 0
-    with (results / "summary.csv").open() as handle:
-        (row,) = csv.DictReader(handle)
-    assert row["seeds"] == "2"
+    for name in ("summary.csv", "rollout_success_rate/summary.csv"):
+        with (results / name).open() as handle:
+            (row,) = csv.DictReader(handle)
+        assert row["seeds"] == "2", name
     assert (results / "commit.txt").read_text() == commits
     # A committed run that stopped short is trained again from the start.
     short = _config(tmp_path, "--total_timesteps", "48")

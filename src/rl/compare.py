@@ -15,6 +15,12 @@ for it. Per run:
   as the budget itself, so a variant's figure is then a lower bound, and ``reached`` says
   how many of its runs did get there.
 
+Success is the evaluations' (``--metric success_rate``, the default: the kitchen's
+success test on the evaluation episodes, with the config's ``eval.deterministic``
+actions), or the training rollouts' (``--metric rollout_success_rate``: SB3's
+``rollout/success_rate``, the same test over the last 100 training episodes, with the
+sampled actions the agent trains with; lagging, since 100 episodes span up to 28k steps).
+
 Per variant each figure is given as the interquartile mean (IQM) with a 95 %
 stratified-bootstrap interval, beside the plain mean, and the probability of improvement
 P(AUC of a run of the variant > AUC of a run of the baseline, ``ppo_state``) with its
@@ -24,7 +30,8 @@ interval. Written to ``--out``:
   as far as all of its runs reach, the common budget marked;
 - ``summary.md`` and ``summary.csv``: one row per variant;
 - ``runs/<variant>/<run>.csv``: every evaluation of every run (step, success rate, sparse
-  return, episode length, wall-clock), small enough to commit and to compare again.
+  return, episode length, wall-clock, and the training-rollout success at that step),
+  small enough to commit and to compare again.
 
 Its last printed line names the files it wrote.
 """
@@ -54,6 +61,17 @@ TAGS = {
     "episode_length": "eval/episode_length",
     "wall_clock_s": "time/elapsed_s",
 }
+# The second success measure: SB3's training-rollout success (``rollout/success_rate``:
+# the kitchen's success test over the last 100 training episodes, actions sampled as PPO
+# and SAC train with them), at each evaluation step the latest value logged by then.
+# Read from the run's TensorBoard events, kept in its per-run CSV beside the evaluations.
+ROLLOUT_SUCCESS = "rollout_success_rate"
+ROLLOUT_SUCCESS_TAG = "rollout/success_rate"
+RUN_CSV_COLUMNS = (*EVALUATION_COLUMNS, ROLLOUT_SUCCESS)
+SUCCESS_METRICS = {
+    "success_rate": "eval success rate (sparse)",
+    ROLLOUT_SUCCESS: "training-rollout success (last 100 episodes)",
+}
 FLOAT32_TOLERANCE = 1e-6
 SEED_DIR = re.compile(r"seed\d+")
 RUN_CSV = re.compile(r"seed\d+\.csv")
@@ -62,11 +80,13 @@ METRICS = ("steps_to_threshold", "auc", "final_success")
 
 @dataclass
 class Run:
-    """One training run's evaluations: steps ascending, one row per step."""
+    """One training run's evaluations: steps ascending, one row per step. ``metric`` is
+    the column its figures are taken over (a key of ``SUCCESS_METRICS``)."""
 
     variant: str
     name: str
-    evaluations: dict[str, np.ndarray]  # EVALUATION_COLUMNS → (T,), NaN where not logged
+    evaluations: dict[str, np.ndarray]  # RUN_CSV_COLUMNS → (T,), NaN where not logged
+    metric: str = "success_rate"
 
     @property
     def steps(self) -> np.ndarray:
@@ -74,7 +94,7 @@ class Run:
 
     @property
     def success(self) -> np.ndarray:
-        return self.evaluations["success_rate"]
+        return self.evaluations[self.metric]
 
     def success_at(self, steps: np.ndarray | float) -> np.ndarray:
         """Success interpolated linearly between evaluations."""
@@ -145,14 +165,29 @@ def _scalars(accumulator: EventAccumulator, tag: str) -> dict[int, float]:
     return {step: value for step, (_, value) in by_step.items()}
 
 
+def _latest_at(logged: dict[int, float], steps: list[int]) -> list[float]:
+    """The latest value logged at or before each of ``steps`` (NaN before the first)."""
+    logged_steps = np.array(sorted(logged), dtype=np.int64)
+    values = [logged[int(step)] for step in logged_steps]
+    at = np.searchsorted(logged_steps, steps, side="right") - 1
+    return [values[index] if index >= 0 else math.nan for index in at]
+
+
 def load_run(variant: str, name: str, source: Path) -> Run | None:
-    """A run's evaluations, or None when it has none yet."""
+    """A run's evaluations, or None when it has none yet. A training run's rollout
+    success comes from its TensorBoard events; a committed CSV carries it as a column
+    (NaN where a CSV from before the column has none)."""
+    run_dir = None if source.is_file() and source.name != EVALUATIONS_CSV else source
+    if run_dir is not None and run_dir.is_file():
+        run_dir = run_dir.parent
+    accumulator, present = None, []
+    if run_dir is not None:
+        accumulator = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+        accumulator.Reload()
+        present = accumulator.Tags()["scalars"]
     if source.is_file():
         rows = read_evaluations(source)
     else:
-        accumulator = EventAccumulator(str(source), size_guidance={"scalars": 0})
-        accumulator.Reload()
-        present = accumulator.Tags()["scalars"]
         if TAGS["success_rate"] not in present:
             return None
         columns = {
@@ -169,11 +204,17 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
     if not rows:
         return None
     rows.sort(key=lambda row: row["step"])
+    if ROLLOUT_SUCCESS_TAG in present:
+        steps = [row["step"] for row in rows]
+        rollout = _latest_at(_scalars(accumulator, ROLLOUT_SUCCESS_TAG), steps)
+        for row, value in zip(rows, rollout, strict=True):
+            row[ROLLOUT_SUCCESS] = value
     evaluations = {
         column: np.array(
-            [row[column] for row in rows], dtype=np.int64 if column == "step" else float
+            [row.get(column, math.nan) for row in rows],
+            dtype=np.int64 if column == "step" else float,
         )
-        for column in EVALUATION_COLUMNS
+        for column in RUN_CSV_COLUMNS
     }
     return Run(variant, name, evaluations)
 
@@ -194,13 +235,21 @@ def _interval_estimates(scores, func, reps: int, seed: int):
     """rliable's stratified bootstrap: (point estimate, (low, high)), reproducible."""
     from rliable import library as rly
 
-    with warnings.catch_warnings():
-        # rliable 1.2 hands arch its RandomState through a keyword arch has deprecated; the
-        # RandomState is what makes the intervals reproducible.
-        warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-        points, intervals = rly.get_interval_estimates(
-            {"x": scores}, func, reps=reps, random_state=np.random.RandomState(seed)
-        )
+    # rliable 1.2's stratified bootstraps draw their resamples from NumPy's global
+    # generator (np.random.choice in update_indices), not from the RandomState they are
+    # handed: seeded here for the call and put back after, or the intervals would depend
+    # on whatever drew from it before (measured: 4 different CIs in 30 repeats).
+    global_state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():
+            # rliable hands arch the RandomState through a keyword arch has deprecated.
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            points, intervals = rly.get_interval_estimates(
+                {"x": scores}, func, reps=reps, random_state=np.random.RandomState(seed)
+            )
+    finally:
+        np.random.set_state(global_state)
     return points["x"], intervals["x"]
 
 
@@ -291,7 +340,12 @@ def iqm_curve(runs: list[Run], reps: int, seed: int = 0):
 
 
 def plot_learning_curves(
-    variants: dict[str, list[Run]], threshold: float, budget: float, path: Path, reps: int
+    variants: dict[str, list[Run]],
+    threshold: float,
+    budget: float,
+    path: Path,
+    reps: int,
+    metric: str = "success_rate",
 ) -> None:
     import matplotlib
 
@@ -308,7 +362,7 @@ def plot_learning_curves(
     axes.axhline(threshold, color="grey", linestyle=":", linewidth=1)
     axes.axvline(budget, color="grey", linestyle="--", linewidth=1, label="common budget")
     axes.set_xlabel("env steps")
-    axes.set_ylabel("eval success rate (sparse)")
+    axes.set_ylabel(SUCCESS_METRICS[metric])
     axes.set_ylim(-0.02, 1.02)
     axes.set_title("IQM over seeds, 95% stratified-bootstrap band")
     axes.grid(alpha=0.3)
@@ -331,7 +385,11 @@ def _with_interval(row: dict, key: str, digits: str, point: str = "_iqm") -> str
 
 
 def write_tables(
-    rows: list[dict], baseline: str | None, markdown_path: Path, csv_path: Path
+    rows: list[dict],
+    baseline: str | None,
+    markdown_path: Path,
+    csv_path: Path,
+    metric: str = "success_rate",
 ) -> None:
     with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
@@ -360,6 +418,7 @@ def write_tables(
             cells[f"P(AUC > {baseline}) [95% CI]"] = _with_interval(row, key, ".2f", point="")
         readable.append(cells)
     notes = (
+        f"Success: {SUCCESS_METRICS[metric]}. "
         f"Common budget: env steps {rows[0]['budget_start_steps']:.0f}–{budget:.0f}, the steps "
         "every run reached; AUC (mean success) and final success are taken over it. A run that "
         f"never reaches {threshold:g} within it counts as {budget:.0f} steps (censored: the "
@@ -372,7 +431,7 @@ def write_tables(
 
 def write_run_csv(run: Run, path: Path) -> None:
     with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=EVALUATION_COLUMNS)
+        writer = csv.DictWriter(handle, fieldnames=RUN_CSV_COLUMNS)
         writer.writeheader()
         for index in range(len(run.steps)):
             writer.writerow(
@@ -395,17 +454,30 @@ def compare(
     threshold: float = 0.9,
     baseline: str = "ppo_state",
     reps: int = 2000,
+    metric: str = "success_rate",
+    write_runs: bool = True,
 ) -> list[Path]:
     """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
-    there is nothing to compare."""
+    there is nothing to compare, or a run lacks ``metric``. ``write_runs`` False leaves
+    the per-run CSVs out (a second comparison of runs whose CSVs are written already)."""
+    if metric not in SUCCESS_METRICS:
+        raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
     variants: dict[str, list[Run]] = {}
     for variant, name, source in find_runs(paths):
         run = load_run(variant, name, source)
         if run is not None:
+            run.metric = metric
             variants.setdefault(variant, []).append(run)
     if not variants:
         raise ValueError(f"no runs with evaluations under {' '.join(map(str, paths))}")
     every_run = [run for runs in variants.values() for run in runs]
+    lacking = [f"{run.variant}/{run.name}" for run in every_run if np.isnan(run.success).any()]
+    if lacking:
+        raise ValueError(
+            f"no {metric} at every evaluation of {', '.join(lacking)}: a per-run CSV from "
+            f"before the column, or a run whose events lack {ROLLOUT_SUCCESS_TAG}; compare "
+            "their run directories, or leave them out"
+        )
     budget = common_budget(every_run)
     reference = None
     if baseline in variants:
@@ -415,9 +487,9 @@ def compare(
         for variant, runs in variants.items()
     ]
     written = [out / "learning_curves.png", out / "summary.md", out / "summary.csv"]
-    plot_learning_curves(variants, threshold, budget[1], written[0], reps)
-    write_tables(rows, baseline if reference else None, written[1], written[2])
-    for run in every_run:
+    plot_learning_curves(variants, threshold, budget[1], written[0], reps, metric)
+    write_tables(rows, baseline if reference else None, written[1], written[2], metric)
+    for run in every_run if write_runs else []:
         path = run_csv_path(out, run.variant, run.name)
         write_run_csv(run, path)
         written.append(path)
@@ -439,9 +511,18 @@ def main(argv: list[str] | None = None) -> int:
         "--baseline", type=str, default="ppo_state", help="variant for P(improvement)"
     )
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
+    parser.add_argument(
+        "--metric",
+        type=str,
+        default="success_rate",
+        choices=list(SUCCESS_METRICS),
+        help="success_rate: the evaluations; rollout_success_rate: the training rollouts",
+    )
     args = parser.parse_args(argv)
     try:
-        written = compare(args.runs, args.out, args.threshold, args.baseline, args.reps)
+        written = compare(
+            args.runs, args.out, args.threshold, args.baseline, args.reps, args.metric
+        )
     except (ValueError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1

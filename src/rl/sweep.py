@@ -196,20 +196,24 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
     sweep config and the commits each run was trained from (``commit.txt``: one line per
     run, from the run's own ``commits.txt``; a run committed as a CSV keeps its line).
     Raises ValueError when no trial has finished."""
-    from src.rl.compare import compare
+    from src.rl.compare import ROLLOUT_SUCCESS, compare
 
     finished = [trial for trial in trials if trial.step >= config.total_timesteps]
     if not finished:
         raise ValueError("no finished runs to compare")
     out = Path(config.results_dir) / config.study
+    sources = [trial.source for trial in finished]
+    settings = (config.threshold, config.baseline, config.bootstrap_reps)
     with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
-        written = compare(
-            [trial.source for trial in finished],
-            out,
-            config.threshold,
-            config.baseline,
-            config.bootstrap_reps,
-        )
+        written = compare(sources, out, *settings)
+        # The same runs by their training-rollout success (sampled actions), in a folder
+        # of its own; the per-run CSVs above carry that column already.
+        try:
+            written += compare(
+                sources, out / ROLLOUT_SUCCESS, *settings, metric=ROLLOUT_SUCCESS, write_runs=False
+            )
+        except ValueError as error:
+            print(f"note: no {ROLLOUT_SUCCESS} comparison: {error}", file=sys.stderr)
     with atomic_path(out / "sweep.yaml") as tmp:
         tmp.write_text(sweep_yaml)
     commits = _read_commits(out / COMMITS)

@@ -69,7 +69,7 @@ def _step(number: int, text: str) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m src.cli quickstart", description=__doc__)
-    parser.add_argument("--collect_config", type=str, default="configs/data/kitchen_expert.yaml")
+    parser.add_argument("--collect_config", type=str, default="configs/data/quickstart.yaml")
     parser.add_argument("--pairs_config", type=str, default="configs/data/frame_pairs.yaml")
     parser.add_argument("--out", type=str, default="outputs/quickstart")
     parser.add_argument(
@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         text = f"DreamerKitchen-v0 rollout ({policy.name} at the controls): current | imagined"
         t = _step(3, text)
         summary = policy_rollout_gif(rollout, policy, seed=0)
-        detail = ""
+        detail = f" (one episode; `python -m src.cli evaluate --policy {policy}` scores more)"
     else:
         t = _step(3, "DreamerKitchen-v0 rollout (expert at the controls): current | imagined")
         summary = expert_rollout_gif(rollout, args.checkpoint, args.rollout_steps, seed=0)

@@ -483,8 +483,9 @@ def load_model_checkpoint(
 def save_policy(model: BaseAlgorithm, path: Path, source: Mapping[str, Any]) -> Path:
     """The policy's weights and step counters alone, as an SB3-layout zip (``data`` and
     ``policy.pth``) that :func:`load_model_checkpoint` reads with ``policy_only``: what
-    a trained agent needs to act, without the optimizer state that doubles a checkpoint
-    (PPO's Adam moments) or the code-like entries SB3 would pickle. ``source`` (plain
+    a trained agent needs to act, without the optimizer state that makes a checkpoint
+    three times as big (PPO's two Adam moments per weight) or the code-like entries SB3
+    would pickle. ``source`` (plain
     JSON: where the weights come from) is kept in ``data``. Written atomically."""
     data: dict[str, Any] = {key: getattr(model, key) for key in STEP_COUNTERS}
     data["source"] = dict(source)

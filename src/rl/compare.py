@@ -177,9 +177,10 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
     """A run's evaluations, or None when it has none yet. A training run's rollout
     success comes from its TensorBoard events; a committed CSV carries it as a column
     (NaN where a CSV from before the column has none)."""
-    run_dir = None if source.is_file() and source.name != EVALUATIONS_CSV else source
-    if run_dir is not None and run_dir.is_file():
-        run_dir = run_dir.parent
+    if source.is_file():  # a run's evaluations.csv, or a committed per-run CSV
+        run_dir = source.parent if source.name == EVALUATIONS_CSV else None
+    else:
+        run_dir = source
     accumulator, present = None, []
     if run_dir is not None:
         accumulator = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})

@@ -161,6 +161,18 @@ def test_checkpoint_holds_the_update_of_the_rollout_it_ends(tiny_models, tmp_pat
     assert updates == {16: 1, 32: 2}  # one epoch per rollout
 
 
+def test_run_commits_leave_out_starts_that_a_later_start_replaced(tmp_path):
+    from src.rl.callbacks import RUN_COMMITS, read_run_commits
+
+    # b, c and e trained from 20k and 30k, but d resumed at 10k (from an older
+    # checkpoint) and redid their steps; what is kept is a's 0–10k, d's, then a's again.
+    starts = ["0 a", "20000 b", "20000 c", "30000 e", "10000 d", "40000 a"]
+    (tmp_path / RUN_COMMITS).write_text("\n".join(starts) + "\n")
+    assert read_run_commits(tmp_path) == ["a", "d"]
+    (tmp_path / RUN_COMMITS).write_text("0 x (with uncommitted changes)\n0 y\n")
+    assert read_run_commits(tmp_path) == ["y"]
+
+
 def test_resumed_evaluations_csv_drops_rows_past_the_checkpoint(tiny_models, tmp_path):
     run_dir = tmp_path / "run"
     args = [*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]

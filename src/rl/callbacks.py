@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import pickle
 import time
 import zipfile
@@ -73,12 +74,20 @@ def record_run_commit(run_dir: Path, step: int) -> None:
 
 
 def read_run_commits(run_dir: Path) -> list[str]:
-    """The distinct commits a run was trained from, in order ([] when it recorded none)."""
+    """The distinct commits the run's training comes from, in order ([] when it recorded
+    none). A start that a later start replaced, by resuming from a step at or before
+    its own (a run killed before its first checkpoint starts again from 0), trained
+    nothing that was kept, and is left out."""
     path = run_dir / RUN_COMMITS
     if not path.is_file():
         return []
-    commits = [line.split(" ", 1)[1] for line in path.read_text().splitlines() if " " in line]
-    return list(dict.fromkeys(commits))
+    starts = [line.split(" ", 1) for line in path.read_text().splitlines() if " " in line]
+    kept, replaced_from = [], math.inf
+    for step, commit in reversed(starts):
+        if int(step) < replaced_from:
+            kept.append(commit)
+            replaced_from = int(step)
+    return list(dict.fromkeys(reversed(kept)))
 
 
 class RunClock:

@@ -57,11 +57,13 @@ def export_policy(
         with atomic_path(out.with_suffix(".npz"), suffix=".npz") as tmp:
             shutil.copyfile(normalization, tmp)
         written["normalization"] = str(out.with_suffix(".npz"))
+    else:  # an earlier export to this name left statistics this policy does not use
+        out.with_suffix(".npz").unlink(missing_ok=True)
     values = yaml.safe_load(config_path.read_text())
     values.pop("output_dir", None)
     values["resume"] = False
     if deterministic is not None:
-        values["eval"]["deterministic"] = deterministic
+        values.setdefault("eval", {})["deterministic"] = deterministic
     header = (
         f"# {experiment.variant} policy exported by `python -m src.cli export_policy`\n"
         f"# from {model_path} (step {source['step']}),\n"

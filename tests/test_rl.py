@@ -161,6 +161,118 @@ def test_checkpoint_holds_the_update_of_the_rollout_it_ends(tiny_models, tmp_pat
     assert updates == {16: 1, 32: 2}  # one epoch per rollout
 
 
+def _replay_checkpoint(run_dir: Path) -> dict:
+    from src.rl.callbacks import load_latest_checkpoint
+
+    return load_latest_checkpoint(run_dir)
+
+
+def test_sac_resumes_with_its_replay_buffer(tiny_models, tmp_path, capsys):
+    """A resumed SAC run keeps learning from the transitions it stored before, instead
+    of refilling an empty buffer: the checkpoint holds them as plain arrays."""
+    from src.rl.train import resume_model
+
+    run_dir = tmp_path / "run"
+    args = [*_overrides("sac_state", tiny_models), "--output_dir", str(run_dir)]
+    assert main(args) == 0
+    checkpoint = _replay_checkpoint(run_dir)
+    assert checkpoint["replay_buffer"].name == "replay_buffer_000000032.npz"
+    with np.load(checkpoint["replay_buffer"], allow_pickle=False) as saved:
+        assert saved["actions"].shape[0] == 32 and int(saved["pos"]) == 32
+
+    config, _ = parse_config([*args, "--resume", "true"])
+    venv = make_env(config, 1, seed=0, evaluation=False)
+    model = resume_model(config, venv, checkpoint)
+    buffer = model.replay_buffer
+    assert buffer.pos == 32 and not buffer.full
+    assert model.learning_starts == config.sac.learning_starts  # no refill
+    with np.load(checkpoint["replay_buffer"], allow_pickle=False) as saved:
+        np.testing.assert_array_equal(buffer.observations[:32], saved["observations"])
+        np.testing.assert_array_equal(buffer.rewards[:32], saved["rewards"])
+    assert not buffer.observations[32:].any()
+    venv.close()
+
+    # Resumed through the command, it trains on from step 32 without a refill.
+    assert main([*args, "--total_timesteps", "64", "--resume", "true"]) == 0
+    out = capsys.readouterr().out
+    assert "refilling" not in out
+    assert _replay_checkpoint(run_dir)["step"] == 64
+    names = sorted(path.name for path in (run_dir / "checkpoints").glob("replay_buffer_*"))
+    assert names == ["replay_buffer_000000048.npz", "replay_buffer_000000064.npz"]
+
+
+@pytest.mark.parametrize("reward_type", ["pixel", "pixel+sparse"])
+def test_her_replay_buffer_round_trips_its_episodes_and_infos(tiny_models, tmp_path, reward_type):
+    from src.rl.replay_buffer import load_replay_buffer, save_replay_buffer
+
+    args = [*_overrides("sac_her_dreamer", tiny_models), "--env.kwargs.reward_type", reward_type]
+    config, _ = parse_config(args)
+    venv = make_env(config, 1, seed=0, evaluation=False)
+    model = build_model(config, venv)
+    model.learn(20)  # 2 whole 8-step episodes, and 4 steps of a third
+    saved = model.replay_buffer
+    path = tmp_path / "buffer.npz"
+    save_replay_buffer(saved, path)
+
+    restored = build_model(config, venv).replay_buffer
+    load_replay_buffer(restored, path)
+    assert restored.pos == 20
+    for key in saved.observations:
+        np.testing.assert_array_equal(restored.observations[key][:20], saved.observations[key][:20])
+        np.testing.assert_array_equal(
+            restored.next_observations[key][:20], saved.next_observations[key][:20]
+        )
+    np.testing.assert_array_equal(restored.ep_start[:20], saved.ep_start[:20])
+    # The two whole episodes as they were; the cut one closed as a truncation, so it
+    # can be relabelled and the resumed run's next episode starts apart from it.
+    np.testing.assert_array_equal(restored.ep_length[:16, 0], [8] * 16)
+    np.testing.assert_array_equal(restored.ep_length[16:20, 0], [4] * 4)
+    assert restored.dones[19, 0] and restored.timeouts[19, 0]
+    assert restored._current_ep_start[0] == 20
+    if saved.copy_info_dict:  # pixel+sparse: relabelled rewards read the sparse term
+        for row in range(20):
+            assert restored.infos[row, 0]["sparse_reward"] == saved.infos[row, 0]["sparse_reward"]
+    restored.sample(8)  # samples and relabels from the restored episodes
+    venv.close()
+
+
+def test_a_replay_buffer_of_another_config_or_damaged_is_refused(tiny_models, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    args = [*_overrides("sac_state", tiny_models), "--output_dir", str(run_dir)]
+    assert main(args) == 0
+    resume = [*args, "--total_timesteps", "64", "--resume", "true"]
+    buffer_path = _replay_checkpoint(run_dir)["replay_buffer"]
+    original = buffer_path.read_bytes()
+
+    with np.load(buffer_path, allow_pickle=False) as saved:
+        arrays = {name: saved[name] for name in saved.files}
+    arrays["observations"] = arrays["observations"][..., :10]
+    with open(buffer_path, "wb") as file:
+        np.savez(file, **arrays)
+    assert main(resume) == 2
+    assert "observations is float64 (1, 10) per transition" in capsys.readouterr().err
+
+    buffer_path.write_bytes(original[: len(original) // 2])
+    assert main(resume) == 2
+    err = capsys.readouterr().err
+    assert "replay_buffer_000000032.npz is damaged" in err and "previous checkpoint" in err
+    assert "Traceback" not in err
+
+
+def test_sac_checkpoint_without_a_replay_buffer_refills_it(tiny_models, tmp_path, capsys):
+    """Checkpoints of the version before the buffer was kept still resume, refilling
+    learning_starts steps first."""
+    run_dir = tmp_path / "run"
+    args = [*_overrides("sac_state", tiny_models), "--output_dir", str(run_dir)]
+    assert main(args) == 0
+    pointer = run_dir / "checkpoints" / "latest.json"
+    entry = json.loads(pointer.read_text())
+    (run_dir / "checkpoints" / entry.pop("replay_buffer")).unlink()
+    pointer.write_text(json.dumps(entry))
+    assert main([*args, "--total_timesteps", "48", "--resume", "true"]) == 0
+    assert "refilling 8 steps" in capsys.readouterr().out
+
+
 def test_run_commits_leave_out_starts_that_a_later_start_replaced(tmp_path):
     from src.rl.callbacks import RUN_COMMITS, read_run_commits
 

@@ -14,6 +14,10 @@
 #   = 8664 B, so 17.3 kB, and 1e6 transitions ≈ 17.3 GB. With a 120 px model a
 #   transition is 58.5 kB: use --sac.buffer_size 400000 (≈ 23.4 GB).
 # - No VecNormalize: see sac_state.yaml.
+# - torch_threads 2: the single env steps in the training process, so of the 2 CPUs a
+#   sweep trial holds the second would idle; torch uses it for the updates
+#   (196 → 114 ms per update, 0.58 of the time, on an idle machine:
+#   scripts/time_sac_update.py --config configs/rl/sac_her_dreamer.yaml).
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: sac_her_dreamer
@@ -58,4 +62,10 @@ eval:
   episodes: 10
   gif_freq: 65536
 total_timesteps: 100000
-checkpoint_freq: 10000
+# Every 8,192 steps, as the PPO configs. A checkpoint also holds the replay buffer's
+# filled rows (npz, src/rl/replay_buffer.py), so a resumed run keeps learning from what
+# it stored: 17.4 kB per transition (the 17.3 kB above, actions, reward, done, timeout,
+# HER's episode start and length), 2.6 GB at 150k steps; the latest and previous
+# checkpoints are kept, so a run holds up to twice that.
+checkpoint_freq: 8192
+torch_threads: 2

@@ -5,6 +5,10 @@
 #   No VecNormalize (the replay buffer would hold observations normalised by
 #   statistics that keep moving).
 # - Replay: 1e6 transitions x 2 x 59 float64 ≈ 0.9 GB.
+# - torch_threads 2: the single env steps in the training process, so of the 2 CPUs a
+#   sweep trial holds the second would idle; torch uses it for the updates
+#   (12.5 → 9.3 ms per update, 0.75 of the time, on an idle machine:
+#   scripts/time_sac_update.py --config configs/rl/sac_state.yaml).
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: sac_state
@@ -40,4 +44,9 @@ eval:
   episodes: 10
   gif_freq: 65536
 total_timesteps: 100000
-checkpoint_freq: 10000
+# Every 8,192 steps, as the PPO configs. A checkpoint also holds the replay buffer's
+# filled rows (npz, src/rl/replay_buffer.py), so a resumed run keeps learning from what
+# it stored: 992 B per transition (2 × 59 float64, 9 float32 actions, reward, done,
+# timeout), 149 MB at 150k steps.
+checkpoint_freq: 8192
+torch_threads: 2

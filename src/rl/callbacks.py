@@ -25,6 +25,7 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HParam, Image
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.save_util import (
     load_from_zip_file,
@@ -33,6 +34,7 @@ from stable_baselines3.common.save_util import (
 )
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
 
+from src.rl.replay_buffer import save_replay_buffer
 from src.utils.io import atomic_path
 from src.utils.panels import side_by_side, write_gif
 from src.utils.provenance import git_commit
@@ -379,12 +381,17 @@ def damaged_checkpoint_error(path: Path, error: BaseException | str) -> ValueErr
     return ValueError(f"{path} is damaged and cannot be read ({error}); {fix}")
 
 
+# The files of a checkpoint besides its model, by their key in latest.json.
+CHECKPOINT_EXTRAS = ("normalization", "replay_buffer")
+
+
 def _files(entry: Mapping[str, Any]) -> set[str]:
-    return {entry["model"], *([entry["normalization"]] if "normalization" in entry else [])}
+    return {entry["model"], *(entry[key] for key in CHECKPOINT_EXTRAS if key in entry)}
 
 
 def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Path:
-    """Model and VecNormalize statistics at the current step, then ``latest.json``
+    """Model, VecNormalize statistics and an off-policy model's replay buffer
+    (:mod:`src.rl.replay_buffer`) at the current step, then ``latest.json``
     pointing at them: every file is written atomically and the pointer last, so a run
     killed at any moment leaves a complete previous checkpoint to resume from. The
     checkpoint before it stays too, ``previous.json`` pointing at it: the way back when a
@@ -400,6 +407,10 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Pa
         stats_path = directory / f"normalization_{step:09d}.npz"
         save_normalization(vec_normalize, stats_path)
         entry["normalization"] = stats_path.name
+    if isinstance(model, OffPolicyAlgorithm) and model.replay_buffer is not None:
+        buffer_path = directory / f"replay_buffer_{step:09d}.npz"
+        save_replay_buffer(model.replay_buffer, buffer_path)
+        entry["replay_buffer"] = buffer_path.name
     latest, previous = directory / LATEST_CHECKPOINT, directory / PREVIOUS_CHECKPOINT
     if latest.is_file():
         last = json.loads(latest.read_text())
@@ -433,8 +444,9 @@ def load_latest_checkpoint(run_dir: Path) -> dict[str, Any] | None:
             "feature, frame pixels included; it cannot be resumed: start a new run"
         )
     entry["model"] = directory / entry["model"]
-    if "normalization" in entry:
-        entry["normalization"] = directory / entry["normalization"]
+    for key in CHECKPOINT_EXTRAS:
+        if key in entry:
+            entry[key] = directory / entry[key]
     return entry
 
 

@@ -13,7 +13,9 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -42,11 +44,13 @@ from src.rl.callbacks import (
     CHECKPOINT_DIR,
     EVALUATIONS_CSV,
     LATEST_CHECKPOINT,
+    UNREADABLE_FILE_ERRORS,
     CheckpointCallback,
     HyperparameterCallback,
     RolloutGifCallback,
     RunClock,
     SuccessEvalCallback,
+    damaged_checkpoint_error,
     load_latest_checkpoint,
     load_model_checkpoint,
     load_normalization,
@@ -54,13 +58,14 @@ from src.rl.callbacks import (
 )
 from src.rl.config import ExperimentConfig, parse_config
 from src.rl.policies import FlattenDictExtractor
+from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 # Evaluation episodes start from states the training envs never reset to.
 EVAL_SEED_OFFSET = 10_000
-# Hyperparameters that resuming sets itself: SAC refills its replay buffer from the
-# resumed step.
+# Hyperparameters that resuming sets itself: SAC from a checkpoint without its replay
+# buffer refills it from the resumed step.
 SET_ON_RESUME = {"learning_starts"}
 
 
@@ -172,11 +177,15 @@ def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
     return SAC(config.policy.name, venv, **sac, **common)
 
 
-def resume_model(config: ExperimentConfig, venv: VecEnv, path: Path) -> BaseAlgorithm:
-    """The run's model, built from ``config``, in the state of the checkpoint at ``path``
-    (:func:`load_model_checkpoint`: nothing is unpickled). The algorithm's hyperparameters
-    must be the checkpoint's: a run trained half with one setting and half with another
-    is no run of either."""
+def resume_model(
+    config: ExperimentConfig, venv: VecEnv, checkpoint: Mapping[str, Any]
+) -> BaseAlgorithm:
+    """The run's model, built from ``config``, in the state of ``checkpoint``
+    (:func:`load_latest_checkpoint`'s entry; :func:`load_model_checkpoint`: nothing is
+    unpickled), an off-policy model with its replay buffer. The algorithm's
+    hyperparameters must be the checkpoint's: a run trained half with one setting and
+    half with another is no run of either."""
+    path = checkpoint["model"]
     model = build_model(config, venv)
     saved = load_model_checkpoint(model, path)
     changed = [
@@ -190,9 +199,21 @@ def resume_model(config: ExperimentConfig, venv: VecEnv, path: Path) -> BaseAlgo
             "with the run's own settings, or start a new run with another --output_dir"
         )
     if config.algo == "sac":
-        # The replay buffer is not checkpointed (at full size it is many GB): refill
-        # learning_starts fresh steps before updating again.
-        model.learning_starts = model.num_timesteps + config.sac.learning_starts
+        if "replay_buffer" in checkpoint:
+            try:
+                load_replay_buffer(model.replay_buffer, checkpoint["replay_buffer"])
+            except ReplayBufferMismatch:
+                raise  # read, but of another config: not damage
+            except UNREADABLE_FILE_ERRORS as error:
+                raise damaged_checkpoint_error(checkpoint["replay_buffer"], error) from error
+        else:
+            # A checkpoint from before the buffer was kept: refill learning_starts fresh
+            # steps before updating again.
+            print(
+                f"{path.parent} holds no replay buffer (a checkpoint of an older version): "
+                f"refilling {config.sac.learning_starts} steps before updating again"
+            )
+            model.learning_starts = model.num_timesteps + config.sac.learning_starts
     return model
 
 
@@ -259,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         model = build_model(config, train_env)
     else:
         try:
-            model = resume_model(config, train_env, checkpoint["model"])
+            model = resume_model(config, train_env, checkpoint)
         except ValueError as error:  # a damaged checkpoint, or one of another config
             train_env.close()
             eval_env.close()

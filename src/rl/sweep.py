@@ -298,7 +298,12 @@ def run_on_ray(
             tune.with_resources(run_trial, {"cpu": config.cpus_per_trial}),
             param_space={"trial": tune.grid_search(params)},
             tune_config=tune.TuneConfig(
-                trial_name_creator=_trial_name, trial_dirname_creator=_trial_name
+                trial_name_creator=_trial_name,
+                trial_dirname_creator=_trial_name,
+                # A fresh worker process per trial: it imports the code as it is when the
+                # trial starts (what its run records as its commit) and inherits no torch
+                # thread count or module state from the trial before.
+                reuse_actors=False,
             ),
             run_config=tune.RunConfig(
                 name=config.study, storage_path=storage, verbose=1, callbacks=callbacks

@@ -6,19 +6,25 @@ import subprocess
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
+# Tracked files no run executes or reads: committed results (a sweep rewrites them after
+# each trial, just before it starts the next, so they would mark every later trial),
+# notebooks and Markdown prose. A change anywhere else marks the commit.
+NOT_CODE = ("results", "notebooks", "*.md")
 
 
-def git_commit() -> str:
-    """The commit the code runs from, marked when the tree had uncommitted changes."""
+def git_commit(repo: Path = REPO) -> str:
+    """The commit the code runs from, marked when the tree had uncommitted changes to
+    anything but :data:`NOT_CODE`."""
     try:
         commit = subprocess.run(
-            ["git", "-C", str(REPO), "rev-parse", "HEAD"],
+            ["git", "-C", str(repo), "rev-parse", "HEAD"],
             capture_output=True,
             text=True,
             check=True,
         ).stdout.strip()
         status = subprocess.run(
-            ["git", "-C", str(REPO), "status", "--porcelain", "--untracked-files=no"],
+            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no", "--", "."]
+            + [f":(exclude){path}" for path in NOT_CODE],
             capture_output=True,
             text=True,
             check=True,

@@ -92,6 +92,9 @@ def load_replay_buffer(buffer: ReplayBuffer, path: Path) -> None:
                 f"{path} holds {rows} transitions, more than this config's "
                 f"sac.buffer_size {buffer.buffer_size}; resume with the run's own settings"
             )
+        # Each array is read once (a 150k-step sac_her_dreamer buffer is GBs) and
+        # copied as it is checked: a misfit leaves a half-filled buffer, but the
+        # model built for this resume is then discarded with the error.
         for name, array in expected.items():
             stored = saved[name]
             if stored.shape != (rows, *array.shape[1:]) or stored.dtype != array.dtype:
@@ -100,8 +103,8 @@ def load_replay_buffer(buffer: ReplayBuffer, path: Path) -> None:
                     f"the config's buffer {array.dtype} {array.shape[1:]}; was it saved "
                     "with another config?"
                 )
-        for name, array in expected.items():
-            array[:rows] = saved[name]
+            array[:rows] = stored
+            del stored
         buffer.pos = int(saved["pos"])
         buffer.full = bool(saved["full"])
         if isinstance(buffer, HerReplayBuffer):

@@ -73,11 +73,13 @@ def test_plan_gives_each_trial_its_rl_command_and_what_it_owes(tmp_path):
     ]
 
 
-def test_plan_runs_every_variants_first_seed_before_any_second_seed(tmp_path):
-    # A sweep cut short must leave as many seeds of each variant, not all of the first.
+def test_plan_runs_stage_by_stage_and_every_variants_first_seed_before_any_second(tmp_path):
+    # A sweep cut short must leave as many seeds of each variant of a stage, not all of
+    # the first; and no trial of a later stage before every one of an earlier stage.
     variants = json.dumps(
         [
             {"config": str(REPO / "configs/rl/ppo_state.yaml"), "seeds": [0, 1, 2]},
+            {"config": str(REPO / "configs/rl/sac_state.yaml"), "seeds": [0], "stage": 1},
             {"config": str(REPO / "configs/rl/ppo_image.yaml"), "seeds": [5, 6]},
         ]
     )
@@ -88,6 +90,7 @@ def test_plan_runs_every_variants_first_seed_before_any_second_seed(tmp_path):
         ("ppo_state", 1),
         ("ppo_image", 6),
         ("ppo_state", 2),
+        ("sac_state", 0),
     ]
 
 

@@ -22,8 +22,10 @@
 study: figure4
 total_timesteps: 150000
 variants:
-  # Trials run seed by seed in this order: the method and its baseline come first, so
-  # each round of seeds answers the main question before the ablations.
+  # Trials run stage by stage, and seed by seed within a stage, in this order. Stage 0 is
+  # the main question (the paper's three PPO curves), so it gets its 5 seeds first; the
+  # ablations (stage 1) and the off-policy pair (stage 2) follow. A sac_her_dreamer seed
+  # costs ≈ 7 h here, as much as ≈ 2.5 rounds of stage 0 (README, "Does dreaming help?").
   - config: configs/rl/ppo_state.yaml
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer.yaml
@@ -32,14 +34,19 @@ variants:
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer_input.yaml
     seeds: [0, 1, 2]
+    stage: 1
   - config: configs/rl/ppo_dreamer_reward.yaml
     seeds: [0, 1, 2]
+    stage: 1
   - config: configs/rl/ppo_dreamer_sparse.yaml
     seeds: [0, 1, 2]
+    stage: 1
   - config: configs/rl/sac_state.yaml
     seeds: [0, 1]
+    stage: 2
   - config: configs/rl/sac_her_dreamer.yaml
     seeds: [0, 1]
+    stage: 2
 cpus_per_trial: 2
 output_root: runs
 results_dir: results

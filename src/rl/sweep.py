@@ -64,6 +64,9 @@ class VariantSpec:
     seeds: list[int]
     # rl options for this variant only, by dotted key: {"env.n_envs": 2}.
     overrides: dict[str, Any] = field(default_factory=dict)
+    # Trials of stage 0 run before any of stage 1, and so on: a study says which of its
+    # questions must be answered first (the main comparison before costly extras).
+    stage: int = 0
 
 
 @dataclass
@@ -95,11 +98,14 @@ class Trial:
     # (the sweep stopped before the trial ended) or "failed".
     status: str
     step: int = 0
-    # Position of the seed in its variant's list: trials run in order of rank.
+    # Position of the seed in its variant's list: within a stage, trials run in order
+    # of rank.
     rank: int = 0
     # Where compare reads its evaluations: the run directory, or, for a run finished on
     # another machine (no run directory here), its committed per-run CSV.
     source: Path | None = None
+    # The variant's stage: trials run stage by stage, 0 first.
+    stage: int = 0
 
 
 def build_parser() -> ArgumentParser:
@@ -127,10 +133,12 @@ def plan(config: SweepConfig) -> list[Trial]:
     """Every trial of the study with its ``rl`` argv and what it owes; each argv is
     parsed here, so a bad key fails before Ray starts (``ValueError`` naming it).
 
-    Trials come seed by seed: every variant's first seed, then every variant's second,
-    and so on. Tune starts them in this order, so a sweep cut short (a session's end,
-    a machine given back) leaves the same number of seeds of each variant, not five
-    seeds of the first variant and none of the last."""
+    Trials come stage by stage (each variant's ``stage``, 0 first), and within a stage
+    seed by seed: every variant's first seed, then every variant's second, and so on.
+    Tune starts them in this order, so a sweep cut short (a session's end, a machine
+    given back) leaves the same number of seeds of each variant of a stage, not five
+    seeds of the first variant and none of the last, and an earlier stage's question
+    is answered before a later stage's trials take the machine."""
     trials = []
     for spec in config.variants:
         overrides = {**config.overrides, **spec.overrides}
@@ -170,8 +178,11 @@ def plan(config: SweepConfig) -> list[Trial]:
                 "--resume", "true" if status == "resume" else "false",
                 "--progress_bar", "false",
             ]  # fmt: skip
-            trials.append(Trial(variant, seed, run_dir, argv, status, step, rank, source))
-    trials.sort(key=lambda trial: trial.rank)  # stable: variants keep the YAML's order
+            trials.append(
+                Trial(variant, seed, run_dir, argv, status, step, rank, source, spec.stage)
+            )
+    # Stable: within a stage and rank, variants keep the YAML's order.
+    trials.sort(key=lambda trial: (trial.stage, trial.rank))
     names = [(trial.variant, trial.seed) for trial in trials]
     if len(set(names)) != len(names):
         raise ValueError("a (variant, seed) appears twice in the study")

@@ -149,6 +149,9 @@ class DreamerKitchenEnv(gym.Env):
         self.subgoal_condition = subgoal_condition
         image_size = self.image_size
 
+        # The bare KitchenEnv, not make_franka_kitchen's gym.make: the step limit is this
+        # env's own (its registration, or make's max_episode_steps), and FrankaKitchen-v1's
+        # TimeLimit of 280 inside would cut a longer one short.
         self.kitchen = KitchenEnv(
             tasks_to_complete=list(self.tasks),
             terminate_on_tasks_completed=terminate_on_tasks_completed,

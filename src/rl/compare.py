@@ -358,7 +358,8 @@ def plot_learning_curves(
     for index, (variant, runs) in enumerate(variants.items()):
         steps, iqm, low, high = iqm_curve(runs, reps)
         colour = colours(index % 10)
-        axes.plot(steps, iqm, color=colour, marker=".", label=f"{variant} ({len(runs)} seeds)")
+        seeds = "1 seed" if len(runs) == 1 else f"{len(runs)} seeds"
+        axes.plot(steps, iqm, color=colour, marker=".", label=f"{variant} ({seeds})")
         axes.fill_between(steps, low, high, color=colour, alpha=0.2, linewidth=0)
     axes.axhline(threshold, color="grey", linestyle=":", linewidth=1)
     axes.axvline(budget, color="grey", linestyle="--", linewidth=1, label="common budget")

@@ -8,6 +8,7 @@ variants:
   - 3
   - 4
   overrides: {}
+  stage: 0
 - config: configs/rl/ppo_dreamer.yaml
   seeds:
   - 0
@@ -16,6 +17,7 @@ variants:
   - 3
   - 4
   overrides: {}
+  stage: 0
 - config: configs/rl/ppo_image.yaml
   seeds:
   - 0
@@ -24,34 +26,40 @@ variants:
   - 3
   - 4
   overrides: {}
+  stage: 0
 - config: configs/rl/ppo_dreamer_input.yaml
   seeds:
   - 0
   - 1
   - 2
   overrides: {}
+  stage: 1
 - config: configs/rl/ppo_dreamer_reward.yaml
   seeds:
   - 0
   - 1
   - 2
   overrides: {}
+  stage: 1
 - config: configs/rl/ppo_dreamer_sparse.yaml
   seeds:
   - 0
   - 1
   - 2
   overrides: {}
+  stage: 1
 - config: configs/rl/sac_state.yaml
   seeds:
   - 0
   - 1
   overrides: {}
+  stage: 2
 - config: configs/rl/sac_her_dreamer.yaml
   seeds:
   - 0
   - 1
   overrides: {}
+  stage: 2
 total_timesteps: 150000
 overrides: {}
 cpus_per_trial: 2.0

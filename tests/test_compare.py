@@ -54,9 +54,21 @@ def test_compare_at_the_common_budget_with_iqm_and_intervals(runs, tmp_path, cap
     assert main([str(runs), "--out", str(out), "--baseline", "slow", *FAST]) == 0
     last_line = capsys.readouterr().out.strip().splitlines()[-1]
     assert last_line.startswith(f"wrote {out / 'learning_curves.png'} {out / 'summary.md'}")
+    assert f"{out / 'per_run.md'} and" in last_line
     assert last_line.endswith(f"and 6 per-run CSVs in {out / 'runs'}")
     assert (out / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| fast " in (out / "summary.md").read_text()
+    # Every seed's own figures, the ones the summary aggregates.
+    table = (out / "per_run.md").read_text().splitlines()
+    per_run = {
+        tuple(cells[:2]): cells[2:]
+        for cells in ([cell.strip() for cell in line.strip("|").split("|")] for line in table[2:8])
+    }
+    # first ≥ 0.9, AUC, final success, max success, last step, wall-clock s.
+    assert per_run[("fast", "seed2")] == ["2000", "0.750", "0.90", "1.00", "4000", "40"]
+    assert per_run[("fast", "seed3")] == ["never", "0.000", "0.00", "0.50", "4000", "40"]
+    assert per_run[("slow", "seed1")] == ["never", "0.100", "0.20", "0.20", "3000", "60"]
+    assert len(per_run) == 6 and table[8] == ""
 
     rows = _rows(out / "summary.csv")
     fast, slow = rows["fast"], rows["slow"]

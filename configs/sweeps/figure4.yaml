@@ -17,8 +17,9 @@
 #   trial holds 2 CPUs: on this 2-core machine one trial runs at a time, on a cluster as
 #   many as its CPUs allow. Rerun the command to continue after an interruption: finished
 #   runs are skipped, interrupted ones resume from their last checkpoint (every 8,192 steps).
-# - Results: results/figure4/ (learning_curves.png, summary.md/.csv, runs/<variant>/seed<k>.csv,
-#   sweep.yaml, commit.txt); full runs and checkpoints stay in runs/, out of git.
+# - Results: results/figure4/ (learning_curves.png, summary.md/.csv, per_run.md,
+#   runs/<variant>/seed<k>.csv, sweep.yaml, commit.txt); full runs and checkpoints stay
+#   in runs/, out of git.
 study: figure4
 total_timesteps: 150000
 variants:

@@ -76,6 +76,7 @@ FLOAT32_TOLERANCE = 1e-6
 SEED_DIR = re.compile(r"seed\d+")
 RUN_CSV = re.compile(r"seed\d+\.csv")
 METRICS = ("steps_to_threshold", "auc", "final_success")
+PER_RUN_TABLE = "per_run.md"
 
 
 @dataclass
@@ -431,6 +432,37 @@ def write_tables(
         tmp.write_text(format_table(readable, list(readable[0])) + "\n\n" + notes + "\n")
 
 
+def write_run_table(
+    variants: dict[str, list[Run]], threshold: float, budget: tuple[float, float], path: Path
+) -> None:
+    """``per_run.md``: every run's own figures over the common budget, the numbers the
+    summary aggregates, so no seed hides inside an IQM."""
+    rows = []
+    for variant, runs in variants.items():
+        scores = run_scores(runs, threshold, budget)
+        for index, run in enumerate(runs):
+            reached = run.steps_to(threshold, budget[1])
+            rows.append(
+                {
+                    "variant": variant,
+                    "run": run.name,
+                    f"first ≥ {threshold:g}": "never" if math.isnan(reached) else f"{reached:.0f}",
+                    "AUC": f"{scores['auc'][index]:.3f}",
+                    "final success": f"{scores['final_success'][index]:.2f}",
+                    "max success": f"{np.nanmax(run.success):.2f}",
+                    "last step": f"{run.steps[-1]}",
+                    "wall-clock s": f"{run.evaluations['wall_clock_s'][-1]:.0f}",
+                }
+            )
+    notes = (
+        f"Over the common budget, env steps {budget[0]:.0f}–{budget[1]:.0f}, as in "
+        "summary.md; max success over every evaluation, past the budget too; wall-clock "
+        "at the last evaluation."
+    )
+    with atomic_path(path) as tmp:
+        tmp.write_text(format_table(rows, list(rows[0])) + "\n\n" + notes + "\n")
+
+
 def write_run_csv(run: Run, path: Path) -> None:
     with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=RUN_CSV_COLUMNS)
@@ -491,6 +523,8 @@ def compare(
     written = [out / "learning_curves.png", out / "summary.md", out / "summary.csv"]
     plot_learning_curves(variants, threshold, budget[1], written[0], reps, metric)
     write_tables(rows, baseline if reference else None, written[1], written[2], metric)
+    write_run_table(variants, threshold, budget, out / PER_RUN_TABLE)
+    written.append(out / PER_RUN_TABLE)
     for run in every_run if write_runs else []:
         path = run_csv_path(out, run.variant, run.name)
         write_run_csv(run, path)
@@ -528,10 +562,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
-    runs = len(written) - 3
+    runs = len(written) - 4
     print(
         "wrote "
-        + " ".join(map(str, written[:3]))
+        + " ".join(map(str, written[:4]))
         + f" and {runs} per-run CSVs in {args.out / 'runs'}"
     )
     return 0

@@ -26,7 +26,8 @@ variants:
   # Trials run stage by stage, and seed by seed within a stage, in this order. Stage 0 is
   # the main question (the paper's three PPO curves), so it gets its 5 seeds first; the
   # ablations (stage 1) and the off-policy pair (stage 2) follow. A sac_her_dreamer seed
-  # costs ≈ 7 h here, as much as ≈ 2.5 rounds of stage 0 (README, "Does dreaming help?").
+  # costs ≈ 7 h here, about 4 rounds of stage 0 (one round, a seed of each of the three,
+  # took ≈ 1 h 40 min on the free 2-core machine; README, "Does dreaming help?").
   - config: configs/rl/ppo_state.yaml
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer.yaml

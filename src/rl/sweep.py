@@ -20,8 +20,9 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   out of the repository; Ray's session files to ``/tmp/ray``. The small results go to
   ``<results_dir>/<study>/``, rewritten after each trial that finishes: ``compare``'s
   outputs over the finished runs (``learning_curves.png``, ``summary.md``,
-  ``summary.csv``, ``per_run.md``, ``runs/<variant>/seed<k>.csv``), the sweep config that ran, overrides
-  included (``sweep.yaml``), and the commits each run was trained from (``commit.txt``).
+  ``summary.csv``, ``per_run.md``, ``runs/<variant>/seed<k>.csv``), the sweep config
+  that ran, overrides included (``sweep.yaml``), and the commits each run was trained
+  from (``commit.txt``).
   A run whose committed ``runs/<variant>/seed<k>.csv`` reached the budget counts as
   finished even without its run directory, so a fresh clone does not train it again.
 

@@ -534,6 +534,10 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
         8,
     )
     assert 0 <= report["success_rate"] <= 1
+    # The env's own reward beside the kitchen's: ppo_dreamer's pixel reward, ≤ 0, over
+    # two episodes of 8 steps each.
+    assert report["return"] < 0
+    assert report["reward_per_step"] == pytest.approx(report["return"] / 8)
     # One 8-step episode: the view after reset and after each of its first 7 steps (the
     # 8th ends it), current | subgoal side by side, upscaled 2x.
     assert iio.imread(gif).shape == (8, 64, 128, 3)
@@ -581,6 +585,47 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
     assert "no saved statistics" in capsys.readouterr().err
     assert export_policy.main(["--policy", str(checkpoint), "--out", str(tmp_path / "p.pt")]) == 2
     assert "expected a path ending in .zip" in capsys.readouterr().err
+
+
+def test_play_episodes_sums_the_env_reward_and_passes_episode_starts():
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from src.rl.callbacks import play_episodes
+
+    class Countdown(gym.Env):
+        """Rewards 1, 2, 3 with a sparse 1 at the end: episodes of 3 steps, successful."""
+
+        observation_space = gym.spaces.Box(-1, 1, (1,))
+        action_space = gym.spaces.Box(-1, 1, (1,))
+
+        def reset(self, *, seed=None, options=None):
+            super().reset(seed=seed)
+            self.t = 0
+            return np.zeros(1, np.float32), {}
+
+        def step(self, action):
+            self.t += 1
+            info = {"is_success": self.t == 3, "sparse_reward": float(self.t == 3)}
+            return np.zeros(1, np.float32), float(self.t), self.t == 3, False, info
+
+    class Recorder:
+        """SB3's predict signature; keeps what it was given and threads a counter state."""
+
+        def __init__(self):
+            self.starts, self.states = [], []
+
+        def predict(self, observation, state=None, episode_start=None, deterministic=False):
+            self.starts.append(bool(episode_start[0]))
+            self.states.append(state)
+            return np.zeros((1, 1), np.float32), (0 if state is None else state + 1)
+
+    recorder = Recorder()
+    played = play_episodes(recorder, DummyVecEnv([Countdown]), episodes=2, seed=0)
+    assert played.returns == [6.0, 6.0] and played.sparse_returns == [1.0, 1.0]
+    assert played.lengths == [3, 3] and played.successes == [1.0, 1.0]
+    assert recorder.starts == [True, False, False, True, False, False]
+    assert recorder.states == [None, 0, 1, 2, 3, 4]  # what predict returned, passed back
 
 
 def test_the_shipped_agent_fits_its_config_and_acts():

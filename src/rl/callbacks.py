@@ -138,6 +138,10 @@ class Episodes:
 
     successes: list[float] = field(default_factory=list)
     sparse_returns: list[float] = field(default_factory=list)
+    # The env's own reward summed: what the policy was trained on (the pixel reward for
+    # DreamerKitchen-v0's default), unnormalised, as the evaluation env's VecNormalize
+    # leaves rewards alone.
+    returns: list[float] = field(default_factory=list)
     lengths: list[int] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
 
@@ -153,23 +157,31 @@ def play_episodes(
     """``episodes`` episodes of ``model`` on the first env of ``env``, reseeded with
     ``seed`` (so every call starts from the same states). Scored by the kitchen's own
     ``is_success`` and ``sparse_reward`` in ``info``; ``record(episode, step)`` says which
-    views to keep (step 0 is the view after reset)."""
+    views to keep (step 0 is the view after reset). ``model`` is anything with SB3's
+    ``predict(observation, state, episode_start, deterministic)``: the recurrent state
+    and episode starts are passed on, as SB3's own ``evaluate_policy`` does."""
     played = Episodes()
     env.seed(seed)
     observation = env.reset()
     if record(0, 0):
         played.frames.append(_render(env))
-    episode_return, length = 0.0, 0
+    state, episode_start = None, np.ones(env.num_envs, dtype=bool)
+    sparse_return, episode_return, length = 0.0, 0.0, 0
     while len(played.successes) < episodes:
-        action, _ = model.predict(observation, deterministic=deterministic)
-        observation, _, dones, infos = env.step(action)
-        episode_return += float(infos[0].get("sparse_reward", 0.0))
+        action, state = model.predict(
+            observation, state=state, episode_start=episode_start, deterministic=deterministic
+        )
+        observation, rewards, dones, infos = env.step(action)
+        episode_start = dones
+        sparse_return += float(infos[0].get("sparse_reward", 0.0))
+        episode_return += float(rewards[0])
         length += 1
         if dones[0]:  # the env has reset; its view belongs to the next episode
             played.successes.append(float(infos[0]["is_success"]))
-            played.sparse_returns.append(episode_return)
+            played.sparse_returns.append(sparse_return)
+            played.returns.append(episode_return)
             played.lengths.append(length)
-            episode_return, length = 0.0, 0
+            sparse_return, episode_return, length = 0.0, 0.0, 0
             if len(played.successes) < episodes and record(len(played.successes), 0):
                 played.frames.append(_render(env))
         elif record(len(played.successes), length):

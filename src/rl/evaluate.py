@@ -8,7 +8,9 @@ policy ``<name>.zip`` with ``<name>.yaml`` (its config) and ``<name>.npz`` (its
 VecNormalize statistics) beside it, as ``export_policy`` writes them. The default is the
 shipped agent, ``checkpoints/ppo_dreamer_kettle.zip``. The env is the evaluation env of
 the policy's config, seeded with ``--seed``: the same seed gives every policy the same
-initial states. Scored by the kitchen's own success test and sparse task reward;
+initial states. Scored by the kitchen's own success test and sparse task reward, beside
+the env's own reward (``return``: what the policy was trained on; ``reward_per_step``
+over all episodes' steps, since episodes that succeed end early);
 ``--gif`` writes the first ``--gif_episodes`` episodes (for DreamerKitchen-v0: current |
 imagined subgoal). Prints a table of episodes, then one JSON line.
 """
@@ -128,9 +130,21 @@ def evaluate_policy(
     if gif is not None:
         write_gif(played.frames, gif, upscale=gif_upscale)
     rows = [
-        {"episode": index, "success": success, "sparse_return": sparse_return, "length": length}
-        for index, (success, sparse_return, length) in enumerate(
-            zip(played.successes, played.sparse_returns, played.lengths, strict=True)
+        {
+            "episode": index,
+            "success": success,
+            "sparse_return": sparse_return,
+            "return": episode_return,
+            "length": length,
+        }
+        for index, (success, sparse_return, episode_return, length) in enumerate(
+            zip(
+                played.successes,
+                played.sparse_returns,
+                played.returns,
+                played.lengths,
+                strict=True,
+            )
         )
     ]
     summary = {
@@ -141,6 +155,8 @@ def evaluate_policy(
         "deterministic": deterministic,
         "success_rate": float(np.mean(played.successes)),
         "sparse_return": float(np.mean(played.sparse_returns)),
+        "return": float(np.mean(played.returns)),
+        "reward_per_step": float(np.sum(played.returns) / np.sum(played.lengths)),
         "episode_length": float(np.mean(played.lengths)),
         "gif": str(gif) if gif is not None else None,
     }
@@ -183,5 +199,5 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    emit_report(summary, rows, ["episode", "success", "sparse_return", "length"])
+    emit_report(summary, rows, ["episode", "success", "sparse_return", "return", "length"])
     return 0

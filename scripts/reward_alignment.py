@@ -1,0 +1,116 @@
+"""Does the pixel reward pay for the task? The reward of a variant's env (by default
+``ppo_dreamer``'s: the pixel distance to the imagined subgoal) earned by the scripted
+expert, which solves the task, against behaviours that do not:
+
+    python scripts/reward_alignment.py [--config configs/rl/ppo_dreamer.yaml]
+        [--episodes 10] [--seed 20000] [--policies RUN_OR_ZIP ...] [--deterministic false]
+
+Every behaviour plays the same seeded episodes of the config's evaluation env (the env
+``evaluate`` scores a policy in, so a policy's row here is its ``evaluate`` figures):
+
+- ``expert``: the scripted expert (``src/kitchen/expert.py``) on the config's tasks;
+- ``still``: the zero action (each joint servo holds where it is);
+- ``random``: N(0, 1) actions clipped to the bounds, what a freshly initialised PPO
+  policy does (mean ≈ 0, std 1);
+- each ``--policies`` entry: a saved policy (a run directory or a model .zip).
+
+Prints one row per behaviour: success rate, the env reward summed per episode
+(``return``), that reward per step over all steps (episodes that succeed end early, so
+returns over different lengths do not compare), and the mean episode length; then one
+JSON line. If the expert's reward per step is not above what the failing policies
+reach, the reward does not point at the task.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from src.kitchen.expert import KitchenExpert
+from src.rl.callbacks import Episodes, play_episodes
+from src.rl.config import parse_config
+from src.rl.evaluate import load_policy
+from src.rl.train import make_env
+from src.utils.report import emit_report
+
+
+class _Scripted:
+    """A behaviour that is not a trained policy, behind SB3's ``predict`` signature so
+    that ``play_episodes`` plays it like one."""
+
+    def __init__(self, env, kind: str, seed: int):
+        self.kind, self.seed, self.episode = kind, seed, -1
+        self.shape = env.action_space.shape
+        self.draws = np.random.default_rng(seed)
+        self.expert = None
+        if kind == "expert":
+            # The expert reads the kitchen's sim to plan and acts through the env's step.
+            dreamer = env.unwrapped.envs[0].unwrapped
+            self.expert = KitchenExpert(dreamer.kitchen, dreamer.tasks)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        if self.expert is not None:
+            if episode_start[0]:
+                self.episode += 1
+                self.expert.reset(rng=np.random.default_rng(self.seed + self.episode))
+            return self.expert.act()[None], state
+        if self.kind == "still":
+            return np.zeros((1, *self.shape), np.float32), state
+        return np.clip(self.draws.normal(size=(1, *self.shape)), -1, 1), state
+
+
+def _row(name: str, played: Episodes) -> dict:
+    return {
+        "behaviour": name,
+        "episodes": len(played.successes),
+        "success": float(np.mean(played.successes)),
+        "return": float(np.mean(played.returns)),
+        "reward_per_step": float(np.sum(played.returns) / np.sum(played.lengths)),
+        "length": float(np.mean(played.lengths)),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="configs/rl/ppo_dreamer.yaml")
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=20000)
+    parser.add_argument("--policies", nargs="*", default=[])
+    parser.add_argument(
+        "--deterministic",
+        choices=["true", "false"],
+        default="false",
+        help="the policies act with their mean action (true) or sample (false)",
+    )
+    args = parser.parse_args()
+    config, _ = parse_config(["--config", args.config])
+    rows = []
+    for kind in ("expert", "still", "random"):
+        env = make_env(config, 1, args.seed, evaluation=True)
+        played = play_episodes(_Scripted(env, kind, args.seed), env, args.episodes, args.seed)
+        env.close()
+        rows.append(_row(kind, played))
+        print(f"{kind}: done", flush=True)
+    for policy in args.policies:
+        model, env, experiment, _ = load_policy(Path(policy), args.seed)
+        if (experiment.env.id, experiment.env.kwargs) != (config.env.id, config.env.kwargs):
+            env.close()
+            raise SystemExit(
+                f"error: {policy} was trained in another env than {args.config} "
+                f"({experiment.env.id} {experiment.env.kwargs} against {config.env.id} "
+                f"{config.env.kwargs}), so its reward is another; pass --config of its variant"
+            )
+        deterministic = args.deterministic == "true"
+        played = play_episodes(model, env, args.episodes, args.seed, deterministic)
+        env.close()
+        rows.append(_row(policy, played))
+        print(f"{policy}: done", flush=True)
+    summary = {"config": args.config, "seed": args.seed, "rows": rows}
+    columns = ["behaviour", "episodes", "success", "return", "reward_per_step", "length"]
+    emit_report(summary, rows, columns)
+
+
+if __name__ == "__main__":
+    main()

@@ -16,9 +16,9 @@ Every behaviour plays the same seeded episodes of the config's evaluation env (t
 
 Prints one row per behaviour: success rate, the env reward summed per episode
 (``return``), that reward per step over all steps (episodes that succeed end early, so
-returns over different lengths do not compare), and the mean episode length; then one
-JSON line. If the expert's reward per step is not above what the failing policies
-reach, the reward does not point at the task.
+returns over different lengths do not compare) with its lowest and highest episode, and
+the mean episode length; then one JSON line. If the expert's reward per step is not
+above what the failing policies reach, the reward does not point at the task.
 """
 
 from __future__ import annotations
@@ -62,12 +62,16 @@ class _Scripted:
 
 
 def _row(name: str, played: Episodes) -> dict:
+    per_step = np.asarray(played.returns) / np.asarray(played.lengths)
     return {
         "behaviour": name,
         "episodes": len(played.successes),
         "success": float(np.mean(played.successes)),
         "return": float(np.mean(played.returns)),
         "reward_per_step": float(np.sum(played.returns) / np.sum(played.lengths)),
+        # The spread over episodes, to see whether two behaviours' figures overlap.
+        "per_step_min": float(per_step.min()),
+        "per_step_max": float(per_step.max()),
         "length": float(np.mean(played.lengths)),
     }
 
@@ -108,7 +112,16 @@ def main() -> None:
         rows.append(_row(policy, played))
         print(f"{policy}: done", flush=True)
     summary = {"config": args.config, "seed": args.seed, "rows": rows}
-    columns = ["behaviour", "episodes", "success", "return", "reward_per_step", "length"]
+    columns = [
+        "behaviour",
+        "episodes",
+        "success",
+        "return",
+        "reward_per_step",
+        "per_step_min",
+        "per_step_max",
+        "length",
+    ]
     emit_report(summary, rows, columns)
 
 

@@ -214,18 +214,9 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
     if not finished:
         raise ValueError("no finished runs to compare")
     out = Path(config.results_dir) / config.study
-    sources = [trial.source for trial in finished]
-    settings = (config.threshold, config.baseline, config.bootstrap_reps)
-    with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
-        written = compare(sources, out, *settings)
-        # The same runs by their training-rollout success (sampled actions), in a folder
-        # of its own; the per-run CSVs above carry that column already.
-        try:
-            written += compare(
-                sources, out / ROLLOUT_SUCCESS, *settings, metric=ROLLOUT_SUCCESS, write_runs=False
-            )
-        except ValueError as error:
-            print(f"note: no {ROLLOUT_SUCCESS} comparison: {error}", file=sys.stderr)
+    # Provenance first: a sweep killed between these writes leaves every new result
+    # already named in commit.txt, never a result without its commit.
+    out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "sweep.yaml") as tmp:
         tmp.write_text(sweep_yaml)
     commits = _read_commits(out / COMMITS)
@@ -238,6 +229,18 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
             commits.setdefault(name, "unknown (the run did not record it)")
     with atomic_path(out / COMMITS) as tmp:
         tmp.write_text("".join(f"{name} {commits[name]}\n" for name in sorted(commits)))
+    sources = [trial.source for trial in finished]
+    settings = (config.threshold, config.baseline, config.bootstrap_reps)
+    with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
+        written = compare(sources, out, *settings)
+        # The same runs by their training-rollout success (sampled actions), in a folder
+        # of its own; the per-run CSVs above carry that column already.
+        try:
+            written += compare(
+                sources, out / ROLLOUT_SUCCESS, *settings, metric=ROLLOUT_SUCCESS, write_runs=False
+            )
+        except ValueError as error:
+            print(f"note: no {ROLLOUT_SUCCESS} comparison: {error}", file=sys.stderr)
     return [*written, out / "sweep.yaml", out / COMMITS]
 
 

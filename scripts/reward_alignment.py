@@ -16,8 +16,10 @@ Every behaviour plays the same seeded episodes of the config's evaluation env (t
 
 Prints one row per behaviour: success rate, the env reward summed per episode
 (``return``), that reward per step over all steps (episodes that succeed end early, so
-returns over different lengths do not compare) with its lowest and highest episode, and
-the mean episode length; then one JSON line. If the expert's reward per step is not
+returns over different lengths do not compare) with its lowest and highest episode, the
+reward per step over every episode's first steps as many as the expert's shortest
+episode (``per_step_first``: the same stretch of each episode, from the same initial
+states), and the mean episode length; then one JSON line. If the expert's reward per step is not
 above what the failing policies reach, the reward does not point at the task.
 """
 
@@ -27,6 +29,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from src.kitchen.expert import KitchenExpert
 from src.rl.callbacks import Episodes, play_episodes
@@ -61,7 +64,35 @@ class _Scripted:
         return np.clip(self.draws.normal(size=(1, *self.shape)), -1, 1), state
 
 
-def _row(name: str, played: Episodes) -> dict:
+class _RewardLog(VecEnvWrapper):
+    """Keeps the first env's reward at every step, one list per finished episode."""
+
+    def __init__(self, venv):
+        super().__init__(venv)
+        self.episodes: list[list[float]] = []
+        self._current: list[float] = []
+
+    def reset(self):
+        self._current = []
+        return self.venv.reset()
+
+    def step_wait(self):
+        observations, rewards, dones, infos = self.venv.step_wait()
+        self._current.append(float(rewards[0]))
+        if dones[0]:
+            self.episodes.append(self._current)
+            self._current = []
+        return observations, rewards, dones, infos
+
+
+def _play(model, env, episodes: int, seed: int, deterministic: bool = False):
+    logged = _RewardLog(env)
+    played = play_episodes(model, logged, episodes, seed, deterministic)
+    env.close()
+    return played, logged.episodes
+
+
+def _row(name: str, played: Episodes, rewards: list[list[float]], first: int) -> dict:
     per_step = np.asarray(played.returns) / np.asarray(played.lengths)
     return {
         "behaviour": name,
@@ -72,6 +103,9 @@ def _row(name: str, played: Episodes) -> dict:
         # The spread over episodes, to see whether two behaviours' figures overlap.
         "per_step_min": float(per_step.min()),
         "per_step_max": float(per_step.max()),
+        # Over the same stretch of every episode (from the same initial states): the
+        # steps the expert needs at least (all of an episode that ended sooner).
+        "per_step_first": float(np.mean([np.mean(episode[:first]) for episode in rewards])),
         "length": float(np.mean(played.lengths)),
     }
 
@@ -90,12 +124,10 @@ def main() -> None:
     )
     args = parser.parse_args()
     config, _ = parse_config(["--config", args.config])
-    rows = []
+    played = {}
     for kind in ("expert", "still", "random"):
         env = make_env(config, 1, args.seed, evaluation=True)
-        played = play_episodes(_Scripted(env, kind, args.seed), env, args.episodes, args.seed)
-        env.close()
-        rows.append(_row(kind, played))
+        played[kind] = _play(_Scripted(env, kind, args.seed), env, args.episodes, args.seed)
         print(f"{kind}: done", flush=True)
     for policy in args.policies:
         model, env, experiment, _ = load_policy(Path(policy), args.seed)
@@ -107,11 +139,11 @@ def main() -> None:
                 f"{config.env.kwargs}), so its reward is another; pass --config of its variant"
             )
         deterministic = args.deterministic == "true"
-        played = play_episodes(model, env, args.episodes, args.seed, deterministic)
-        env.close()
-        rows.append(_row(policy, played))
+        played[policy] = _play(model, env, args.episodes, args.seed, deterministic)
         print(f"{policy}: done", flush=True)
-    summary = {"config": args.config, "seed": args.seed, "rows": rows}
+    first = min(played["expert"][0].lengths)
+    rows = [_row(name, episodes, rewards, first) for name, (episodes, rewards) in played.items()]
+    summary = {"config": args.config, "seed": args.seed, "first_steps": first, "rows": rows}
     columns = [
         "behaviour",
         "episodes",
@@ -120,6 +152,7 @@ def main() -> None:
         "reward_per_step",
         "per_step_min",
         "per_step_max",
+        "per_step_first",
         "length",
     ]
     emit_report(summary, rows, columns)

@@ -141,6 +141,18 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
     assert [line.split()[0] for line in lines] == ["ppo_state/seed0", "ppo_state/seed1"]
     assert all(len(line.split()[1]) == 40 for line in lines)
 
+    # A sweep killed while compare writes (a session's end) has named the commits first.
+    import src.rl.compare
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    (results / "commit.txt").unlink()
+    monkeypatch.setattr(src.rl.compare, "compare", killed)
+    with pytest.raises(KeyboardInterrupt):
+        sweep.main(_sweep_args(tmp_path))
+    assert (results / "commit.txt").read_text().splitlines() == lines
+
 
 def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(
     tmp_path, monkeypatch, capsys

@@ -19,8 +19,9 @@ Prints one row per behaviour: success rate, the env reward summed per episode
 returns over different lengths do not compare) with its lowest and highest episode, the
 reward per step over every episode's first steps as many as the expert's shortest
 episode (``per_step_first``: the same stretch of each episode, from the same initial
-states), and the mean episode length; then one JSON line. If the expert's reward per step is not
-above what the failing policies reach, the reward does not point at the task.
+states), and the mean episode length; then one JSON line. If the expert's reward per
+step is not above what the failing policies reach, the reward does not point at the
+task.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from src.kitchen.expert import KitchenExpert
 from src.rl.callbacks import Episodes, play_episodes
 from src.rl.config import parse_config
-from src.rl.evaluate import load_policy
+from src.rl.evaluate import load_policy, policy_files
 from src.rl.train import make_env
 from src.utils.report import emit_report
 
@@ -43,15 +44,17 @@ class _Scripted:
     """A behaviour that is not a trained policy, behind SB3's ``predict`` signature so
     that ``play_episodes`` plays it like one."""
 
-    def __init__(self, env, kind: str, seed: int):
+    def __init__(self, env, kind: str, seed: int, tasks: list[str]):
         self.kind, self.seed, self.episode = kind, seed, -1
         self.shape = env.action_space.shape
         self.draws = np.random.default_rng(seed)
         self.expert = None
         if kind == "expert":
-            # The expert reads the kitchen's sim to plan and acts through the env's step.
-            dreamer = env.unwrapped.envs[0].unwrapped
-            self.expert = KitchenExpert(dreamer.kitchen, dreamer.tasks)
+            # The expert reads the kitchen's sim to plan and acts through the env's step:
+            # DreamerKitchen-v0's inner kitchen, or FrankaKitchen-v1 itself.
+            unwrapped = env.unwrapped.envs[0].unwrapped
+            kitchen = getattr(unwrapped, "kitchen", unwrapped)
+            self.expert = KitchenExpert(kitchen, tasks)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=False):
         if self.expert is not None:
@@ -123,14 +126,25 @@ def main() -> None:
         help="the policies act with their mean action (true) or sample (false)",
     )
     args = parser.parse_args()
+    if args.episodes < 1:
+        parser.error(f"--episodes must be ≥ 1, got {args.episodes}")
     config, _ = parse_config(["--config", args.config])
+    for policy in args.policies:  # before minutes of baselines, not after
+        try:
+            policy_files(Path(policy))
+        except ValueError as error:
+            raise SystemExit(f"error: {error}") from None
     played = {}
     for kind in ("expert", "still", "random"):
         env = make_env(config, 1, args.seed, evaluation=True)
-        played[kind] = _play(_Scripted(env, kind, args.seed), env, args.episodes, args.seed)
+        actor = _Scripted(env, kind, args.seed, config.env.tasks)
+        played[kind] = _play(actor, env, args.episodes, args.seed)
         print(f"{kind}: done", flush=True)
     for policy in args.policies:
-        model, env, experiment, _ = load_policy(Path(policy), args.seed)
+        try:
+            model, env, experiment, _ = load_policy(Path(policy), args.seed)
+        except ValueError as error:  # a missing file, a config that does not fit
+            raise SystemExit(f"error: {error}") from None
         if (experiment.env.id, experiment.env.kwargs) != (config.env.id, config.env.kwargs):
             env.close()
             raise SystemExit(

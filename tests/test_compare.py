@@ -194,3 +194,33 @@ def test_intervals_do_not_depend_on_numpys_global_generator():
     state = np.random.get_state()
     assert np.array_equal(_interval_estimates(scores, _iqm, 200, 0)[1], first)
     assert np.array_equal(np.random.get_state()[1], state[1])  # and it is put back
+
+
+def test_the_figure_shows_every_seed_beside_the_iqm_and_the_baseline_first(runs):
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from src.rl.compare import find_runs, learning_curves_figure, load_run
+
+    variants: dict = {}
+    for variant, name, source in find_runs([runs]):
+        variants.setdefault(variant, []).append(load_run(variant, name, source))
+    figure = learning_curves_figure(variants, 0.9, 3000, 200, baseline="slow")
+    try:
+        panels = [axis for axis in figure.axes if axis.get_visible()]
+        assert [axis.get_title().splitlines() for axis in panels] == [
+            ["slow", "2 seeds, 0 reached 0.9"],
+            ["fast", "4 seeds, 3 reached 0.9"],
+        ]
+        slow, fast = ({line.get_gid(): line for line in axis.lines} for axis in panels)
+        # Each run to its own last evaluation, the variant's IQM as far as all its runs
+        # reach (the middle two of fast's four seeds; slow's two averaged), and the
+        # baseline's IQM in the other panel only.
+        for name, values in CURVES["fast"].items():
+            assert np.allclose(fast[f"run seed{name}"].get_ydata(), values)
+        assert np.allclose(fast["iqm"].get_ydata(), [0.0, 0.25, 0.93, 1.0])
+        assert np.allclose(fast["baseline iqm"].get_ydata(), [0.0, 0.05, 0.1])
+        assert np.allclose(slow["iqm"].get_ydata(), [0.0, 0.05, 0.1])
+        assert "baseline iqm" not in slow and list(slow["run seed1"].get_xdata()) == STEPS[:3]
+    finally:
+        plt.close(figure)

@@ -26,8 +26,9 @@ stratified-bootstrap interval, beside the plain mean, and the probability of imp
 P(AUC of a run of the variant > AUC of a run of the baseline, ``ppo_state``) with its
 interval. Written to ``--out``:
 
-- ``learning_curves.png``: IQM success against env steps with its 95 % band, each variant
-  as far as all of its runs reach, the common budget marked;
+- ``learning_curves.png``: one panel per variant with each run's success against env
+  steps and the IQM over its runs with the 95 % band (as far as all of its runs reach),
+  the baseline's IQM in every other panel, the common budget marked;
 - ``summary.md`` and ``summary.csv``: one row per variant;
 - ``runs/<variant>/<run>.csv``: every evaluation of every run (step, success rate, sparse
   return, episode length, wall-clock, and the training-rollout success at that step),
@@ -341,6 +342,92 @@ def iqm_curve(runs: list[Run], reps: int, seed: int = 0):
     return steps, point, low, high
 
 
+def learning_curves_figure(
+    variants: dict[str, list[Run]],
+    threshold: float,
+    budget: float,
+    reps: int,
+    metric: str = "success_rate",
+    baseline: str | None = None,
+):
+    """A matplotlib figure, one panel per variant (the baseline's first): each run's own
+    curve (thin), the IQM over its runs with the 95 % band (bold), and the baseline's IQM
+    repeated in every other panel. Runs, not only the IQM: with a handful of seeds that
+    either learn or never do, the band alone hides which did."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
+
+    columns = min(4, len(variants))
+    rows = math.ceil(len(variants) / columns)
+    figure, axes = plt.subplots(
+        rows,
+        columns,
+        figsize=(3.4 * columns, 2.9 * rows),
+        dpi=110,
+        sharex=True,
+        sharey=True,
+        squeeze=False,
+    )
+    colours = plt.get_cmap("tab10")
+    # The baseline's panel first, the others in their (sorted) order, colours kept.
+    order = sorted(variants, key=lambda variant: variant != baseline)
+    curves = {variant: iqm_curve(variants[variant], reps) for variant in order}
+    for panel, variant in enumerate(order):
+        runs, axis = variants[variant], axes.flat[panel]
+        colour = colours(list(variants).index(variant) % 10)
+        steps, iqm, low, high = curves[variant]
+        axis.fill_between(steps, low, high, color=colour, alpha=0.12, linewidth=0)
+        for run in runs:
+            label = "each seed" if run is runs[0] else None
+            axis.plot(
+                run.steps,
+                run.success,
+                color=colour,
+                alpha=0.7,
+                lw=0.9,
+                label=label,
+                gid=f"run {run.name}",
+            )
+        axis.plot(steps, iqm, color=colour, lw=2.2, label="IQM, 95 % band", gid="iqm")
+        if baseline in curves and baseline != variant:
+            axis.plot(
+                curves[baseline][0],
+                curves[baseline][1],
+                color="black",
+                linewidth=1.2,
+                linestyle="--",
+                label=f"{baseline} IQM",
+                gid="baseline iqm",
+            )
+        reached = sum(not math.isnan(run.steps_to(threshold, budget)) for run in runs)
+        seeds = "1 seed" if len(runs) == 1 else f"{len(runs)} seeds"
+        axis.set_title(f"{variant}\n{seeds}, {reached} reached {threshold:g}", fontsize=9)
+        axis.axhline(threshold, color="grey", linestyle=":", linewidth=1)
+        axis.axvline(budget, color="grey", linestyle="--", linewidth=0.8)
+        axis.set_ylim(-0.03, 1.03)
+        axis.grid(alpha=0.3)
+        axis.tick_params(labelsize=8)
+        axis.xaxis.set_major_formatter(FuncFormatter(lambda step, _: f"{step / 1000:g}k"))
+        axis.legend(loc="upper left", fontsize=7)
+    for axis in axes.flat[len(variants) :]:
+        axis.set_visible(False)
+    for axis in axes[:, 0]:
+        axis.set_ylabel(SUCCESS_METRICS[metric], fontsize=8)
+    for axis in axes.flat[max(0, len(variants) - columns) : len(variants)]:
+        axis.set_xlabel("env steps", fontsize=8)
+        axis.xaxis.set_tick_params(labelbottom=True)
+    figure.suptitle(
+        "each seed (thin) and the IQM over seeds with its 95 % stratified-bootstrap band "
+        f"(bold); dotted: {threshold:g}; dashed grey: the common budget",
+        fontsize=9,
+    )
+    figure.tight_layout()
+    return figure
+
+
 def plot_learning_curves(
     variants: dict[str, list[Run]],
     threshold: float,
@@ -348,29 +435,12 @@ def plot_learning_curves(
     path: Path,
     reps: int,
     metric: str = "success_rate",
+    baseline: str | None = None,
 ) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
+    """:func:`learning_curves_figure`, written to ``path`` (PNG)."""
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(figsize=(7, 4.5), dpi=120)
-    colours = plt.get_cmap("tab10")
-    for index, (variant, runs) in enumerate(variants.items()):
-        steps, iqm, low, high = iqm_curve(runs, reps)
-        colour = colours(index % 10)
-        seeds = "1 seed" if len(runs) == 1 else f"{len(runs)} seeds"
-        axes.plot(steps, iqm, color=colour, marker=".", label=f"{variant} ({seeds})")
-        axes.fill_between(steps, low, high, color=colour, alpha=0.2, linewidth=0)
-    axes.axhline(threshold, color="grey", linestyle=":", linewidth=1)
-    axes.axvline(budget, color="grey", linestyle="--", linewidth=1, label="common budget")
-    axes.set_xlabel("env steps")
-    axes.set_ylabel(SUCCESS_METRICS[metric])
-    axes.set_ylim(-0.02, 1.02)
-    axes.set_title("IQM over seeds, 95% stratified-bootstrap band")
-    axes.grid(alpha=0.3)
-    axes.legend(loc="upper left", fontsize="small")
-    figure.tight_layout()
+    figure = learning_curves_figure(variants, threshold, budget, reps, metric, baseline)
     with atomic_path(path, suffix=".png") as tmp:
         figure.savefig(tmp)
     plt.close(figure)
@@ -521,7 +591,15 @@ def compare(
         for variant, runs in variants.items()
     ]
     written = [out / "learning_curves.png", out / "summary.md", out / "summary.csv"]
-    plot_learning_curves(variants, threshold, budget[1], written[0], reps, metric)
+    plot_learning_curves(
+        variants,
+        threshold,
+        budget[1],
+        written[0],
+        reps,
+        metric,
+        baseline if reference else None,
+    )
     write_tables(rows, baseline if reference else None, written[1], written[2], metric)
     write_run_table(variants, threshold, budget, out / PER_RUN_TABLE)
     written.append(out / PER_RUN_TABLE)

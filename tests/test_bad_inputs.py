@@ -175,6 +175,13 @@ def test_damaged_rl_checkpoint_names_the_file_and_the_way_back(tmp_path, capsys)
         assert str(path) in err and "damaged" in err, name
         assert "previous checkpoint (step 16)" in err and str(directory / "previous.json") in err
         path.write_bytes(intact)
+    pointer = directory / "latest.json"
+    intact = pointer.read_text()
+    pointer.write_text(json.dumps({**json.loads(intact), "episodes": {"infos": "?"}}))
+    assert rl_main(resume) == 2
+    err = capsys.readouterr().err
+    assert str(pointer) in err and "damaged" in err and "episode window" in err
+    pointer.write_text(intact)
     (directory / "model_000000032.zip").write_bytes(b"")
     # The way back the message gives.
     shutil.copy(directory / "previous.json", directory / "latest.json")

@@ -147,6 +147,23 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
     assert read_run_commits(run_dir) == [git_commit()]
 
 
+def test_resume_keeps_the_window_of_last_episodes(tiny_models, tmp_path):
+    # rollout/ep_rew_mean, ep_len_mean and success_rate average SB3's last 100 episodes:
+    # a resumed run averages over the episodes before the resume too, as an uninterrupted
+    # run does, not over the few since.
+    run_dir = tmp_path / "run"
+    args = [*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]
+    assert main(args) == 0
+    pointer = run_dir / "checkpoints" / "latest.json"
+    before = json.loads(pointer.read_text())["episodes"]
+    assert [info["l"] for info in before["infos"]] == [8, 8, 8, 8]  # 32 steps, 8 a episode
+    assert len(before["successes"]) == 4
+    assert main([*args, "--total_timesteps", "64", "--resume", "true"]) == 0
+    after = json.loads(pointer.read_text())["episodes"]
+    assert after["infos"][:4] == before["infos"] and len(after["infos"]) == 8
+    assert after["successes"][:4] == before["successes"] and len(after["successes"]) == 8
+
+
 def test_checkpoint_holds_the_update_of_the_rollout_it_ends(tiny_models, tmp_path):
     # 16-step rollouts, a checkpoint every 16 steps: the one at 16 must come after the
     # first update, or a run resumed from it never learns from those 16 steps.

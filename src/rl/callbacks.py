@@ -401,13 +401,56 @@ def _files(entry: Mapping[str, Any]) -> set[str]:
     return {entry["model"], *(entry[key] for key in CHECKPOINT_EXTRAS if key in entry)}
 
 
+def episode_window(model: BaseAlgorithm) -> dict[str, list] | None:
+    """SB3's window of the last episodes (``ep_info_buffer``: each one's Monitor return,
+    length and time; ``ep_success_buffer``), what ``rollout/ep_rew_mean``, ``ep_len_mean``
+    and ``success_rate`` average, as plain JSON; None before the first ``learn``. SB3 saves
+    them in its zip only cloudpickled, which :func:`load_model_checkpoint` never reads."""
+    if model.ep_info_buffer is None or model.ep_success_buffer is None:
+        return None
+    infos = [
+        {str(key): value.item() if isinstance(value, np.generic) else value
+         for key, value in info.items() if isinstance(value, int | float | np.number)}
+        for info in model.ep_info_buffer
+    ]  # fmt: skip
+    return {"infos": infos, "successes": [bool(success) for success in model.ep_success_buffer]}
+
+
+def restore_episode_window(model: BaseAlgorithm, window: Any, pointer: Path) -> None:
+    """Put :func:`episode_window`'s lists back, so a resumed run's rollout statistics
+    average over the same last episodes as an uninterrupted run's, not over the few since
+    the resume; ``learn(reset_num_timesteps=False)`` keeps them. ``pointer``: the file
+    they came from, named when they are damaged."""
+    from collections import deque
+
+    def number(value: Any) -> bool:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+
+    valid = (
+        isinstance(window, dict)
+        and isinstance(window.get("infos"), list)
+        and isinstance(window.get("successes"), list)
+        and all(
+            isinstance(info, dict) and all(number(value) for value in info.values())
+            for info in window["infos"]
+        )
+        and all(isinstance(success, bool) for success in window["successes"])
+    )
+    if not valid:
+        raise damaged_checkpoint_error(pointer, "its episode window is not lists of numbers")
+    size = model._stats_window_size  # SB3's stats_window_size, not exposed otherwise
+    model.ep_info_buffer = deque(window["infos"], maxlen=size)
+    model.ep_success_buffer = deque(window["successes"], maxlen=size)
+
+
 def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Path:
     """Model, VecNormalize statistics and an off-policy model's replay buffer
     (:mod:`src.rl.replay_buffer`) at the current step, then ``latest.json``
-    pointing at them: every file is written atomically and the pointer last, so a run
-    killed at any moment leaves a complete previous checkpoint to resume from. The
-    checkpoint before it stays too, ``previous.json`` pointing at it: the way back when a
-    file of the latest is damaged later (a full disk, a broken copy)."""
+    pointing at them and holding :func:`episode_window`: every file is written atomically
+    and the pointer last, so a run killed at any moment leaves a complete previous
+    checkpoint to resume from. The checkpoint before it stays too, ``previous.json``
+    pointing at it: the way back when a file of the latest is damaged later (a full disk,
+    a broken copy)."""
     directory = Path(run_dir) / CHECKPOINT_DIR
     step = model.num_timesteps
     model_path = directory / f"model_{step:09d}.zip"
@@ -423,6 +466,9 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Pa
         buffer_path = directory / f"replay_buffer_{step:09d}.npz"
         save_replay_buffer(model.replay_buffer, buffer_path)
         entry["replay_buffer"] = buffer_path.name
+    window = episode_window(model)
+    if window is not None:
+        entry["episodes"] = window
     latest, previous = directory / LATEST_CHECKPOINT, directory / PREVIOUS_CHECKPOINT
     if latest.is_file():
         last = json.loads(latest.read_text())

@@ -55,6 +55,7 @@ from src.rl.callbacks import (
     load_model_checkpoint,
     load_normalization,
     record_run_commit,
+    restore_episode_window,
 )
 from src.rl.config import ExperimentConfig, parse_config
 from src.rl.policies import FlattenDictExtractor
@@ -182,7 +183,8 @@ def resume_model(
 ) -> BaseAlgorithm:
     """The run's model, built from ``config``, in the state of ``checkpoint``
     (:func:`load_latest_checkpoint`'s entry; :func:`load_model_checkpoint`: nothing is
-    unpickled), an off-policy model with its replay buffer. The algorithm's
+    unpickled), with the window of last episodes that its rollout statistics average,
+    an off-policy model with its replay buffer. The algorithm's
     hyperparameters must be the checkpoint's: a run trained half with one setting and
     half with another is no run of either."""
     path = checkpoint["model"]
@@ -198,6 +200,8 @@ def resume_model(
             f"{path} was trained with other hyperparameters ({'; '.join(changed)}); resume "
             "with the run's own settings, or start a new run with another --output_dir"
         )
+    if "episodes" in checkpoint:  # absent from checkpoints of older versions
+        restore_episode_window(model, checkpoint["episodes"], path.parent / LATEST_CHECKPOINT)
     if config.algo == "sac":
         if "replay_buffer" in checkpoint:
             try:

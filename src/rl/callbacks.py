@@ -16,6 +16,7 @@ import pickle
 import time
 import zipfile
 import zlib
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -401,6 +402,11 @@ def _files(entry: Mapping[str, Any]) -> set[str]:
     return {entry["model"], *(entry[key] for key in CHECKPOINT_EXTRAS if key in entry)}
 
 
+def _is_number(value: Any) -> bool:
+    """An int or float (NumPy's too), not a bool: what an episode's Monitor info holds."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+
+
 def episode_window(model: BaseAlgorithm) -> dict[str, list] | None:
     """SB3's window of the last episodes (``ep_info_buffer``: each one's Monitor return,
     length and time; ``ep_success_buffer``), what ``rollout/ep_rew_mean``, ``ep_len_mean``
@@ -410,7 +416,7 @@ def episode_window(model: BaseAlgorithm) -> dict[str, list] | None:
         return None
     infos = [
         {str(key): value.item() if isinstance(value, np.generic) else value
-         for key, value in info.items() if isinstance(value, int | float | np.number)}
+         for key, value in info.items() if _is_number(value)}
         for info in model.ep_info_buffer
     ]  # fmt: skip
     return {"infos": infos, "successes": [bool(success) for success in model.ep_success_buffer]}
@@ -421,17 +427,12 @@ def restore_episode_window(model: BaseAlgorithm, window: Any, pointer: Path) -> 
     average over the same last episodes as an uninterrupted run's, not over the few since
     the resume; ``learn(reset_num_timesteps=False)`` keeps them. ``pointer``: the file
     they came from, named when they are damaged."""
-    from collections import deque
-
-    def number(value: Any) -> bool:
-        return isinstance(value, int | float) and not isinstance(value, bool)
-
     valid = (
         isinstance(window, dict)
         and isinstance(window.get("infos"), list)
         and isinstance(window.get("successes"), list)
         and all(
-            isinstance(info, dict) and all(number(value) for value in info.values())
+            isinstance(info, dict) and all(_is_number(value) for value in info.values())
             for info in window["infos"]
         )
         and all(isinstance(success, bool) for success in window["successes"])

@@ -156,7 +156,7 @@ def test_resume_keeps_the_window_of_last_episodes(tiny_models, tmp_path):
     assert main(args) == 0
     pointer = run_dir / "checkpoints" / "latest.json"
     before = json.loads(pointer.read_text())["episodes"]
-    assert [info["l"] for info in before["infos"]] == [8, 8, 8, 8]  # 32 steps, 8 a episode
+    assert [info["l"] for info in before["infos"]] == [8, 8, 8, 8]  # 32 steps of 8-step episodes
     assert len(before["successes"]) == 4
     assert main([*args, "--total_timesteps", "64", "--resume", "true"]) == 0
     after = json.loads(pointer.read_text())["episodes"]

@@ -30,7 +30,6 @@ import argparse
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from src.kitchen.expert import KitchenExpert
 from src.rl.callbacks import Episodes, play_episodes
@@ -67,48 +66,26 @@ class _Scripted:
         return np.clip(self.draws.normal(size=(1, *self.shape)), -1, 1), state
 
 
-class _RewardLog(VecEnvWrapper):
-    """Keeps the first env's reward at every step, one list per finished episode."""
-
-    def __init__(self, venv):
-        super().__init__(venv)
-        self.episodes: list[list[float]] = []
-        self._current: list[float] = []
-
-    def reset(self):
-        self._current = []
-        return self.venv.reset()
-
-    def step_wait(self):
-        observations, rewards, dones, infos = self.venv.step_wait()
-        self._current.append(float(rewards[0]))
-        if dones[0]:
-            self.episodes.append(self._current)
-            self._current = []
-        return observations, rewards, dones, infos
-
-
-def _play(model, env, episodes: int, seed: int, deterministic: bool = False):
-    logged = _RewardLog(env)
-    played = play_episodes(model, logged, episodes, seed, deterministic)
+def _play(model, env, episodes: int, seed: int, deterministic: bool = False) -> Episodes:
+    played = play_episodes(model, env, episodes, seed, deterministic)
     env.close()
-    return played, logged.episodes
+    return played
 
 
-def _row(name: str, played: Episodes, rewards: list[list[float]], first: int) -> dict:
+def _row(name: str, played: Episodes, first: int) -> dict:
     per_step = np.asarray(played.returns) / np.asarray(played.lengths)
     return {
         "behaviour": name,
         "episodes": len(played.successes),
         "success": float(np.mean(played.successes)),
         "return": float(np.mean(played.returns)),
-        "reward_per_step": float(np.sum(played.returns) / np.sum(played.lengths)),
+        "reward_per_step": played.reward_per_step,
         # The spread over episodes, to see whether two behaviours' figures overlap.
         "per_step_min": float(per_step.min()),
         "per_step_max": float(per_step.max()),
         # Over the same stretch of every episode (from the same initial states): the
         # steps the expert needs at least (all of an episode that ended sooner).
-        "per_step_first": float(np.mean([np.mean(episode[:first]) for episode in rewards])),
+        "per_step_first": float(np.mean([np.mean(episode[:first]) for episode in played.rewards])),
         "length": float(np.mean(played.lengths)),
     }
 
@@ -155,8 +132,8 @@ def main() -> None:
         deterministic = args.deterministic == "true"
         played[policy] = _play(model, env, args.episodes, args.seed, deterministic)
         print(f"{policy}: done", flush=True)
-    first = min(played["expert"][0].lengths)
-    rows = [_row(name, episodes, rewards, first) for name, (episodes, rewards) in played.items()]
+    first = min(played["expert"].lengths)
+    rows = [_row(name, episodes, first) for name, episodes in played.items()]
     summary = {"config": args.config, "seed": args.seed, "first_steps": first, "rows": rows}
     columns = [
         "behaviour",

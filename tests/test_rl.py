@@ -639,7 +639,9 @@ def test_play_episodes_sums_the_env_reward_and_passes_episode_starts():
 
     recorder = Recorder()
     played = play_episodes(recorder, DummyVecEnv([Countdown]), episodes=2, seed=0)
+    assert played.rewards == [[1.0, 2.0, 3.0]] * 2
     assert played.returns == [6.0, 6.0] and played.sparse_returns == [1.0, 1.0]
+    assert played.reward_per_step == 2.0
     assert played.lengths == [3, 3] and played.successes == [1.0, 1.0]
     assert recorder.starts == [True, False, False, True, False, False]
     assert recorder.states == [None, 0, 1, 2, 3, 4]  # what predict returned, passed back

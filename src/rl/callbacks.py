@@ -139,12 +139,25 @@ class Episodes:
 
     successes: list[float] = field(default_factory=list)
     sparse_returns: list[float] = field(default_factory=list)
-    # The env's own reward summed: what the policy was trained on (the pixel reward for
-    # DreamerKitchen-v0's default), unnormalised, as the evaluation env's VecNormalize
-    # leaves rewards alone.
-    returns: list[float] = field(default_factory=list)
-    lengths: list[int] = field(default_factory=list)
+    # The env's own reward at every step: what the policy was trained on (the pixel
+    # reward for DreamerKitchen-v0's default), unnormalised, as the evaluation env's
+    # VecNormalize leaves rewards alone.
+    rewards: list[list[float]] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def returns(self) -> list[float]:
+        return [float(sum(episode)) for episode in self.rewards]
+
+    @property
+    def lengths(self) -> list[int]:
+        return [len(episode) for episode in self.rewards]
+
+    @property
+    def reward_per_step(self) -> float:
+        """The env reward over all steps of all episodes: episodes that succeed end
+        early, so returns over different lengths do not compare, and this does."""
+        return float(np.sum(self.returns) / np.sum(self.lengths))
 
 
 def play_episodes(
@@ -167,25 +180,23 @@ def play_episodes(
     if record(0, 0):
         played.frames.append(_render(env))
     state, episode_start = None, np.ones(env.num_envs, dtype=bool)
-    sparse_return, episode_return, length = 0.0, 0.0, 0
+    sparse_return, rewards = 0.0, []
     while len(played.successes) < episodes:
         action, state = model.predict(
             observation, state=state, episode_start=episode_start, deterministic=deterministic
         )
-        observation, rewards, dones, infos = env.step(action)
+        observation, step_rewards, dones, infos = env.step(action)
         episode_start = dones
         sparse_return += float(infos[0].get("sparse_reward", 0.0))
-        episode_return += float(rewards[0])
-        length += 1
+        rewards.append(float(step_rewards[0]))
         if dones[0]:  # the env has reset; its view belongs to the next episode
             played.successes.append(float(infos[0]["is_success"]))
             played.sparse_returns.append(sparse_return)
-            played.returns.append(episode_return)
-            played.lengths.append(length)
-            sparse_return, episode_return, length = 0.0, 0.0, 0
+            played.rewards.append(rewards)
+            sparse_return, rewards = 0.0, []
             if len(played.successes) < episodes and record(len(played.successes), 0):
                 played.frames.append(_render(env))
-        elif record(len(played.successes), length):
+        elif record(len(played.successes), len(rewards)):
             played.frames.append(_render(env))
     return played
 

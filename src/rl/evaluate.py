@@ -156,7 +156,7 @@ def evaluate_policy(
         "success_rate": float(np.mean(played.successes)),
         "sparse_return": float(np.mean(played.sparse_returns)),
         "return": float(np.mean(played.returns)),
-        "reward_per_step": float(np.sum(played.returns) / np.sum(played.lengths)),
+        "reward_per_step": played.reward_per_step,
         "episode_length": float(np.mean(played.lengths)),
         "gif": str(gif) if gif is not None else None,
     }

@@ -139,12 +139,20 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
         "previous.json",
     ]
     # The code of each start, from the step it started at; the refused start left none.
-    from src.rl.callbacks import RUN_COMMITS, read_run_commits
+    from src.rl.callbacks import (
+        RUN_COMMITS,
+        describe_run_starts,
+        read_run_commits,
+        read_run_starts,
+    )
     from src.utils.provenance import git_commit
 
     starts = (run_dir / RUN_COMMITS).read_text().splitlines()
     assert [line.split(" ", 1) for line in starts] == [["0", git_commit()], ["32", git_commit()]]
     assert read_run_commits(run_dir) == [git_commit()]
+    assert describe_run_starts(read_run_starts(run_dir)) == (
+        f"{git_commit()} then {git_commit()} from step 32"
+    )
 
 
 def test_resume_keeps_the_window_of_last_episodes(tiny_models, tmp_path):
@@ -291,15 +299,26 @@ def test_sac_checkpoint_without_a_replay_buffer_refills_it(tiny_models, tmp_path
 
 
 def test_run_commits_leave_out_starts_that_a_later_start_replaced(tmp_path):
-    from src.rl.callbacks import RUN_COMMITS, read_run_commits
+    from src.rl.callbacks import (
+        RUN_COMMITS,
+        describe_run_starts,
+        read_run_commits,
+        read_run_starts,
+    )
 
     # b, c and e trained from 20k and 30k, but d resumed at 10k (from an older
     # checkpoint) and redid their steps; what is kept is a's 0–10k, d's, then a's again.
     starts = ["0 a", "20000 b", "20000 c", "30000 e", "10000 d", "40000 a"]
     (tmp_path / RUN_COMMITS).write_text("\n".join(starts) + "\n")
     assert read_run_commits(tmp_path) == ["a", "d"]
+    assert read_run_starts(tmp_path) == [(0, "a"), (10000, "d"), (40000, "a")]
+    # commit.txt's line shows every resume, also one that went on with the same code.
+    assert describe_run_starts(read_run_starts(tmp_path)) == (
+        "a then d from step 10000 then a from step 40000"
+    )
     (tmp_path / RUN_COMMITS).write_text("0 x (with uncommitted changes)\n0 y\n")
     assert read_run_commits(tmp_path) == ["y"]
+    assert describe_run_starts(read_run_starts(tmp_path)) == "y"
 
 
 def test_resumed_evaluations_csv_drops_rows_past_the_checkpoint(tiny_models, tmp_path):

@@ -76,11 +76,11 @@ def record_run_commit(run_dir: Path, step: int) -> None:
         tmp.write_text(f"{before}{step} {git_commit()}\n")
 
 
-def read_run_commits(run_dir: Path) -> list[str]:
-    """The distinct commits the run's training comes from, in order ([] when it recorded
-    none). A start that a later start replaced, by resuming from a step at or before
-    its own (a run killed before its first checkpoint starts again from 0), trained
-    nothing that was kept, and is left out."""
+def read_run_starts(run_dir: Path) -> list[tuple[int, str]]:
+    """The starts of the run whose training was kept, in order: (the step it started
+    from, its commit); [] when it recorded none. A start that a later start replaced, by
+    resuming from a step at or before its own (a run killed before its first checkpoint
+    starts again from 0), trained nothing that was kept, and is left out."""
     path = run_dir / RUN_COMMITS
     if not path.is_file():
         return []
@@ -88,9 +88,24 @@ def read_run_commits(run_dir: Path) -> list[str]:
     kept, replaced_from = [], math.inf
     for step, commit in reversed(starts):
         if int(step) < replaced_from:
-            kept.append(commit)
+            kept.append((int(step), commit))
             replaced_from = int(step)
-    return list(dict.fromkeys(reversed(kept)))
+    return kept[::-1]
+
+
+def read_run_commits(run_dir: Path) -> list[str]:
+    """The distinct commits the run's kept training comes from, in order."""
+    return list(dict.fromkeys(commit for _, commit in read_run_starts(run_dir)))
+
+
+def describe_run_starts(starts: list[tuple[int, str]]) -> str:
+    """One line for a run's provenance: its commit, and for each resume the commit it
+    went on with and the step it resumed from, so a resumed run shows as one even when
+    it went on with the same code ("<a> then <a> from step 8192")."""
+    return " then ".join(
+        commit if index == 0 and step == 0 else f"{commit} from step {step}"
+        for index, (step, commit) in enumerate(starts)
+    )
 
 
 class RunClock:

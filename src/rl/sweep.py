@@ -45,7 +45,12 @@ from typing import Any
 
 from jsonargparse import ActionConfigFile, ArgumentError, ArgumentParser
 
-from src.rl.callbacks import load_latest_checkpoint, read_evaluations, read_run_commits
+from src.rl.callbacks import (
+    describe_run_starts,
+    load_latest_checkpoint,
+    read_evaluations,
+    read_run_starts,
+)
 from src.rl.config import parse_config
 from src.utils.io import atomic_path
 from src.utils.report import format_table
@@ -222,9 +227,9 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
     commits = _read_commits(out / COMMITS)
     for trial in finished:
         name = f"{trial.variant}/seed{trial.seed}"
-        recorded = read_run_commits(trial.run_dir)
+        recorded = read_run_starts(trial.run_dir)
         if recorded:
-            commits[name] = " then ".join(recorded)
+            commits[name] = describe_run_starts(recorded)
         else:  # committed earlier (kept), or a run from before runs recorded their code
             commits.setdefault(name, "unknown (the run did not record it)")
     with atomic_path(out / COMMITS) as tmp:

@@ -1,0 +1,80 @@
+"""Do a run's first training episodes foretell whether it learns the task? The README's
+early-success check, from the committed per-run CSVs of a study:
+
+    python scripts/early_success.py [--results results/figure4] [--learned 0.1]
+
+Each run's training-rollout success (SB3's ``rollout/success_rate``: the last 100
+training episodes, sampled actions) at its first evaluation (16,384 steps in
+Figure 4), its highest, and at its last evaluation; "learned" is a last figure of at
+least ``--learned`` (the default 0.1 falls in the gap between the Figure 4 runs that
+learned kettle and those that did not: README, "Does dreaming help?"). Prints one row
+per variant (runs that learned, of how many), then one row per run sorted by the early
+figure, so the table shows where the runs that learned and those that did not part,
+then one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from src.rl.callbacks import read_evaluations
+from src.rl.compare import ROLLOUT_SUCCESS
+from src.utils.report import emit_report, format_table
+
+
+def run_rows(results: Path, learned: float) -> list[dict]:
+    """One row per ``runs/<variant>/seed<k>.csv`` under ``results``."""
+    rows = []
+    for path in sorted((results / "runs").glob("*/seed*.csv")):
+        evaluations = read_evaluations(path)
+        if not evaluations or ROLLOUT_SUCCESS not in evaluations[0]:
+            raise SystemExit(f"error: {path} has no {ROLLOUT_SUCCESS} column")
+        rollout = [row[ROLLOUT_SUCCESS] for row in evaluations]
+        rows.append(
+            {
+                "variant": path.parent.name,
+                "seed": int(path.stem.removeprefix("seed")),
+                "early_step": evaluations[0]["step"],
+                "early": rollout[0],
+                "highest": max(rollout),
+                "last": rollout[-1],
+                "learned": rollout[-1] >= learned,
+            }
+        )
+    return sorted(rows, key=lambda row: (row["early"], row["variant"], row["seed"]))
+
+
+def variant_rows(runs: list[dict]) -> list[dict]:
+    variants = dict.fromkeys(row["variant"] for row in sorted(runs, key=lambda r: r["variant"]))
+    return [
+        {
+            "variant": variant,
+            "learned": sum(r["learned"] for r in runs if r["variant"] == variant),
+            "runs": sum(r["variant"] == variant for r in runs),
+        }
+        for variant in variants
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--results", type=Path, default=Path("results/figure4"))
+    parser.add_argument("--learned", type=float, default=0.1)
+    args = parser.parse_args()
+    if not (args.results / "runs").is_dir():
+        raise SystemExit(
+            f"error: {args.results / 'runs'} does not exist; pass --results of a study "
+            "that `sweep` wrote (it holds runs/<variant>/seed<k>.csv)"
+        )
+    runs = run_rows(args.results, args.learned)
+    if not runs:
+        raise SystemExit(f"error: no per-run CSVs in {args.results / 'runs'}")
+    variants = variant_rows(runs)
+    print(format_table(variants, ["variant", "learned", "runs"]), end="\n\n", flush=True)
+    summary = {"results": str(args.results), "learned_at": args.learned, "variants": variants}
+    emit_report({**summary, "runs": runs}, runs, list(runs[0]))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,53 @@
+"""scripts/early_success.py: the README's early-success table from a study's CSVs."""
+
+import csv
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).parents[1] / "scripts" / "early_success.py"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("early_success", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _write_run(results: Path, variant: str, seed: int, rollout: list[float]) -> None:
+    path = results / "runs" / variant / f"seed{seed}.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    columns = ["step", "success_rate", "sparse_return", "episode_length", "wall_clock_s"]
+    with path.open("w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow([*columns, "rollout_success_rate"])
+        for index, value in enumerate(rollout):
+            writer.writerow([16 * (index + 1), 0.0, 0.0, 280.0, 1.0, value])
+
+
+def test_the_table_sorts_runs_by_early_success_and_counts_who_learned(
+    tmp_path, monkeypatch, capsys
+):
+    _write_run(tmp_path, "a", 0, [0.3, 0.9, 0.5])  # early, learned
+    _write_run(tmp_path, "a", 1, [0.0, 0.05, 0.02])  # never
+    _write_run(tmp_path, "b", 0, [0.01, 0.4, 0.1])  # late, learned at the threshold
+    monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
+    _script().main()
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert [(r["variant"], r["seed"]) for r in report["runs"]] == [("a", 1), ("b", 0), ("a", 0)]
+    assert [r["learned"] for r in report["runs"]] == [False, True, True]
+    assert [(r["early"], r["highest"], r["last"]) for r in report["runs"]][2] == (0.3, 0.9, 0.5)
+    assert report["variants"] == [
+        {"variant": "a", "learned": 1, "runs": 2},
+        {"variant": "b", "learned": 1, "runs": 1},
+    ]
+
+
+def test_a_folder_without_runs_is_a_one_line_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
+    with pytest.raises(SystemExit, match="does not exist; pass --results"):
+        _script().main()

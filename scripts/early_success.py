@@ -27,7 +27,10 @@ def run_rows(results: Path, learned: float) -> list[dict]:
     """One row per ``runs/<variant>/seed<k>.csv`` under ``results``."""
     rows = []
     for path in sorted((results / "runs").glob("*/seed*.csv")):
-        evaluations = read_evaluations(path)
+        try:
+            evaluations = read_evaluations(path)
+        except (KeyError, ValueError) as error:  # a cell that is not a number, a bad header
+            raise SystemExit(f"error: {path} is not a per-run CSV of `sweep` ({error})") from None
         if not evaluations or ROLLOUT_SUCCESS not in evaluations[0]:
             raise SystemExit(f"error: {path} has no {ROLLOUT_SUCCESS} column")
         rollout = [row[ROLLOUT_SUCCESS] for row in evaluations]

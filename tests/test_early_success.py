@@ -51,3 +51,12 @@ def test_a_folder_without_runs_is_a_one_line_error(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
     with pytest.raises(SystemExit, match="does not exist; pass --results"):
         _script().main()
+
+
+def test_a_damaged_csv_is_a_one_line_error_naming_it(tmp_path, monkeypatch):
+    _write_run(tmp_path, "a", 0, [0.3])
+    path = tmp_path / "runs" / "a" / "seed0.csv"
+    path.write_text(path.read_text().replace("0.3", "n/a"))
+    monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
+    with pytest.raises(SystemExit, match="seed0.csv is not a per-run CSV"):
+        _script().main()

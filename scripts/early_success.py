@@ -49,14 +49,13 @@ def run_rows(results: Path, learned: float) -> list[dict]:
 
 
 def variant_rows(runs: list[dict]) -> list[dict]:
-    variants = dict.fromkeys(row["variant"] for row in sorted(runs, key=lambda r: r["variant"]))
     return [
         {
             "variant": variant,
             "learned": sum(r["learned"] for r in runs if r["variant"] == variant),
             "runs": sum(r["variant"] == variant for r in runs),
         }
-        for variant in variants
+        for variant in sorted({r["variant"] for r in runs})
     ]
 
 

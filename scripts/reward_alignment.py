@@ -12,7 +12,9 @@ Every behaviour plays the same seeded episodes of the config's evaluation env (t
 - ``still``: the zero action (each joint servo holds where it is);
 - ``random``: N(0, 1) actions clipped to the bounds, what a freshly initialised PPO
   policy does (mean ≈ 0, std 1);
-- each ``--policies`` entry: a saved policy (a run directory or a model .zip).
+- each ``--policies`` entry: a saved policy (a run directory or a model .zip), scored by
+  the config's reward whatever reward it trained on (``ppo_dreamer_input``'s sparse, say):
+  the reward changes nothing a policy sees, so it acts as in its own env.
 
 Prints one row per behaviour: success rate, the env reward summed per episode
 (``return``), that reward per step over all steps (episodes that succeed end early, so
@@ -117,9 +119,12 @@ def main() -> None:
         actor = _Scripted(env, kind, args.seed, config.env.tasks)
         played[kind] = _play(actor, env, args.episodes, args.seed)
         print(f"{kind}: done", flush=True)
+    reward_type = config.env.kwargs.get("reward_type")
     for policy in args.policies:
         try:
-            model, env, experiment, _ = load_policy(Path(policy), args.seed)
+            # Scored by the config's reward, whatever reward the policy trained on.
+            loaded = load_policy(Path(policy), args.seed, reward_type=reward_type)
+            model, env, experiment, _ = loaded
         except ValueError as error:  # a missing file, a config that does not fit
             raise SystemExit(f"error: {error}") from None
         if (experiment.env.id, experiment.env.kwargs) != (config.env.id, config.env.kwargs):
@@ -127,7 +132,8 @@ def main() -> None:
             raise SystemExit(
                 f"error: {policy} was trained in another env than {args.config} "
                 f"({experiment.env.id} {experiment.env.kwargs} against {config.env.id} "
-                f"{config.env.kwargs}), so its reward is another; pass --config of its variant"
+                f"{config.env.kwargs}), so it would act on other frames or rewards; "
+                "pass --config of its variant"
             )
         deterministic = args.deterministic == "true"
         played[policy] = _play(model, env, args.episodes, args.seed, deterministic)

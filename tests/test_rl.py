@@ -578,6 +578,21 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
     # 8th ends it), current | subgoal side by side, upscaled 2x.
     assert iio.imread(gif).shape == (8, 64, 128, 3)
 
+    # Scored by another reward: the same policy acting on the same frames, so the same
+    # episodes, now paid the sparse kitchen reward instead of the pixel distance.
+    from src.rl.callbacks import play_episodes
+
+    model, env, experiment, _ = evaluate.load_policy(run_dir, 3, reward_type="sparse")
+    assert experiment.env.kwargs["reward_type"] == "sparse"
+    played = play_episodes(model, env, 2, 3, deterministic=True)
+    env.close()
+    assert np.mean(played.successes) == report["success_rate"]
+    assert played.returns == pytest.approx(played.sparse_returns)
+    assert np.mean(played.sparse_returns) == pytest.approx(report["sparse_return"])
+    state_config = Path(__file__).parents[1] / "configs" / "rl" / "ppo_state.yaml"
+    with pytest.raises(ValueError, match="FrankaKitchen-v1, which has no reward_type"):
+        evaluate.load_policy(run_dir, 3, config=state_config, reward_type="sparse")
+
     # Exported: <name>.zip (the policy alone) beside <name>.yaml and <name>.npz; the
     # same score as the checkpoint it comes from.
     from src.rl import export_policy

@@ -32,7 +32,7 @@ from src.rl.callbacks import (
     load_model_checkpoint,
     play_episodes,
 )
-from src.rl.config import ExperimentConfig, parse_config
+from src.rl.config import DREAMER_KITCHEN_ID, ExperimentConfig, parse_config
 from src.rl.train import EVAL_SEED_OFFSET, build_model, make_env
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
@@ -74,14 +74,23 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
 
 
 def load_policy(
-    policy: Path, seed: int, config: Path | None = None
+    policy: Path, seed: int, config: Path | None = None, reward_type: str | None = None
 ) -> tuple[BaseAlgorithm, VecEnv, ExperimentConfig, Path]:
     """The saved ``policy`` ready to act: (model, its evaluation env seeded with ``seed``,
     its config, the model zip). The model is built from the config and filled with the
     zip's policy weights: a policy file someone handed over runs no code when it is
-    loaded (SB3's own ``.load`` unpickles). ``ValueError`` names what is missing or wrong."""
+    loaded (SB3's own ``.load`` unpickles). ``reward_type`` scores it by another of
+    DreamerKitchen-v0's rewards than it trained on: the reward changes nothing the policy
+    sees, so it acts as in its own env. ``ValueError`` names what is missing or wrong."""
     model_path, config_path, normalization = policy_files(Path(policy), config)
     experiment, _ = parse_config(["--config", str(config_path)])
+    if reward_type is not None:
+        if experiment.env.id != DREAMER_KITCHEN_ID:
+            raise ValueError(
+                f"{config_path} trains in {experiment.env.id}, which has no reward_type; "
+                f"only a {DREAMER_KITCHEN_ID} policy can be scored by another reward"
+            )
+        experiment.env.kwargs = {**experiment.env.kwargs, "reward_type": reward_type}
     if experiment.env.normalize and normalization is None:
         raise ValueError(
             f"{config_path} trains with VecNormalize but {policy} has no saved "

@@ -39,11 +39,7 @@ def _smoke_rl_args(tmp_path: Path, seed: int, total: int) -> list[str]:
 
 
 def _config(tmp_path: Path, *extra: str) -> sweep.SweepConfig:
-    parser = sweep.build_parser()
-    namespace = parser.parse_args(_sweep_args(tmp_path, *extra))
-    namespace.pop("config")
-    namespace.pop("address")
-    return sweep.SweepConfig(**vars(parser.instantiate(namespace)))
+    return sweep.parse(_sweep_args(tmp_path, *extra))[0]
 
 
 def _checkpoint_step(run_dir: Path) -> int:
@@ -108,6 +104,22 @@ def test_a_bad_key_fails_before_ray_starts(extra, message, tmp_path, capsys, mon
     assert sweep.main(_sweep_args(tmp_path, *extra)) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "runs").exists()
+
+
+def test_status_prints_where_each_trial_stands_and_runs_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    directory = tmp_path / "runs" / "ppo_state" / "seed0" / "checkpoints"
+    directory.mkdir(parents=True)
+    (directory / "latest.json").write_text(json.dumps({"step": 16, "model": "m.zip"}))
+    before = sorted(tmp_path.rglob("*"))
+
+    assert sweep.main(_sweep_args(tmp_path, "--status")) == 0
+    rows = [line for line in capsys.readouterr().out.splitlines() if "| ppo_state" in line]
+    assert [row.split("|")[3:5] for row in rows] == [
+        [" resume ", " 16/32     "],
+        [" new    ", " 0/32      "],
+    ]
+    assert sorted(tmp_path.rglob("*")) == before  # no results, no run directory, no Ray
 
 
 def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch, capsys):

@@ -1,5 +1,5 @@
-"""``python -m src.cli sweep --config configs/sweeps/<name>.yaml [--address ADDR]``: a
-study of (variant × seed) training runs on Ray Tune, then ``compare``.
+"""``python -m src.cli sweep --config configs/sweeps/<name>.yaml [--address ADDR] [--status]``:
+a study of (variant × seed) training runs on Ray Tune, then ``compare``.
 
 Read :func:`main` top to bottom. One YAML names the study, its variants (``rl`` configs)
 and seeds, the step budget and the overrides. Each (variant, seed) is one Tune trial that
@@ -9,6 +9,10 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
 - **Rerunning is safe.** A trial whose run has reached ``total_timesteps`` (its latest
   checkpoint says so) is skipped; an interrupted one resumes from its last checkpoint
   (``rl --resume true``). A sweep can so span several sessions or machines.
+- **Where it stands.** ``--status`` prints each trial's status (``finished``, ``resume``
+  from the step of its last checkpoint, or ``new``) and exits before Ray starts, writing
+  nothing: a sweep that spans sessions can be read without running it, or beside it
+  (a trial in progress shows as ``resume`` at its last checkpoint).
 - **Where it runs.** By default the command starts a local Ray with one CPU per core and
   runs as many trials at once as ``cpus_per_trial`` allows. ``--address`` joins an
   existing cluster instead: ``ray start --head`` on one host, ``ray start --address
@@ -43,7 +47,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from jsonargparse import ActionConfigFile, ArgumentError, ArgumentParser
+from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentParser
 
 from src.rl.callbacks import (
     describe_run_starts,
@@ -125,6 +129,13 @@ def build_parser() -> ArgumentParser:
     parser.add_class_arguments(SweepConfig)
     parser.add_argument(
         "--address", type=str | None, default=None, help="an existing Ray cluster to join"
+    )
+    parser.add_argument(
+        "--status",
+        action=ActionYesNo,
+        default=False,
+        help="print each trial's status and the step of its last checkpoint, then exit: "
+        "nothing runs and nothing is written (safe beside a running sweep)",
     )
     return parser
 
@@ -358,13 +369,20 @@ def _print_trials(trials: list[Trial], total: int) -> None:
     print(format_table(rows, ["variant", "seed", "status", "env_steps", "run"]), flush=True)
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse(argv: list[str] | None) -> tuple[SweepConfig, Any, dict[str, Any]]:
+    """(the sweep config, the namespace it came from, for ``sweep.yaml``, and the
+    command's own options: ``address`` and ``status``); ``ArgumentError`` on a bad key."""
     parser = build_parser()
+    namespace = parser.parse_args(argv)
+    namespace.pop("config", None)
+    options = {key: namespace.pop(key) for key in ("address", "status")}
+    return SweepConfig(**vars(parser.instantiate(namespace))), namespace, options
+
+
+def main(argv: list[str] | None = None) -> int:
     try:
-        namespace = parser.parse_args(argv)
-        namespace.pop("config", None)
-        address = namespace.pop("address")
-        config = SweepConfig(**vars(parser.instantiate(namespace)))
+        config, namespace, options = parse(argv)
+        address, status_only = options["address"], options["status"]
         cores = os.cpu_count() or 1
         # Tune would wait forever for a trial that the local Ray cannot hold.
         if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
@@ -374,10 +392,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     _print_trials(trials, config.total_timesteps)
+    if status_only:
+        return 0
 
     pending = [trial for trial in trials if trial.status != "finished"]
     by_name = {f"{trial.variant}_seed{trial.seed}": trial for trial in pending}
-    sweep_yaml = parser.dump(namespace)
+    sweep_yaml = build_parser().dump(namespace)
 
     def trial_done(name: str) -> None:
         trial = by_name[name]

@@ -638,6 +638,50 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
     assert "expected a path ending in .zip" in capsys.readouterr().err
 
 
+def test_reward_alignment_pays_every_policy_the_configs_reward(
+    tiny_models, tmp_path, monkeypatch, capsys
+):
+    import importlib.util
+    import sys
+
+    import yaml
+
+    # A policy trained on the sparse reward, scored by the pixel reward of the same env.
+    run_dir = tmp_path / "ppo_dreamer_input" / "seed0"
+    assert main([*_overrides("ppo_dreamer_input", tiny_models), "--output_dir", str(run_dir)]) == 0
+    capsys.readouterr()
+    own = yaml.safe_load((run_dir / "config.yaml").read_text())
+    assert own["env"]["kwargs"]["reward_type"] == "sparse"
+
+    def config_with(**kwargs) -> str:
+        changed = {**own, "env": {**own["env"], "kwargs": {**own["env"]["kwargs"], **kwargs}}}
+        path = tmp_path / f"{'_'.join(kwargs)}.yaml"
+        path.write_text(yaml.safe_dump(changed))
+        return str(path)
+
+    script = CONFIGS.parents[1] / "scripts" / "reward_alignment.py"
+    spec = importlib.util.spec_from_file_location("reward_alignment", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    args = ["--episodes", "1", "--seed", "3", "--policies", str(run_dir)]
+    pixel = config_with(reward_type="pixel")
+    monkeypatch.setattr(sys, "argv", [str(script), "--config", pixel, *args])
+    module.main()
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    rows = {row["behaviour"]: row for row in report["rows"]}
+    assert list(rows) == ["expert", "still", "random", str(run_dir)]
+    # Minus a pixel distance every step: below zero, where its own reward pays ≥ 0.
+    assert rows[str(run_dir)]["return"] < 0
+    assert rows[str(run_dir)]["length"] == 8
+
+    # Anything else of the env differs (here the dream's interval): it would act on other
+    # frames, so the script refuses in one line.
+    other = config_with(reward_type="pixel", goal_interval=3)
+    monkeypatch.setattr(sys, "argv", [str(script), "--config", other, *args])
+    with pytest.raises(SystemExit, match="trained in another env"):
+        module.main()
+
+
 def test_play_episodes_sums_the_env_reward_and_passes_episode_starts():
     import gymnasium as gym
     from stable_baselines3.common.vec_env import DummyVecEnv

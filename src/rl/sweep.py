@@ -369,19 +369,20 @@ def _print_trials(trials: list[Trial], total: int) -> None:
     print(format_table(rows, ["variant", "seed", "status", "env_steps", "run"]), flush=True)
 
 
-def parse(argv: list[str] | None) -> tuple[SweepConfig, Any, dict[str, Any]]:
-    """(the sweep config, the namespace it came from, for ``sweep.yaml``, and the
-    command's own options: ``address`` and ``status``); ``ArgumentError`` on a bad key."""
+def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
+    """(the sweep config, its YAML for ``sweep.yaml``, and the command's own options:
+    ``address`` and ``status``); ``ArgumentError`` on a bad key."""
     parser = build_parser()
     namespace = parser.parse_args(argv)
     namespace.pop("config", None)
     options = {key: namespace.pop(key) for key in ("address", "status")}
-    return SweepConfig(**vars(parser.instantiate(namespace))), namespace, options
+    config = SweepConfig(**vars(parser.instantiate(namespace)))
+    return config, parser.dump(namespace), options
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        config, namespace, options = parse(argv)
+        config, sweep_yaml, options = parse(argv)
         address, status_only = options["address"], options["status"]
         cores = os.cpu_count() or 1
         # Tune would wait forever for a trial that the local Ray cannot hold.
@@ -397,7 +398,6 @@ def main(argv: list[str] | None = None) -> int:
 
     pending = [trial for trial in trials if trial.status != "finished"]
     by_name = {f"{trial.variant}_seed{trial.seed}": trial for trial in pending}
-    sweep_yaml = build_parser().dump(namespace)
 
     def trial_done(name: str) -> None:
         trial = by_name[name]

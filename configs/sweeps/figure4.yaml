@@ -25,7 +25,7 @@ total_timesteps: 150000
 variants:
   # Trials run stage by stage, and seed by seed within a stage, in this order. Stage 0 is
   # the main question (the paper's three PPO curves), so it gets its 5 seeds first; the
-  # ablations (stage 1) and the off-policy pair (stage 2) follow. A sac_her_dreamer seed
+  # ablations (stage 1) and the off-policy pair (stages 2, 3) follow. A sac_her_dreamer seed
   # costs ≈ 7 h here, about 4 rounds of stage 0 (one round, a seed of each of the three,
   # took ≈ 1 h 40 min on the free 2-core machine; README, "Does dreaming help?").
   - config: configs/rl/ppo_state.yaml
@@ -48,7 +48,10 @@ variants:
     stage: 2
   - config: configs/rl/sac_her_dreamer.yaml
     seeds: [0, 1]
-    stage: 2
+    # Its own stage, after sac_state's seeds: a sac_her_dreamer seed needs a session of
+    # its own, and a session's machine may come without runs/ (its checkpoints), so the
+    # ≈ 70 min sac_state seeds are not queued behind one.
+    stage: 3
 cpus_per_trial: 2
 output_root: runs
 results_dir: results

@@ -154,6 +154,12 @@ def test_resume_refuses_other_hyperparameters(tmp_path, capsys):
     assert rl_main(other) == 2
     assert "ppo.ent_coef 0.01 in the checkpoint, 0.5 in the config" in capsys.readouterr().err
     assert (run_dir / "config.yaml").read_text() == config  # the run keeps its own
+    # The precision of the first layers is part of how the run trained, too.
+    other = [*args, "--total_timesteps", "48", "--policy.first_layer_dtype", "bfloat16"]
+    assert rl_main([*other, "--resume", "true"]) == 2
+    err = capsys.readouterr().err
+    assert "policy.first_layer_dtype 'float32' in the checkpoint, 'bfloat16' in the config" in err
+    assert (run_dir / "config.yaml").read_text() == config
 
 
 # -- a damaged RL checkpoint -----------------------------------------------------------

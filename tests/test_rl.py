@@ -533,6 +533,58 @@ def test_her_relabelled_rewards_keep_the_sparse_term(tiny_models, monkeypatch):
     venv.close()
 
 
+def test_bfloat16_first_layers_keep_float32_weights_and_the_float32_gradient(tiny_models):
+    """policy.first_layer_dtype bfloat16 rounds the product of the layers that read the
+    features, nothing else: the weights, the state dict and the optimizers' parameters
+    are the float32 model's, and Q-values and gradients stay close to float32's."""
+    import torch
+
+    from src.rl.policies import BFloat16Linear
+
+    args = _overrides("sac_her_dreamer", tiny_models)
+    models = {}
+    for dtype in ("float32", "bfloat16"):
+        config, _ = parse_config([*args, "--policy.first_layer_dtype", dtype])
+        venv = make_env(config, 1, seed=0, evaluation=False)
+        models[dtype] = build_model(config, venv)
+        venv.close()
+    full, mixed = models["float32"].policy, models["bfloat16"].policy
+    swapped = {name for name, module in mixed.named_modules() if isinstance(module, BFloat16Linear)}
+    assert swapped == {
+        "actor.latent_pi.0",
+        *(f"{critic}.qf{k}.0" for critic in ("critic", "critic_target") for k in (0, 1)),
+    }
+    assert not any(isinstance(module, BFloat16Linear) for module in full.modules())
+    state = full.state_dict()
+    assert {key: value.dtype for key, value in mixed.state_dict().items()} == {
+        key: value.dtype for key, value in state.items()
+    }
+    mixed.load_state_dict(state)  # the same weights in both from here on
+    for module in (mixed.actor, mixed.critic):
+        held = {id(p) for group in module.optimizer.param_groups for p in group["params"]}
+        assert held == {id(p) for p in module.parameters()}
+
+    torch.manual_seed(0)
+    space = models["float32"].observation_space
+    batch = [space.sample() for _ in range(64)]
+    observations = {key: np.stack([obs[key] for obs in batch]) for key in space.spaces}
+    actions = torch.rand(64, 9) * 2 - 1
+    q_values, gradients = {}, {}
+    for dtype, policy in (("float32", full), ("bfloat16", mixed)):
+        features, _ = policy.obs_to_tensor(observations)
+        policy.critic.zero_grad()
+        q = torch.cat(policy.critic(features, actions), dim=1)
+        q.sum().backward()
+        q_values[dtype] = q.detach()
+        gradients[dtype] = torch.cat([p.grad.flatten() for p in policy.critic.parameters()])
+    error = (q_values["bfloat16"] - q_values["float32"]).abs().max()
+    assert 0 < error < 1e-2 * q_values["float32"].abs().max()  # rounded, and only a little
+    cosine = torch.nn.functional.cosine_similarity(
+        gradients["bfloat16"], gradients["float32"], dim=0
+    )
+    assert cosine > 0.999
+
+
 def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     from src.rl import bench_train
 

@@ -17,7 +17,22 @@
 # - torch_threads 2: the single env steps in the training process, so of the 2 CPUs a
 #   sweep trial holds the second would idle; torch uses it for the updates
 #   (196 → 114 ms per update, 0.58 of the time, on an idle machine:
-#   scripts/time_sac_update.py --config configs/rl/sac_her_dreamer.yaml).
+#   scripts/time_sac_update.py --config configs/rl/sac_her_dreamer.yaml
+#   --setting "--torch_threads 1 --policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
+#   --setting "--torch_threads 2 --policy.first_layer_dtype float32 --policy.optimizer_kwargs {}").
+# - first_layer_dtype bfloat16 and fused Adam: the first layer of each of the five MLPs
+#   (actor, two critics, two targets) reads the 8,251 flat inputs and does nearly all of
+#   an update's multiply-adds; in bfloat16 it runs on the CPU's AMX units, its weights,
+#   gradients and Adam state staying float32. Updates take 0.46 of the float32 time
+#   (75.0 against 164.6 ms, bfloat16 alone 0.55; 5 × 10 updates each, alternating,
+#   beside a running trial: scripts/time_sac_update.py --setting
+#   "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}" --setting ""), so
+#   a seed fits in fewer sessions. On 256 real observations with the same weights, the
+#   Q-values differ from float32's by 0.26 % of their range, the critic's and actor's
+#   gradients by 0.52 % and 0.45 % of their norms, the mean actions by ≤ 4.5e-4
+#   (tests/test_rl.py checks the Q-values and the critic's gradient on a tiny model).
+#   A CPU without bfloat16 units (AMX or AVX512-BF16) may run it slower than float32:
+#   there, pass --policy.first_layer_dtype float32.
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: sac_her_dreamer
@@ -39,6 +54,8 @@ policy:
   net_arch: {pi: [256, 256], qf: [256, 256]}
   activation: relu
   features_extractor: flatten
+  first_layer_dtype: bfloat16
+  optimizer_kwargs: {fused: true}
 sac:
   learning_rate: 3.0e-4
   buffer_size: 1000000

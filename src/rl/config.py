@@ -74,6 +74,13 @@ class PolicyConfig:
     # "default": SB3's choice (NatureCNN on each image of a Dict, which needs frames of at
     # least 36 px); "flatten": every key flattened into one vector, the paper's MLP input.
     features_extractor: Literal["default", "flatten"] = "default"
+    # "bfloat16": the first layer of each MLP (the one that reads the features) multiplies
+    # in bfloat16, its weights, gradients and optimizer state staying float32
+    # (src/rl/policies.py). For inputs of flattened frames, where that layer holds nearly
+    # all of an update's work, on CPUs with bfloat16 matrix units (AMX) or a GPU.
+    first_layer_dtype: Literal["float32", "bfloat16"] = "float32"
+    # SB3's policy_kwargs optimizer_kwargs, e.g. {fused: true} for torch's fused Adam.
+    optimizer_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass

@@ -1,10 +1,12 @@
-"""Policy parts that SB3 does not ship, chosen by ``policy.features_extractor`` in a config."""
+"""Policy parts that SB3 does not ship, chosen by the ``policy`` section of a config."""
 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
 
 
 class FlattenDictExtractor(BaseFeaturesExtractor):
@@ -18,3 +20,42 @@ class FlattenDictExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         return torch.cat([torch.flatten(observations[key], 1) for key in self.keys], dim=1)
+
+
+class BFloat16Linear(nn.Linear):
+    """``nn.Linear`` whose multiply runs in bfloat16: its weights (and their gradients,
+    and the optimizer's state) stay float32, and so does its output, so only the product
+    is rounded, as in Lightning's "bf16-mixed". The layers after it run in float32."""
+
+    def forward(self, input: torch.Tensor) -> torch.Tensor:
+        bias = None if self.bias is None else self.bias.to(torch.bfloat16)
+        product = F.linear(input.to(torch.bfloat16), self.weight.to(torch.bfloat16), bias)
+        return product.to(input.dtype)
+
+
+def first_layers_in_bfloat16(policy: nn.Module) -> list[str]:
+    """Make the first ``nn.Linear`` of every ``nn.Sequential`` in ``policy`` a
+    :class:`BFloat16Linear` holding the same parameters, and return their names.
+
+    In SB3's MLP policies those are the layers that read the features: SAC's actor, its
+    critics and their targets, PPO's policy and value nets. With frames flattened into
+    the input they hold nearly all of an update's multiply-adds (sac_her_dreamer: 8,251
+    or 8,260 inputs, against 256 for the next layer). The parameters are the same
+    objects, so optimizers built before keep working, and the state dict (its names and
+    float32 values) is the one a float32 policy has: checkpoints and exported policies
+    load into either."""
+    swapped = []
+    sequentials = [(name, module) for name, module in policy.named_modules()]
+    for name, module in sequentials:
+        if not isinstance(module, nn.Sequential) or len(module) == 0:
+            continue
+        first = module[0]
+        if type(first) is not nn.Linear:
+            continue
+        layer = BFloat16Linear(
+            first.in_features, first.out_features, bias=first.bias is not None, device="meta"
+        )
+        layer.weight, layer.bias = first.weight, first.bias
+        module[0] = layer
+        swapped.append(f"{name}.0")
+    return swapped

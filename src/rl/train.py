@@ -58,7 +58,7 @@ from src.rl.callbacks import (
     restore_episode_window,
 )
 from src.rl.config import ExperimentConfig, parse_config
-from src.rl.policies import FlattenDictExtractor
+from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -155,6 +155,8 @@ def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
     }
     if config.policy.features_extractor == "flatten":
         policy_kwargs["features_extractor_class"] = FlattenDictExtractor
+    if config.policy.optimizer_kwargs:
+        policy_kwargs["optimizer_kwargs"] = dict(config.policy.optimizer_kwargs)
     common = {
         "policy_kwargs": policy_kwargs,
         "seed": config.seed,
@@ -162,7 +164,17 @@ def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
         "verbose": 1,
     }
     if config.algo == "ppo":
-        return PPO(config.policy.name, venv, **dataclasses.asdict(config.ppo), **common)
+        model = PPO(config.policy.name, venv, **dataclasses.asdict(config.ppo), **common)
+    else:
+        model = _build_sac(config, venv, common)
+    if config.policy.first_layer_dtype == "bfloat16":
+        first_layers_in_bfloat16(model.policy)
+    # Saved with the model's other attributes, so a resume can check it (resume_model).
+    model.first_layer_dtype = config.policy.first_layer_dtype
+    return model
+
+
+def _build_sac(config: ExperimentConfig, venv: VecEnv, common: dict) -> SAC:
     sac = dataclasses.asdict(config.sac)
     her = {key: sac.pop(key) for key in ("her", "n_sampled_goal", "goal_selection_strategy")}
     if her["her"]:
@@ -195,6 +207,13 @@ def resume_model(
         for key, value in dataclasses.asdict(config.algo_config).items()
         if key in saved and key not in SET_ON_RESUME and saved[key] != value
     ]
+    # Absent from checkpoints of versions without the setting: they ran float32.
+    saved_dtype = saved.get("first_layer_dtype", "float32")
+    if saved_dtype != config.policy.first_layer_dtype:
+        changed.append(
+            f"policy.first_layer_dtype {saved_dtype!r} in the checkpoint, "
+            f"{config.policy.first_layer_dtype!r} in the config"
+        )
     if changed:
         raise ValueError(
             f"{path} was trained with other hyperparameters ({'; '.join(changed)}); resume "

@@ -59,6 +59,12 @@ def main() -> None:
                 parser.error(f"setting {setting!r}: {error}")
             if config.algo != "sac":
                 parser.error(f"{args.config} is a {config.algo} config; give a SAC one")
+            if config.sac.her and args.fill <= config.env.max_episode_steps:
+                # HerReplayBuffer samples only from finished episodes.
+                parser.error(
+                    f"--fill {args.fill}: HER needs a whole episode stored first; give more "
+                    f"than env.max_episode_steps ({config.env.max_episode_steps})"
+                )
             venv = make_env(config, config.env.n_envs, config.seed, evaluation=False)
             model = build_model(config, venv)
             model.verbose = 0

@@ -59,7 +59,7 @@ variants:
   - 0
   - 1
   overrides: {}
-  stage: 2
+  stage: 3
 total_timesteps: 150000
 overrides: {}
 cpus_per_trial: 2.0

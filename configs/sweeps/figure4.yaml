@@ -26,8 +26,9 @@ variants:
   # Trials run stage by stage, and seed by seed within a stage, in this order. Stage 0 is
   # the main question (the paper's three PPO curves), so it gets its 5 seeds first; the
   # ablations (stage 1) and the off-policy pair (stages 2, 3) follow. A sac_her_dreamer seed
-  # costs ≈ 7 h here, about 4 rounds of stage 0 (one round, a seed of each of the three,
-  # took ≈ 1 h 40 min on the free 2-core machine; README, "Does dreaming help?").
+  # costs ≈ 3.8 h here (11.1 steps/s with its bfloat16 first layers; ≈ 7 h in float32),
+  # about 2 rounds of stage 0 (one round, a seed of each of the three, took ≈ 1 h 40 min
+  # on the free 2-core machine; README, "Does dreaming help?").
   - config: configs/rl/ppo_state.yaml
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer.yaml
@@ -48,9 +49,9 @@ variants:
     stage: 2
   - config: configs/rl/sac_her_dreamer.yaml
     seeds: [0, 1]
-    # Its own stage, after sac_state's seeds: a sac_her_dreamer seed needs a session of
-    # its own, and a session's machine may come without runs/ (its checkpoints), so the
-    # ≈ 70 min sac_state seeds are not queued behind one.
+    # Its own stage, after sac_state's seeds: a sac_her_dreamer seed outlasts a 3 h
+    # session, and a session's machine may come without runs/ (its checkpoints), so the
+    # ≈ 50-70 min sac_state seeds are not queued behind one.
     stage: 3
 cpus_per_trial: 2
 output_root: runs

@@ -23,9 +23,11 @@ class FlattenDictExtractor(BaseFeaturesExtractor):
 
 
 class BFloat16Linear(nn.Linear):
-    """``nn.Linear`` whose multiply runs in bfloat16: its weights (and their gradients,
-    and the optimizer's state) stay float32, and so does its output, so only the product
-    is rounded, as in Lightning's "bf16-mixed". The layers after it run in float32."""
+    """``nn.Linear`` whose multiply runs in bfloat16, as in Lightning's "bf16-mixed": its
+    input and weights are rounded to bfloat16 for the product (accumulated in float32 by
+    the matmul kernels), which is rounded to bfloat16 and handed on as float32. Its
+    weights, their gradients and the optimizer's state stay float32, and so do the layers
+    after it."""
 
     def forward(self, input: torch.Tensor) -> torch.Tensor:
         bias = None if self.bias is None else self.bias.to(torch.bfloat16)
@@ -45,8 +47,7 @@ def first_layers_in_bfloat16(policy: nn.Module) -> list[str]:
     float32 values) is the one a float32 policy has: checkpoints and exported policies
     load into either."""
     swapped = []
-    sequentials = [(name, module) for name, module in policy.named_modules()]
-    for name, module in sequentials:
+    for name, module in list(policy.named_modules()):  # a list: the loop swaps modules
         if not isinstance(module, nn.Sequential) or len(module) == 0:
             continue
         first = module[0]

@@ -29,7 +29,7 @@ import time
 import torch
 
 from src.rl.config import parse_config
-from src.rl.train import build_model, make_env
+from src.rl.train import build_model, configure_torch, make_env
 
 
 def main() -> None:
@@ -48,6 +48,7 @@ def main() -> None:
     if len(settings) < 2:
         parser.error("give at least two --setting, or none for 1 against 2 threads")
 
+    configure_torch(torch.get_num_threads())  # as training does; each setting's count below
     models, configs, venvs = [], [], []
     with tempfile.TemporaryDirectory() as output_dir:
         for setting in settings:

@@ -585,6 +585,42 @@ def test_bfloat16_first_layers_keep_float32_weights_and_the_float32_gradient(tin
     assert cosine > 0.999
 
 
+def test_training_flushes_denormals_in_every_torch_thread():
+    """configure_torch, as rl training calls it first: a parallel operation on denormal
+    floats gives zeros in the OpenMP worker threads too, not only in the calling thread
+    (Adam moments that decayed there made sac_her_dreamer's optimizer steps 7x slower).
+    In a fresh process: torch's thread pool is started once per process."""
+    import subprocess
+    import sys
+
+    denormals = "x = torch.full((8_000_000,), 1e-39)\n"  # stored, not computed: kept
+    count = "print(int((x * 1.0 != 0).sum()), torch.get_num_threads())\n"
+    codes = {
+        "as training": "from src.rl.train import configure_torch\nconfigure_torch(2)\n"
+        + denormals
+        + count,
+        # What the order guards against: the pool started before flushing is asked for,
+        # so only the calling thread flushes.
+        "too late": "torch.set_num_threads(2)\n"
+        + denormals
+        + "x * 1.0\ntorch.set_flush_denormal(True)\n"
+        + count,
+    }
+    root = Path(__file__).resolve().parents[1]
+    counts = {}
+    for name, code in codes.items():
+        result = subprocess.run(
+            [sys.executable, "-c", "import torch\n" + code],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        counts[name] = [int(word) for word in result.stdout.split()]
+    assert counts["as training"] == [0, 2]
+    assert 0 < counts["too late"][0] < 8_000_000 and counts["too late"][1] == 2
+
+
 def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     from src.rl import bench_train
 

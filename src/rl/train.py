@@ -240,6 +240,22 @@ def resume_model(
     return model
 
 
+def configure_torch(threads: int) -> None:
+    """Flush denormal floats to zero, then use ``threads`` torch threads; call it before
+    the first torch operation of the thread that trains.
+
+    Why: the first-layer weights of inputs that are constant over a batch get exactly
+    zero gradients, and Adam's first moment of each such weight decays by beta1 (0.9)
+    every update into the denormal range and stays there: 75 % of sac_her_dreamer's
+    actor moments and 49 % of its critic's at 8,192 steps, which made its optimizer steps
+    7x slower (25.2 against 3.7 ms for the actor's and critic's together, on that
+    checkpoint). Flushing changes no value above 1.2e-38. The flag is per thread, and
+    the OpenMP worker threads that torch starts copy it from the thread that starts them,
+    so it must be set before any parallel torch operation starts them."""
+    torch.set_flush_denormal(True)
+    torch.set_num_threads(threads)
+
+
 def reward_type_of(config: ExperimentConfig) -> str:
     """The DreamerKitchen-v0 reward of ``config``, the env's default when unset."""
     default = inspect.signature(DreamerKitchenEnv).parameters["reward_type"].default
@@ -260,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    torch.set_num_threads(config.torch_threads)
+    configure_torch(config.torch_threads)
     run_dir = config.run_dir
     try:
         checkpoint = load_latest_checkpoint(run_dir)

@@ -28,9 +28,10 @@
 #   beside a running trial: scripts/time_sac_update.py --setting
 #   "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}" --setting ""), so
 #   a seed fits in fewer sessions. On 256 real observations with the same weights, the
-#   Q-values differ from float32's by 0.26 % of their range, the critic's and actor's
-#   gradients by 0.52 % and 0.45 % of their norms, the mean actions by ≤ 4.5e-4
-#   (tests/test_rl.py checks the Q-values and the critic's gradient on a tiny model).
+#   Q-values differ from float32's by 0.29 % of their largest magnitude, the critic's
+#   and actor's gradients by 0.58 % and 0.45 % of their norms, the mean actions by
+#   ≤ 4.5e-4 (scripts/bfloat16_drift.py; tests/test_rl.py checks the Q-values and the
+#   critic's gradient on a tiny model).
 #   A CPU without bfloat16 units (AMX or AVX512-BF16) may run it slower than float32:
 #   there, pass --policy.first_layer_dtype float32.
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).

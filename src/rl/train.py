@@ -247,9 +247,9 @@ def configure_torch(threads: int) -> None:
     Why: the first-layer weights of inputs that are constant over a batch get exactly
     zero gradients, and Adam's first moment of each such weight decays by beta1 (0.9)
     every update into the denormal range and stays there: 75 % of sac_her_dreamer's
-    actor moments and 49 % of its critic's at 8,192 steps, which made its optimizer steps
-    7x slower (25.2 against 3.7 ms for the actor's and critic's together, on that
-    checkpoint). Flushing changes no value above 1.2e-38. The flag is per thread, and
+    actor first moments and 51 % of its critic's at 16,384 steps, which made its
+    optimizer steps 7.8x slower (29.7 against 3.8 ms, scripts/adam_denormals.py).
+    Flushing changes no value above 1.2e-38. The flag is per thread, and
     the OpenMP worker threads that torch starts copy it from the thread that starts them,
     so it must be set before any parallel torch operation starts them."""
     torch.set_flush_denormal(True)

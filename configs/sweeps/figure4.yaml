@@ -26,7 +26,7 @@ variants:
   # Trials run stage by stage, and seed by seed within a stage, in this order. Stage 0 is
   # the main question (the paper's three PPO curves), so it gets its 5 seeds first; the
   # ablations (stage 1) and the off-policy pair (stages 2, 3) follow. A sac_her_dreamer seed
-  # costs ≈ 3.5 h here (12.3 steps/s with its bfloat16 first layers; ≈ 7 h in float32),
+  # costs ≈ 3.9 h here (10.8 steps/s with its bfloat16 first layers; ≈ 7 h in float32),
   # about 2 rounds of stage 0 (one round, a seed of each of the three, took ≈ 1 h 40 min
   # on the free 2-core machine; README, "Does dreaming help?").
   - config: configs/rl/ppo_state.yaml

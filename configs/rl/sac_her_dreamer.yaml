@@ -25,9 +25,10 @@
 #   an update's multiply-adds; in bfloat16 it runs on the CPU's AMX units, its weights,
 #   gradients and Adam state staying float32. Updates take 0.46 of the float32 time
 #   (75.0 against 164.6 ms, bfloat16 alone 0.55; 5 × 10 updates each, alternating,
-#   beside a running trial: scripts/time_sac_update.py --setting
-#   "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}" --setting ""), so
-#   a seed fits in fewer sessions. On 256 real observations with the same weights, the
+#   beside a running trial: scripts/time_sac_update.py --repeats 5 --steps 10
+#   --setting "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
+#   --setting "--policy.optimizer_kwargs {}" --setting ""), so a seed fits in fewer
+#   sessions. On 256 real observations with the same weights, the
 #   Q-values differ from float32's by 0.29 % of their largest magnitude, the critic's
 #   and actor's gradients by 0.58 % and 0.45 % of their norms, the mean actions by
 #   ≤ 4.5e-4 (scripts/bfloat16_drift.py; tests/test_rl.py checks the Q-values and the

@@ -162,6 +162,32 @@ def test_resume_refuses_other_hyperparameters(tmp_path, capsys):
     assert (run_dir / "config.yaml").read_text() == config
 
 
+@pytest.mark.parametrize("native", [True, False])
+def test_auto_first_layers_follow_the_cpu_and_resume_checks_the_choice(
+    native, tmp_path, capsys, monkeypatch
+):
+    # A run that chose bfloat16 on a CPU with AMX and is resumed with "auto" on one without
+    # would go on in float32: refused, naming what "auto" chose.
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: native)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)
+    chosen, other = ("bfloat16", "float32") if native else ("float32", "bfloat16")
+    run_dir = tmp_path / "run"
+    args = [*STATE_RUN, "--output_dir", str(run_dir), "--policy.first_layer_dtype"]
+    assert rl_main([*args, "auto"]) == 0
+    assert f"first layers: {chosen}" in capsys.readouterr().out
+    saved = json.loads((run_dir / "checkpoints" / "latest.json").read_text())
+    resume = ["--total_timesteps", "48", "--resume", "true"]
+    assert rl_main([*args, other, *resume]) == 2
+    err = capsys.readouterr().err
+    assert f"{chosen!r} in the checkpoint, {other!r} in the config" in err
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: not native)
+    assert rl_main([*args, "auto", *resume]) == 2
+    err = capsys.readouterr().err
+    assert f"{chosen!r} in the checkpoint, {other!r} in the config ('auto' on this cpu)" in err
+    assert json.loads((run_dir / "checkpoints" / "latest.json").read_text()) == saved
+    assert rl_main([*args, chosen, *resume]) == 0  # its own choice, named, resumes it
+
+
 # -- a damaged RL checkpoint -----------------------------------------------------------
 
 

@@ -497,6 +497,26 @@ def test_bf16_predictor_is_deterministic_and_close_to_fp32(tiny_run):
         SubgoalPredictor.from_checkpoint(path, device="cpu", precision="fp8")
 
 
+@pytest.mark.parametrize(("native", "chosen"), [(True, "bf16"), (False, "32")])
+def test_auto_precision_is_bf16_only_on_a_cpu_with_bfloat16_units(
+    tiny_run, monkeypatch, native, chosen
+):
+    # Emulated bfloat16 made a dream 60x slower than float32 on an AVX2 CPU.
+    path = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: native)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)
+    auto = SubgoalPredictor.from_checkpoint(path, device="cpu", steps=3, precision="auto")
+    assert auto.precision == chosen
+    explicit = SubgoalPredictor.from_checkpoint(path, device="cpu", steps=3, precision="bf16")
+    assert explicit.precision == "bf16"  # what the user asks for stands
+    frames = torch.rand(2, 1, 32, 32) * 2 - 1
+    same = SubgoalPredictor.from_checkpoint(path, device="cpu", steps=3, precision=chosen)
+    torch.testing.assert_close(
+        auto.predict(frames, torch.Generator().manual_seed(3)),
+        same.predict(frames, torch.Generator().manual_seed(3)),
+    )
+
+
 def test_sample_prediction_type_trains_on_x0_and_travels_to_the_predictor(tmp_path):
     model = SubgoalDDPM(ConditionalUNet(**TINY_NET), prediction_type="sample")
     current = torch.rand(2, 1, 32, 32) * 2 - 1

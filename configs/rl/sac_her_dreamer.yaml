@@ -56,7 +56,7 @@ policy:
   net_arch: {pi: [256, 256], qf: [256, 256]}
   activation: relu
   features_extractor: flatten
-  first_layer_dtype: bfloat16
+  first_layer_dtype: auto
   optimizer_kwargs: {fused: true}
 sac:
   learning_rate: 3.0e-4

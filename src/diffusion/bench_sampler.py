@@ -34,7 +34,12 @@ import numpy as np
 import torch
 from torchmetrics.functional.image import structural_similarity_index_measure
 
-from src.diffusion.predictor import DATA_CONFIG_KEYS, SHIPPED_CHECKPOINT, SubgoalPredictor
+from src.diffusion.predictor import (
+    DATA_CONFIG_KEYS,
+    PRECISIONS,
+    SHIPPED_CHECKPOINT,
+    SubgoalPredictor,
+)
 from src.utils.frames import unit_range_to_frames
 from src.utils.report import emit_report, format_table
 
@@ -138,7 +143,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto")
-    parser.add_argument("--precision", default="32", choices=["32", "bf16"])
+    parser.add_argument(
+        "--precision",
+        default="32",
+        choices=PRECISIONS,
+        help="auto: bf16 where the device has bfloat16 units (the env's default), else 32",
+    )
     return parser
 
 
@@ -532,7 +542,7 @@ def main(argv: list[str]) -> int:
         "dataset": data.get("dataset_id"),
         "num_episodes": data.get("num_episodes"),
         "image_size": predictor.image_size,
-        "precision": args.precision,
+        "precision": predictor.precision,  # "auto" resolved
         "moving_threshold": args.moving_threshold,
         "moving_fraction": moving_fraction.item(),
         "device": str(predictor.device),

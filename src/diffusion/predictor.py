@@ -29,6 +29,7 @@ from src.diffusion.sampling import (
 from src.diffusion.unet import ConditionalUNet
 from src.utils.frames import frames_to_unit_range, unit_range_to_frames
 from src.utils.io import atomic_path
+from src.utils.precision import bfloat16_is_native
 from src.utils.shipped import shipped_file
 
 # A SubgoalDDPM checkpoint carries this entry (architecture and noise schedule); the
@@ -37,7 +38,8 @@ from src.utils.shipped import shipped_file
 CHECKPOINT_KEY = "subgoal_model"
 CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
-PRECISIONS = ("32", "bf16")
+# "auto": bf16 where the device multiplies bfloat16 natively, else 32 (src/utils/precision.py).
+PRECISIONS = ("auto", "32", "bf16")
 SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 
 
@@ -45,10 +47,11 @@ SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 # and how it imagines unless told otherwise, chosen with bench sampler and bench env:
 # the residual x0 model is close to deterministic, so DDIM-1 (one network pass from pure
 # noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (README);
-# bf16 autocast is ≈1.5× faster on these CPUs; guidance (w ≠ 1, a second pass) did not
+# bf16 autocast where the device has bfloat16 units (≈1.5× faster on the AMX CPUs it was
+# chosen on, 60x slower where emulated: "auto"); guidance (w ≠ 1, a second pass) did not
 # raise the task-direction score.
 SHIPPED_CHECKPOINT = shipped_file(SHIPPED_MODEL_NAME)
-INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 1, "precision": "bf16", "guidance_scale": 1.0}
+INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 1, "precision": "auto", "guidance_scale": 1.0}
 # The data-module settings that define the frames and the validation split.
 DATA_CONFIG_KEYS = (
     "dataset_id",
@@ -99,9 +102,12 @@ class SubgoalPredictor:
     ) -> None:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
-        self.precision = precision
         self.guidance_scale = float(guidance_scale)
         self.device = resolve_device(device)
+        if precision == "auto":
+            precision = "bf16" if bfloat16_is_native(self.device) else "32"
+        # What runs, "auto" resolved: benchmarks report it.
+        self.precision = precision
         self.net = net.to(self.device).eval().requires_grad_(False)
         self.noise_scheduler_config = dict(noise_scheduler_config)
         # The frame pairs the model was trained on (dataset, k, render preset, split), so
@@ -142,7 +148,8 @@ class SubgoalPredictor:
         """Load a ``.ckpt`` from training or a ``.safetensors`` export (config beside it).
 
         ``precision="bf16"`` runs the network under bfloat16 autocast (≈1.5x faster on
-        these CPUs); the sampler's arithmetic stays in float32."""
+        CPUs with AMX, far slower on CPUs without bfloat16 units); ``"auto"`` chooses it
+        only where the device has them. The sampler's arithmetic stays in float32."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"no subgoal model at {path}")

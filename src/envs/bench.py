@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         "interval1_ratio": round(results[1] / kitchen_sps, 3),
         "image_size": size,
         "sampler": f"{args.sampler}-{args.sampler_steps}",
-        "precision": args.precision,
+        "precision": predictor.precision,  # "auto" resolved
         "render_preset": preset,
         "subgoal_condition": "task" if predictor.task_vocabulary is not None else "none",
         "torch_threads": args.torch_threads,

@@ -77,8 +77,10 @@ class PolicyConfig:
     # "bfloat16": the first layer of each MLP (the one that reads the features) multiplies
     # in bfloat16, its weights, gradients and optimizer state staying float32
     # (src/rl/policies.py). For inputs of flattened frames, where that layer holds nearly
-    # all of an update's work, on CPUs with bfloat16 matrix units (AMX) or a GPU.
-    first_layer_dtype: Literal["float32", "bfloat16"] = "float32"
+    # all of an update's work, on CPUs with bfloat16 matrix units (AMX) or a GPU. "auto":
+    # bfloat16 where the device has such units, float32 elsewhere, where bfloat16 is
+    # emulated and slower (src/utils/precision.py); the run saves what it chose.
+    first_layer_dtype: Literal["auto", "float32", "bfloat16"] = "float32"
     # SB3's policy_kwargs optimizer_kwargs, e.g. {fused: true} for torch's fused Adam.
     optimizer_kwargs: dict[str, Any] = field(default_factory=dict)
 

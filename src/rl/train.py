@@ -60,6 +60,7 @@ from src.rl.callbacks import (
 from src.rl.config import ExperimentConfig, parse_config
 from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
+from src.utils.precision import bfloat16_is_native
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
@@ -167,11 +168,20 @@ def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
         model = PPO(config.policy.name, venv, **dataclasses.asdict(config.ppo), **common)
     else:
         model = _build_sac(config, venv, common)
-    if config.policy.first_layer_dtype == "bfloat16":
+    dtype = first_layer_dtype_of(config, model.device)
+    if dtype == "bfloat16":
         first_layers_in_bfloat16(model.policy)
     # Saved with the model's other attributes, so a resume can check it (resume_model).
-    model.first_layer_dtype = config.policy.first_layer_dtype
+    model.first_layer_dtype = dtype
     return model
+
+
+def first_layer_dtype_of(config: ExperimentConfig, device: torch.device) -> str:
+    """``policy.first_layer_dtype``, with "auto" resolved for ``device``."""
+    dtype = config.policy.first_layer_dtype
+    if dtype != "auto":
+        return dtype
+    return "bfloat16" if bfloat16_is_native(device) else "float32"
 
 
 def _build_sac(config: ExperimentConfig, venv: VecEnv, common: dict) -> SAC:
@@ -209,10 +219,13 @@ def resume_model(
     ]
     # Absent from checkpoints of versions without the setting: they ran float32.
     saved_dtype = saved.get("first_layer_dtype", "float32")
-    if saved_dtype != config.policy.first_layer_dtype:
+    if saved_dtype != model.first_layer_dtype:
+        auto = f" ('auto' on this {model.device.type})" * (
+            config.policy.first_layer_dtype == "auto"
+        )
         changed.append(
             f"policy.first_layer_dtype {saved_dtype!r} in the checkpoint, "
-            f"{config.policy.first_layer_dtype!r} in the config"
+            f"{model.first_layer_dtype!r} in the config{auto}"
         )
     if changed:
         raise ValueError(
@@ -326,6 +339,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {error}", file=sys.stderr)
             return 2
         print(f"resuming {run_dir} from step {model.num_timesteps}")
+    # What the "auto" precisions chose here (first layers; the env's subgoal model, whose
+    # default is "auto": bf16 with the units, 32 without), for runs compared across machines.
+    native = "has" if bfloat16_is_native(model.device) else "has no"
+    print(f"{model.device} {native} bfloat16 units; first layers: {model.first_layer_dtype}")
     # Written once the run is known to start: a refused resume keeps the run's own config.
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(config_yaml)

@@ -1,0 +1,34 @@
+"""Whether a device multiplies bfloat16 natively: what the ``"auto"`` precisions of
+imagination (``SubgoalPredictor``) and of SAC's first layers (``policy.first_layer_dtype``)
+choose by.
+
+bfloat16 pays only where the hardware has it. On the Intel CPUs with AMX of earlier
+sessions, bfloat16 imagination was ≈ 1.5x faster than float32 and bfloat16 first layers
+made sac_her_dreamer's updates take 0.55 of the float32 time. On an AMD EPYC with AVX2
+only, where torch emulates bfloat16, one batch-1 DDIM-1 dream of the shipped model took
+60x as long as in float32 and a 256 x 8,260 x 256 product 7.7x as long
+(``scripts/time_bfloat16.py``; README, "Precision").
+"""
+
+from __future__ import annotations
+
+import torch
+
+# torch's own checks of the CPU features its bfloat16 kernels (oneDNN) dispatch on:
+# AMX tiles (Sapphire Rapids and later), AVX512-BF16 (Cooper Lake, Zen 4 and later).
+# Private names, so a torch without them counts as a CPU without the units.
+_CPU_BFLOAT16_CHECKS = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+# Ampere (compute capability 8.0) and later have bfloat16 tensor cores.
+_CUDA_BFLOAT16_MAJOR = 8
+
+
+def bfloat16_is_native(device: str | torch.device) -> bool:
+    """True where ``device`` multiplies bfloat16 in hardware: a CPU with AMX or
+    AVX512-BF16, an NVIDIA GPU of compute capability ≥ 8.0. False elsewhere (an AVX2 CPU,
+    Apple MPS), where bfloat16 is emulated and slower than float32."""
+    device = torch.device(device)
+    if device.type == "cpu":
+        return any(getattr(torch.cpu, name, lambda: False)() for name in _CPU_BFLOAT16_CHECKS)
+    if device.type == "cuda":
+        return torch.cuda.get_device_capability(device)[0] >= _CUDA_BFLOAT16_MAJOR
+    return False

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import json
+import warnings
 from pathlib import Path
 
 import lightning.pytorch as pl
@@ -279,6 +280,24 @@ def test_cli_trainer_uses_atomic_checkpoints_and_trains_in_bf16(tmp_path, monkey
     cli.trainer.fit(cli.model, cli.datamodule)
     assert cli.trainer.global_step == 4  # one epoch, then validation
     assert torch.isfinite(cli.trainer.callback_metrics["val/psnr"])
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_cli_warns_of_bf16_training_where_bfloat16_is_emulated(tmp_path, monkeypatch, native):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: native)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)
+    args = ["fit", "--config", TINY_CONFIG, "--data", DATA, "--trainer.max_steps", "1"]
+    args += ["--trainer.logger", "false", "--trainer.precision"]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        make_cli([*args, "bf16-mixed"])
+        make_cli([*args, "32-true"])
+    emulated = [w for w in caught if "without bfloat16 units" in str(w.message)]
+    assert len(emulated) == (0 if native else 1)
+    if emulated:
+        assert "--trainer.precision bf16-mixed on a cpu" in str(emulated[0].message)
+        assert "pass --trainer.precision 32-true" in str(emulated[0].message)
 
 
 def test_lightnings_checkpoint_io_writes_atomically(tmp_path, monkeypatch):

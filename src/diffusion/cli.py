@@ -16,12 +16,15 @@ from __future__ import annotations
 
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
+from lightning.pytorch.utilities import rank_zero_warn
 
 from src.diffusion.module import SubgoalDDPM
+from src.utils.precision import bfloat16_is_native
 
 
 class SubgoalCLI(LightningCLI):
-    """LightningCLI that refuses ``--ckpt_path last`` when no last checkpoint exists."""
+    """LightningCLI that refuses ``--ckpt_path last`` when no last checkpoint exists, and
+    warns of bf16 precision on a device that only emulates bfloat16."""
 
     def add_arguments_to_parser(self, parser: LightningArgumentParser) -> None:
         parser.add_argument(
@@ -50,7 +53,21 @@ class SubgoalCLI(LightningCLI):
             "--allow_missing_ckpt true to resume only if one exists"
         )
 
-    before_fit = before_validate = before_test = before_predict = _require_last_checkpoint
+    def _warn_of_emulated_bfloat16(self) -> None:
+        precision, device = str(self.trainer.precision), self.trainer.strategy.root_device
+        if precision.startswith("bf16") and not bfloat16_is_native(device):
+            rank_zero_warn(
+                f"--trainer.precision {precision} on a {device.type} without bfloat16 units "
+                "(AMX or AVX512-BF16 on a CPU): torch emulates bfloat16 there, far slower "
+                "than float32 (the shipped UNet's dream took 62x as long on an AVX2 CPU: "
+                "scripts/time_bfloat16.py); pass --trainer.precision 32-true"
+            )
+
+    def _before_run(self) -> None:
+        self._require_last_checkpoint()
+        self._warn_of_emulated_bfloat16()
+
+    before_fit = before_validate = before_test = before_predict = _before_run
 
 
 def make_cli(argv: list[str], run: bool = True) -> LightningCLI:

@@ -10,6 +10,8 @@
 Each is timed ``--repeats`` times, the two precisions alternating, after a warm-up; the
 median ms of each and their ratio are printed, with whether this CPU has bfloat16 units
 (AMX or AVX512-BF16: src/utils/precision.py), which is what the "auto" precisions go by.
+It also prints how far apart the two precisions' dreams are (the same frames and noise;
+grey levels of 0-255): runs whose "auto" chose differently imagine that differently.
 """
 
 from __future__ import annotations
@@ -25,6 +27,25 @@ import torch.nn.functional as F
 
 # sac_her_dreamer's critic input: 59 state values, two 64 x 64 frames, 9 action values.
 FIRST_LAYER = {"batch": 256, "in_features": 59 + 2 * 64 * 64 + 9, "out_features": 256}
+
+
+def _kitchen_frames(predictor, count: int = 4, steps: int = 20) -> np.ndarray:
+    """(count, H, W) uint8 kitchen frames: each after ``steps`` random actions from a
+    seeded reset of DreamerKitchen-v0."""
+    import gymnasium as gym
+
+    from src.envs import ENV_ID  # importing src.envs registers it
+
+    env = gym.make(ENV_ID, predictor=predictor, disable_env_checker=True)
+    env.action_space.seed(0)
+    frames = []
+    for seed in range(count):
+        observation, _ = env.reset(seed=seed)
+        for _ in range(steps):
+            observation, *_ = env.step(env.action_space.sample())
+        frames.append(observation["achieved_goal"][0])
+    env.close()
+    return np.stack(frames)
 
 
 def _ms_per_call(run, repeats: int, calls: int) -> list[float]:
@@ -62,15 +83,21 @@ def main(argv: list[str] | None = None) -> int:
     from src.utils.precision import bfloat16_is_native
 
     configure_torch(torch.get_num_threads())  # as training: denormals flushed
-    frames = np.random.default_rng(0).integers(0, 256, (1, 64, 64), dtype=np.uint8)
     predictors = {
         precision: SubgoalPredictor.from_checkpoint(
             SHIPPED_CHECKPOINT, device="cpu", sampler="ddim", steps=1, precision=precision
         )
         for precision in ("32", "bf16")
     }
+    frames = _kitchen_frames(predictors["32"])
+    dreams = {
+        name: p.predict(frames, torch.Generator().manual_seed(0)).astype(np.int16)
+        for name, p in predictors.items()
+    }
+    difference = np.abs(dreams["bf16"] - dreams["32"])
+    frame = frames[:1]
     dream = _compare(
-        {name: (lambda p=p: p.predict(frames)) for name, p in predictors.items()},
+        {name: (lambda p=p: p.predict(frame)) for name, p in predictors.items()},
         args.repeats,
         calls=1,
     )
@@ -93,7 +120,12 @@ def main(argv: list[str] | None = None) -> int:
         "cpu_bfloat16_units": bfloat16_is_native("cpu"),
         "torch_threads": torch.get_num_threads(),
         "repeats": args.repeats,
-        "dream": dream,
+        "dream": {
+            **dream,
+            "frames": len(frames),
+            "mean_abs_difference_grey_levels": round(float(difference.mean()), 3),
+            "max_abs_difference_grey_levels": int(difference.max()),
+        },
         "first_layer": {**shape, **layer},
     }
     print(json.dumps(report, indent=2))

@@ -20,21 +20,23 @@
 #   scripts/time_sac_update.py --config configs/rl/sac_her_dreamer.yaml
 #   --setting "--torch_threads 1 --policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
 #   --setting "--torch_threads 2 --policy.first_layer_dtype float32 --policy.optimizer_kwargs {}").
-# - first_layer_dtype bfloat16 and fused Adam: the first layer of each of the five MLPs
+# - first_layer_dtype auto (bfloat16 where the CPU or GPU has bfloat16 units, else
+#   float32; rl.log says which) and fused Adam: the first layer of each of the five MLPs
 #   (actor, two critics, two targets) reads the 8,251 flat inputs and does nearly all of
 #   an update's multiply-adds; in bfloat16 it runs on the CPU's AMX units, its weights,
-#   gradients and Adam state staying float32. Updates take 0.46 of the float32 time
-#   (75.0 against 164.6 ms, bfloat16 alone 0.55; 5 × 10 updates each, alternating,
-#   beside a running trial: scripts/time_sac_update.py --repeats 5 --steps 10
-#   --setting "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
-#   --setting "--policy.optimizer_kwargs {}" --setting ""), so a seed fits in fewer
-#   sessions. On 256 real observations with the same weights, the
+#   gradients and Adam state staying float32. On an Intel CPU with AMX, updates took 0.46
+#   of the float32 time (75.0 against 164.6 ms, bfloat16 alone 0.55; 5 × 10 updates
+#   each, alternating, beside a running trial: scripts/time_sac_update.py --repeats 5
+#   --steps 10 --setting "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
+#   --setting "--policy.first_layer_dtype bfloat16 --policy.optimizer_kwargs {}"
+#   --setting "--policy.first_layer_dtype bfloat16"), so a seed fits in fewer sessions. On 256 real observations with the same weights, the
 #   Q-values differ from float32's by 0.29 % of their largest magnitude, the critic's
 #   and actor's gradients by 0.58 % and 0.45 % of their norms, the mean actions by
 #   ≤ 4.5e-4 (scripts/bfloat16_drift.py; tests/test_rl.py checks the Q-values and the
 #   critic's gradient on a tiny model).
-#   A CPU without bfloat16 units (AMX or AVX512-BF16) may run it slower than float32:
-#   there, pass --policy.first_layer_dtype float32.
+#   On a CPU without bfloat16 units (AMX or AVX512-BF16) torch emulates bfloat16: an
+#   AMD EPYC with AVX2 took 7.3x as long for the first layer's product in bfloat16
+#   (scripts/time_bfloat16.py), so "auto" chooses float32 there.
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: sac_her_dreamer

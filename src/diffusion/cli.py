@@ -59,7 +59,7 @@ class SubgoalCLI(LightningCLI):
             rank_zero_warn(
                 f"--trainer.precision {precision} on a {device.type} without bfloat16 units "
                 "(AMX or AVX512-BF16 on a CPU): torch emulates bfloat16 there, far slower "
-                "than float32 (the shipped UNet's dream took 62x as long on an AVX2 CPU: "
+                "than float32 (the shipped UNet's dream took 64x as long on an AVX2 CPU: "
                 "scripts/time_bfloat16.py); pass --trainer.precision 32-true"
             )
 

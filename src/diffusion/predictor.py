@@ -48,7 +48,7 @@ SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 # the residual x0 model is close to deterministic, so DDIM-1 (one network pass from pure
 # noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (README);
 # bf16 autocast where the device has bfloat16 units (≈1.5× faster on the AMX CPUs it was
-# chosen on, 60x slower where emulated: "auto"); guidance (w ≠ 1, a second pass) did not
+# chosen on, 64x slower where emulated: "auto"); guidance (w ≠ 1, a second pass) did not
 # raise the task-direction score.
 SHIPPED_CHECKPOINT = shipped_file(SHIPPED_MODEL_NAME)
 INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 1, "precision": "auto", "guidance_scale": 1.0}

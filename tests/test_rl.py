@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -539,8 +540,6 @@ def test_bfloat16_first_layers_keep_float32_weights_and_the_float32_gradient(tin
     are the float32 model's, and Q-values and gradients stay close to float32's."""
     import torch
 
-    from src.rl.policies import BFloat16Linear
-
     args = _overrides("sac_her_dreamer", tiny_models)
     models = {}
     for dtype in ("float32", "bfloat16"):
@@ -549,12 +548,19 @@ def test_bfloat16_first_layers_keep_float32_weights_and_the_float32_gradient(tin
         models[dtype] = build_model(config, venv)
         venv.close()
     full, mixed = models["float32"].policy, models["bfloat16"].policy
-    swapped = {name for name, module in mixed.named_modules() if isinstance(module, BFloat16Linear)}
-    assert swapped == {
+
+    def in_bfloat16(policy) -> set[str]:
+        return {
+            name
+            for name, module in policy.named_modules()
+            if getattr(module, "compute_dtype", None) == torch.bfloat16
+        }
+
+    assert in_bfloat16(mixed) == {
         "actor.latent_pi.0",
         *(f"{critic}.qf{k}.0" for critic in ("critic", "critic_target") for k in (0, 1)),
     }
-    assert not any(isinstance(module, BFloat16Linear) for module in full.modules())
+    assert in_bfloat16(full) == set()
     state = full.state_dict()
     assert {key: value.dtype for key, value in mixed.state_dict().items()} == {
         key: value.dtype for key, value in state.items()
@@ -583,6 +589,97 @@ def test_bfloat16_first_layers_keep_float32_weights_and_the_float32_gradient(tin
         gradients["bfloat16"], gradients["float32"], dim=0
     )
     assert cosine > 0.999
+
+
+@pytest.mark.parametrize("dtype", ["float32", "bfloat16"])
+def test_input_linear_gradients_are_autograds_less_the_grad_free_columns(dtype):
+    import torch
+
+    from src.rl.policies import InputLinear
+
+    compute = getattr(torch, dtype)
+    generator = torch.Generator().manual_seed(0)
+    reference = torch.nn.Linear(12, 5)
+    layer = InputLinear(12, 5, dtype=compute, grad_free=9)
+    layer.load_state_dict(reference.state_dict())
+    grad = torch.randn(7, 5, generator=generator)
+    inputs = {}
+    for name, module in (("reference", reference), ("layer", layer)):
+        x = torch.randn(7, 12, generator=torch.Generator().manual_seed(1), requires_grad=True)
+        if name == "reference":  # the bfloat16 product as autograd differentiates it
+            out = torch.nn.functional.linear(
+                x.to(compute), module.weight.to(compute), module.bias.to(compute)
+            ).float()
+        else:
+            out = module(x)
+        out.backward(grad)
+        inputs[name] = (out.detach(), x.grad)
+    torch.testing.assert_close(inputs["layer"][0], inputs["reference"][0], rtol=0, atol=0)
+    torch.testing.assert_close(layer.weight.grad, reference.weight.grad, rtol=0, atol=0)
+    torch.testing.assert_close(layer.bias.grad, reference.bias.grad, rtol=0, atol=0)
+    grad_x, reference_grad_x = inputs["layer"][1], inputs["reference"][1]
+    assert not grad_x[:, :9].any()  # never computed
+    # A product over a slice of the weights: its float32 sums may differ in the last bit,
+    # which can move a bfloat16 rounding by one step (2^-8).
+    tolerance = {"float32": 1e-6, "bfloat16": 2**-8}[dtype]
+    torch.testing.assert_close(
+        grad_x[:, 9:], reference_grad_x[:, 9:], rtol=tolerance, atol=tolerance
+    )
+
+
+def test_lean_actor_update_gives_sb3s_update_without_the_unused_gradients(tiny_models):
+    """policy.lean_actor_update: SAC's updates (actor, critic, targets, entropy) are those
+    of SB3's own computation, but the actor's loss leaves no gradient on the critic's
+    weights, and the critic's first layers differentiate only the actions' columns."""
+    import torch
+    from stable_baselines3.common.logger import Logger
+
+    from src.rl.policies import InputLinear
+    from src.rl.replay_buffer import load_replay_buffer, save_replay_buffer
+
+    args = _overrides("sac_her_dreamer", tiny_models)
+    models = {}
+    for lean in ("true", "false"):
+        config, _ = parse_config([*args, "--policy.lean_actor_update", lean])
+        venv = make_env(config, 1, seed=0, evaluation=False)
+        models[lean] = build_model(config, venv)
+    lean, plain = models["true"], models["false"]
+    for index in (0, 1):
+        first = lean.critic.q_networks[index][0]
+        assert (
+            isinstance(first, InputLinear)
+            and first.grad_free == lean.critic.features_extractor.features_dim
+        )
+        assert type(plain.critic.q_networks[index][0]) is torch.nn.Linear
+    plain.policy.load_state_dict(lean.policy.state_dict())
+    plain.log_ent_coef.data.copy_(lean.log_ent_coef.data)
+    plain.learning_starts = 10**9  # collect without updating
+    plain.learn(40)
+    with tempfile.TemporaryDirectory() as directory:
+        path = Path(directory) / "buffer.npz"
+        save_replay_buffer(plain.replay_buffer, path)
+        load_replay_buffer(lean.replay_buffer, path)
+    lean.set_logger(Logger(folder=None, output_formats=[]))  # train() records its losses
+    for model in (lean, plain):
+        model._current_progress_remaining = 1.0
+        np.random.seed(0)  # the buffer's samples
+        torch.manual_seed(0)  # the actor's actions
+        model.train(gradient_steps=3, batch_size=8)
+    for part in ("actor", "critic", "critic_target"):
+        for (name, value), other in zip(
+            getattr(lean, part).state_dict().items(),
+            getattr(plain, part).state_dict().values(),
+            strict=True,
+        ):
+            torch.testing.assert_close(value, other, rtol=1e-5, atol=1e-6, msg=f"{part}.{name}")
+    torch.testing.assert_close(lean.log_ent_coef, plain.log_ent_coef)
+    # The critic's gradients of the last update: its loss's alone (lean), or with the
+    # actor's loss added on top (SB3). Its weights require gradients again either way.
+    pairs = list(zip(lean.critic.parameters(), plain.critic.parameters(), strict=True))
+    assert all(held.requires_grad for held, _ in pairs)
+    assert not all(torch.allclose(held.grad, other.grad) for held, other in pairs)
+    for model in models.values():
+        model.get_env().close()
 
 
 def test_training_flushes_denormals_in_every_torch_thread():

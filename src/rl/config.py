@@ -81,6 +81,11 @@ class PolicyConfig:
     # bfloat16 where the device has such units, float32 elsewhere, where bfloat16 is
     # emulated and slower (src/utils/precision.py); the run saves what it chose.
     first_layer_dtype: Literal["auto", "float32", "bfloat16"] = "float32"
+    # SAC only. true: the actor's update computes only the gradients it uses (the
+    # critic's weights frozen for it; of the critic's input, the actions' columns when
+    # its features extractor has no parameters: src/rl/policies.py lean_actor_update).
+    # The same updates as SB3's, with fewer products; false: SB3's own computation.
+    lean_actor_update: bool = True
     # SB3's policy_kwargs optimizer_kwargs, e.g. {fused: true} for torch's fused Adam.
     optimizer_kwargs: dict[str, Any] = field(default_factory=dict)
 

@@ -58,7 +58,7 @@ from src.rl.callbacks import (
     restore_episode_window,
 )
 from src.rl.config import ExperimentConfig, parse_config
-from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16
+from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16, lean_actor_update
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
 from src.utils.precision import bfloat16_is_native
 
@@ -171,6 +171,8 @@ def build_model(config: ExperimentConfig, venv: VecEnv) -> BaseAlgorithm:
     dtype = first_layer_dtype_of(config, model.device)
     if dtype == "bfloat16":
         first_layers_in_bfloat16(model.policy)
+    if config.algo == "sac" and config.policy.lean_actor_update:
+        lean_actor_update(model)
     # Saved with the model's other attributes, so a resume can check it (resume_model).
     model.first_layer_dtype = dtype
     return model

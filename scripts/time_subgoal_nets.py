@@ -3,10 +3,12 @@ why ``ppo_dreamer`` cannot reach 100 env steps/s on 2 cores):
 
     OMP_NUM_THREADS=1 python scripts/time_subgoal_nets.py [--compile]
 
-1. The shipped model through ``SubgoalPredictor.predict`` (DDIM-1, bf16) at batch 1 and
-   2, as shipped and with the network in channels-last memory format, and the largest
-   pixel difference channels-last makes.
-2. Untrained UNets of other sizes, one bf16 forward at batch 1 on 64 px frames.
+1. The shipped model through ``SubgoalPredictor.predict`` (DDIM-1, the env's "auto"
+   precision: bf16 on a CPU with bfloat16 units, float32 without; printed) at batch 1
+   and 2, as shipped and with the network in channels-last memory format, and the
+   largest pixel difference channels-last makes.
+2. Untrained UNets of other sizes, one forward at batch 1 on 64 px frames, in the same
+   precision.
 3. With ``--compile``: the shipped network under ``torch.compile`` (≈ 1 min to compile
    per batch shape).
 
@@ -57,8 +59,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     shipped = SubgoalPredictor.from_checkpoint(
-        SHIPPED_CHECKPOINT, device="cpu", sampler="ddim", steps=1, precision="bf16"
+        SHIPPED_CHECKPOINT, device="cpu", sampler="ddim", steps=1, precision="auto"
     )
+    print(f"precision: {shipped.precision}")
     channels_last = copy.copy(shipped)
     channels_last.net = copy.deepcopy(shipped.net).to(memory_format=torch.channels_last)
     frames = np.random.default_rng(0).integers(0, 255, (2, 64, 64), dtype=np.uint8)
@@ -77,7 +80,8 @@ def main() -> None:
 
     noisy, current = torch.randn(1, 1, 64, 64), torch.randn(1, 1, 64, 64)
     timestep, task = torch.tensor(999), torch.tensor([0])
-    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16):
+    bf16 = shipped.precision == "bf16"
+    with torch.inference_mode(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         for name, config in SIZES.items():
             net = ConditionalUNet(
                 sample_size=64, task_vocabulary=shipped.task_vocabulary, **config

@@ -7,9 +7,10 @@
 A setting is config overrides, as on ``rl``'s command line; the default pair compares
 1 and 2 torch threads (a SAC trial steps its single env in the training process, so of
 the 2 CPUs a sweep gives it the second idles unless torch uses it for the updates).
-Another pair, the sac_her_dreamer config as shipped against plain float32 updates:
+Another pair, the sac_her_dreamer config as shipped against SB3's plain float32 updates:
 
-    --setting "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}" --setting ""
+    --setting "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}
+    --policy.lean_actor_update false" --setting ""
 
 Each setting builds its own model and fills its replay buffer with ``--fill``
 random-policy steps, then times ``--steps`` updates (``model.train``, the config's batch

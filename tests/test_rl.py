@@ -640,7 +640,10 @@ def test_lean_actor_update_gives_sb3s_update_without_the_unused_gradients(tiny_m
     args = _overrides("sac_her_dreamer", tiny_models)
     models = {}
     for lean in ("true", "false"):
-        config, _ = parse_config([*args, "--policy.lean_actor_update", lean])
+        # float32 on every CPU ("auto" would be bfloat16 on one with AMX): one product
+        # over a slice of the weights may round differently in bfloat16.
+        overrides = ["--policy.first_layer_dtype", "float32", "--policy.lean_actor_update", lean]
+        config, _ = parse_config([*args, *overrides])
         venv = make_env(config, 1, seed=0, evaluation=False)
         models[lean] = build_model(config, venv)
     lean, plain = models["true"], models["false"]

@@ -29,14 +29,19 @@
 #   each, alternating, beside a running trial: scripts/time_sac_update.py --repeats 5
 #   --steps 10 --setting "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
 #   --setting "--policy.first_layer_dtype bfloat16 --policy.optimizer_kwargs {}"
-#   --setting "--policy.first_layer_dtype bfloat16"), so a seed fits in fewer sessions. On 256 real observations with the same weights, the
-#   Q-values differ from float32's by 0.29 % of their largest magnitude, the critic's
+#   --setting "--policy.first_layer_dtype bfloat16"; this and the thread timing above
+#   predate policy.lean_actor_update, README), so a seed fits in fewer sessions. On 256
+#   real observations with the same weights, the Q-values differ from float32's by
+#   0.29 % of their largest magnitude, the critic's
 #   and actor's gradients by 0.58 % and 0.45 % of their norms, the mean actions by
 #   ≤ 4.5e-4 (scripts/bfloat16_drift.py; tests/test_rl.py checks the Q-values and the
 #   critic's gradient on a tiny model).
 #   On a CPU without bfloat16 units (AMX or AVX512-BF16) torch emulates bfloat16: an
 #   AMD EPYC with AVX2 took 7.3x as long for the first layer's product in bfloat16
 #   (scripts/time_bfloat16.py), so "auto" chooses float32 there.
+# - policy.lean_actor_update (true, the default of every SAC config): the actor's update
+#   skips the critic's weight gradients and all but the actions' columns of its input
+#   gradient; SB3's updates, 0.74 of the time in float32 on that EPYC (README).
 # - 280-step episodes, kettle: see ppo_state.yaml (every kettle variant uses 280).
 # - Four-task set: --env.tasks '[microwave, kettle, bottom burner, light switch]'.
 variant: sac_her_dreamer

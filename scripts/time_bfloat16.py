@@ -48,14 +48,11 @@ def _kitchen_frames(predictor, count: int = 4, steps: int = 20) -> np.ndarray:
     return np.stack(frames)
 
 
-def _ms_per_call(run, repeats: int, calls: int) -> list[float]:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(calls):
-            run()
-        times.append((time.perf_counter() - start) / calls * 1000)
-    return times
+def _ms_per_call(run, calls: int) -> float:
+    start = time.perf_counter()
+    for _ in range(calls):
+        run()
+    return (time.perf_counter() - start) / calls * 1000
 
 
 def _compare(runs: dict, repeats: int, calls: int) -> dict:
@@ -64,7 +61,7 @@ def _compare(runs: dict, repeats: int, calls: int) -> dict:
     times = {name: [] for name in runs}
     for _ in range(repeats):  # alternating, so drifting load hits both alike
         for name, run in runs.items():
-            times[name] += _ms_per_call(run, 1, calls)
+            times[name].append(_ms_per_call(run, calls))
     medians = {name: statistics.median(values) for name, values in times.items()}
     float32, bfloat16 = medians.values()
     return {

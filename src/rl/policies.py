@@ -123,9 +123,8 @@ def first_layers_in_bfloat16(policy: nn.Module) -> list[str]:
     return swapped
 
 
-def lean_actor_update(model) -> list[str]:
-    """Spare SAC's actor update the gradients it does not use, and return the critic
-    layers that compute their input's gradient for the actions only.
+def lean_actor_update(model) -> None:
+    """Spare SAC's actor update the gradients it does not use.
 
     SB3's ``SAC.train`` backpropagates the actor's loss through the critic, and so also
     computes the critic's weight gradients (which the critic's next update zeroes before
@@ -153,15 +152,11 @@ def lean_actor_update(model) -> list[str]:
     critic.optimizer.register_step_post_hook(freeze)
     model.actor.optimizer.register_step_post_hook(thaw)
     if any(True for _ in critic.features_extractor.parameters()):
-        return []  # its features carry gradients of their own
-    lean = []
-    for index, q_net in enumerate(critic.q_networks):
+        return  # its features carry gradients of their own
+    features = critic.features_extractor.features_dim
+    for q_net in critic.q_networks:
         first = q_net[0]
         if isinstance(first, InputLinear):
-            first.grad_free = critic.features_extractor.features_dim
+            first.grad_free = features
         elif type(first) is nn.Linear:
-            _swap_first_linear(q_net, torch.float32, critic.features_extractor.features_dim)
-        else:
-            continue
-        lean.append(f"critic.qf{index}.0")
-    return lean
+            _swap_first_linear(q_net, torch.float32, features)

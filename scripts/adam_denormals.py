@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _model(config_path: str, checkpoint: str):
-    from src.rl.callbacks import load_model_checkpoint
+    from src.rl.checkpoints import load_model_checkpoint
     from src.rl.config import parse_config
     from src.rl.train import build_model, make_env
 

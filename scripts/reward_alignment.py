@@ -34,9 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from src.kitchen.expert import KitchenExpert
-from src.rl.callbacks import Episodes, play_episodes
 from src.rl.config import parse_config
 from src.rl.evaluate import load_policy, policy_files
+from src.rl.playback import Episodes, play_episodes
 from src.rl.train import make_env
 from src.utils.report import emit_report
 

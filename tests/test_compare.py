@@ -7,8 +7,8 @@ import csv
 import pytest
 from torch.utils.tensorboard import SummaryWriter
 
-from src.rl.callbacks import EVALUATION_COLUMNS, EVALUATIONS_CSV
 from src.rl.compare import RUN_CSV_COLUMNS, main
+from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV
 
 STEPS = [1000, 2000, 3000, 4000]
 # variant -> seed -> success at env steps 1000, 2000, …; slow seed 1 stopped at 3000, so

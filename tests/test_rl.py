@@ -13,13 +13,9 @@ from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from src.kitchen.state import OBS_DIM
-from src.rl.callbacks import (
-    EVALUATION_COLUMNS,
-    EVALUATIONS_CSV,
-    read_evaluations,
-    save_normalization,
-)
+from src.rl.checkpoints import save_normalization
 from src.rl.config import PAPER_TASKS, parse_config
+from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
 from src.rl.train import build_model, main, make_env
 from src.utils.frames import frames_to_unit_range
 
@@ -140,7 +136,7 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
         "previous.json",
     ]
     # The code of each start, from the step it started at; the refused start left none.
-    from src.rl.callbacks import (
+    from src.rl.run_provenance import (
         RUN_COMMITS,
         describe_run_starts,
         read_run_commits,
@@ -188,7 +184,7 @@ def test_checkpoint_holds_the_update_of_the_rollout_it_ends(tiny_models, tmp_pat
 
 
 def _replay_checkpoint(run_dir: Path) -> dict:
-    from src.rl.callbacks import load_latest_checkpoint
+    from src.rl.checkpoints import load_latest_checkpoint
 
     return load_latest_checkpoint(run_dir)
 
@@ -300,7 +296,7 @@ def test_sac_checkpoint_without_a_replay_buffer_refills_it(tiny_models, tmp_path
 
 
 def test_run_commits_leave_out_starts_that_a_later_start_replaced(tmp_path):
-    from src.rl.callbacks import (
+    from src.rl.run_provenance import (
         RUN_COMMITS,
         describe_run_starts,
         read_run_commits,
@@ -768,7 +764,7 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
 
     # Scored by another reward: the same policy acting on the same frames, so the same
     # episodes, now paid the sparse kitchen reward instead of the pixel distance.
-    from src.rl.callbacks import play_episodes
+    from src.rl.playback import play_episodes
 
     model, env, experiment, _ = evaluate.load_policy(run_dir, 3, reward_type="sparse")
     assert experiment.env.kwargs["reward_type"] == "sparse"
@@ -874,7 +870,7 @@ def test_play_episodes_sums_the_env_reward_and_passes_episode_starts():
     import gymnasium as gym
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from src.rl.callbacks import play_episodes
+    from src.rl.playback import play_episodes
 
     class Countdown(gym.Env):
         """Rewards 1, 2, 3 with a sparse 1 at the end: episodes of 3 steps, successful."""
@@ -929,7 +925,7 @@ def test_the_shipped_agent_fits_its_config_and_acts():
 def test_a_policy_missing_weights_is_refused_not_loaded_half(tiny_models, tmp_path):
     from stable_baselines3.common.save_util import save_to_zip_file
 
-    from src.rl.callbacks import load_model_checkpoint
+    from src.rl.checkpoints import load_model_checkpoint
 
     config, _ = parse_config(["--config", str(CONFIGS / "ppo_state.yaml"), *TINY])
     env = make_env(config, 1, 0, evaluation=True)

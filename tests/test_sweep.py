@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from src.rl import sweep
-from src.rl.callbacks import EVALUATIONS_CSV, read_evaluations
+from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.rl.train import main as rl_main
 
 REPO = Path(__file__).resolve().parents[1]

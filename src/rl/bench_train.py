@@ -24,7 +24,7 @@ from typing import Literal
 
 from jsonargparse import ArgumentParser
 
-from src.rl.callbacks import CHECKPOINT_DIR, LATEST_CHECKPOINT
+from src.rl.checkpoints import CHECKPOINT_DIR, LATEST_CHECKPOINT
 from src.rl.config import parse_config
 from src.rl.train import main as rl_main
 from src.utils.report import emit_report

@@ -51,7 +51,7 @@ import numpy as np
 from jsonargparse import ArgumentParser
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from src.rl.callbacks import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
+from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 

@@ -49,13 +49,10 @@ from typing import Any
 
 from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentParser
 
-from src.rl.callbacks import (
-    describe_run_starts,
-    load_latest_checkpoint,
-    read_evaluations,
-    read_run_starts,
-)
+from src.rl.checkpoints import load_latest_checkpoint
 from src.rl.config import parse_config
+from src.rl.evaluations import read_evaluations
+from src.rl.run_provenance import describe_run_starts, read_run_starts
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 

@@ -41,25 +41,26 @@ from src.envs.wrappers import (
 )
 from src.kitchen.env import FRANKA_KITCHEN_ID
 from src.rl.callbacks import (
-    CHECKPOINT_DIR,
-    EVALUATIONS_CSV,
-    LATEST_CHECKPOINT,
-    UNREADABLE_FILE_ERRORS,
     CheckpointCallback,
     HyperparameterCallback,
     RolloutGifCallback,
-    RunClock,
     SuccessEvalCallback,
+)
+from src.rl.checkpoints import (
+    CHECKPOINT_DIR,
+    LATEST_CHECKPOINT,
+    UNREADABLE_FILE_ERRORS,
     damaged_checkpoint_error,
     load_latest_checkpoint,
     load_model_checkpoint,
     load_normalization,
-    record_run_commit,
     restore_episode_window,
 )
 from src.rl.config import ExperimentConfig, parse_config
+from src.rl.evaluations import EVALUATIONS_CSV
 from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16, lean_actor_update
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
+from src.rl.run_provenance import RunClock, record_run_commit
 from src.utils.precision import bfloat16_is_native
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}

@@ -46,7 +46,7 @@ SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 # The default subgoal model that ships with the project (see checkpoints/README.md),
 # and how it imagines unless told otherwise, chosen with bench sampler and bench env:
 # the residual x0 model is close to deterministic, so DDIM-1 (one network pass from pure
-# noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (README);
+# noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (docs/subgoal_model.md);
 # bf16 autocast where the device has bfloat16 units (≈1.5× faster on the AMX CPUs it was
 # chosen on, 64x slower where emulated: "auto"); guidance (w ≠ 1, a second pass) did not
 # raise the task-direction score.

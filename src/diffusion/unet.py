@@ -28,7 +28,7 @@ class ConditionalUNet(nn.Module):
     exported weights store it, and :meth:`from_config` rebuilds the same network.
     ``attention_head_dim`` is diffusers' per-head width: 12 at 96 channels = 8 heads.
     The paper does not say how many residual blocks a level has; one per level (1.8 M
-    parameters) is the network whose CPU speed ``DESIGN.md`` records.
+    parameters) is the network whose CPU speed ``docs/design.md`` records.
 
     ``task_vocabulary`` (task names) makes the network task-conditioned: class
     ``i`` is ``task_vocabulary[i]`` and class ``len(task_vocabulary)`` is the null task.

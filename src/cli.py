@@ -41,6 +41,7 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "render": ("src.kitchen.bench_render", "main", "our renderer vs FrankaKitchen-v1 rgb_array"),
     "expert": ("src.kitchen.bench_expert", "main", "scripted expert success per task"),
     "sampler": ("src.diffusion.bench_sampler", "main", "diffusion samplers vs copy-current"),
+    "subgoal_nets": ("src.diffusion.bench_nets", "main", "GFLOP and ms of cheaper subgoal nets"),
     "env": ("src.envs.bench", "main", "DreamerKitchen-v0 vs rendered FrankaKitchen-v1 steps/s"),
     "train": ("src.rl.bench_train", "main", "PPO training steps/s: state, image, dreamer"),
 }

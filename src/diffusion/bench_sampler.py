@@ -7,7 +7,14 @@ all training steps (on a subset: it is slow), and DDIM and DPM-Solver++ at a few
 counts. Scores are PSNR, SSIM and MSE on [0, 1] intensities, per frame then averaged,
 over the whole frame and over the moving region (pixels whose intensity changes by more
 than ``--moving-threshold`` between I_t and I_{t+k}, where copy-current is wrong by
-construction). Speed is milliseconds per imagined subgoal at batch 1 and batch 8.
+construction). Speed is milliseconds per imagined subgoal at batch 1 and batch 8 for each
+row, and for the default sampler (the env's, from ``INFERENCE_DEFAULTS``, unless told
+otherwise) the cost of one batch-1 dream: ``gflops`` (``torch.utils.flop_counter``) and
+``ms_per_dream`` (median over ``--timing_repeats`` rounds).
+
+Several ``--checkpoint``s are scored on the same held-out pairs (the first model's data
+and split) in one run, their ``ms_per_dream`` timed in turns within each round, so that a
+cheaper model is compared with the one it replaces on equal terms.
 
 A task-conditioned model dreams toward the task in progress of each pair. On kitchen
 frame pairs the report adds, for the default sampler, the scores per task in progress
@@ -17,7 +24,9 @@ task in progress is closer to the true I_{t+k} than the dream toward every other
 remaining task (same noise for each; chance is the mean of 1 / tasks left).
 
 A table, then one JSON line: ``{"default": {...}, "rows": [...], "per_task": {...},
-"task_direction": ..., ...}``.
+"task_direction": ..., "gflops": ..., "ms_per_dream": ..., ...}`` for the first model,
+and with several models ``"models": [{"checkpoint", "gflops", "ms_per_dream", "psnr",
+"psnr_moving", "task_direction", "report"}, ...]`` (``report``: that model's own keys).
 """
 
 from __future__ import annotations
@@ -34,13 +43,16 @@ import numpy as np
 import torch
 from torchmetrics.functional.image import structural_similarity_index_measure
 
+from src.diffusion.cost import dream_gflop, interleaved_ms, predict_call
 from src.diffusion.predictor import (
     DATA_CONFIG_KEYS,
+    INFERENCE_DEFAULTS,
     PRECISIONS,
     SHIPPED_CHECKPOINT,
     SubgoalPredictor,
 )
 from src.utils.frames import unit_range_to_frames
+from src.utils.precision import cpu_description
 from src.utils.report import emit_report, format_table
 
 TIMING_BATCH = 8
@@ -73,8 +85,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--checkpoint",
-        default=str(SHIPPED_CHECKPOINT),
-        help=".ckpt or .safetensors export (default: the shipped model)",
+        nargs="+",
+        default=[str(SHIPPED_CHECKPOINT)],
+        help=".ckpt or .safetensors exports (default: the shipped model); several are scored "
+        "on the same held-out pairs (the first one's data and split) in one run",
     )
     # Data settings default to those recorded in the checkpoint (the model's own
     # training data and split), so "held-out episodes" means the ones it never saw.
@@ -110,13 +124,18 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--samplers", nargs="+", default=["ddim", "dpmsolver"])
     parser.add_argument("--steps", nargs="+", type=_positive, default=[1, 2, 5, 10])
-    parser.add_argument("--default_sampler", "--default-sampler", default="ddim")
-    parser.add_argument("--default_steps", "--default-steps", type=_positive, default=10)
+    # The env's own sampler by default: the row the targets and the cost refer to.
+    parser.add_argument(
+        "--default_sampler", "--default-sampler", default=INFERENCE_DEFAULTS["sampler"]
+    )
+    parser.add_argument(
+        "--default_steps", "--default-steps", type=_positive, default=INFERENCE_DEFAULTS["steps"]
+    )
     parser.add_argument(
         "--guidance_scale",
         "--guidance-scale",
         type=float,
-        default=1.0,
+        default=INFERENCE_DEFAULTS["guidance_scale"],
         help="classifier-free guidance of task-conditioned dreams (1: none)",
     )
     parser.add_argument(
@@ -138,14 +157,14 @@ def _parser() -> argparse.ArgumentParser:
         "--timing_repeats",
         "--timing-repeats",
         type=_positive,
-        default=3,
-        help="batch-1 timing runs",
+        default=10,
+        help="batch-1 timing runs per row, and rounds of the models' ms_per_dream",
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--device", default="auto")
     parser.add_argument(
         "--precision",
-        default="32",
+        default=INFERENCE_DEFAULTS["precision"],
         choices=PRECISIONS,
         help="auto: bf16 where the device has bfloat16 units (the env's default), else 32",
     )
@@ -453,52 +472,18 @@ def task_direction(
     }
 
 
-def main(argv: list[str]) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
-    predictor = SubgoalPredictor.from_checkpoint(
-        args.checkpoint,
-        device=args.device,
-        precision=args.precision,
-        guidance_scale=args.guidance_scale,
-    )
-    condition = args.condition or ("task" if predictor.task_vocabulary is not None else "none")
-    if condition == "task" and predictor.task_vocabulary is None:
-        parser.error(f"--condition task: {args.checkpoint} is not task-conditioned")
-    given = {
-        "dataset_id": args.dataset,
-        "k": args.k,
-        "num_episodes": args.num_episodes,
-        "tasks": args.tasks,
-        "val_fraction": args.val_fraction,
-        "test_fraction": args.test_fraction,
-        "split_seed": args.split_seed,
-        "render_preset": args.render_preset,
-    }
-    # What neither the command line nor the checkpoint says comes from the data module's
-    # own defaults.
-    data_class_path = args.datamodule
-    module_name, class_name = data_class_path.rsplit(".", 1)
-    defaults = inspect.signature(getattr(importlib.import_module(module_name), class_name))
-    data = {}
-    for key in DATA_CONFIG_KEYS:
-        if key == "image_size":
-            continue
-        if given.get(key, UNSET) is not UNSET:
-            data[key] = given[key]
-        elif key in predictor.data_config:
-            data[key] = predictor.data_config[key]
-        elif key in defaults.parameters:
-            data[key] = defaults.parameters[key].default
-    held_out = load_held_out_pairs(
-        data_class_path,
-        predictor.image_size,
-        args.pairs,
-        args.split,
-        **data,
-        cache_dir=args.cache_dir,
-        batch_size=TIMING_BATCH,
-    )
+MODEL_COLUMNS = ("checkpoint", "gflops", "ms_per_dream", "psnr", "psnr_moving", "task_direction")
+
+
+def score_model(
+    predictor: SubgoalPredictor,
+    checkpoint: str,
+    held_out: HeldOutPairs,
+    args: argparse.Namespace,
+    condition: str,
+) -> dict[str, Any]:
+    """One model's report on ``held_out``: its rows, targets, per-task scores and
+    task-direction score, as the JSON line gives them."""
     tasks = held_out.tasks if condition == "task" and held_out.tasks is not None else None
     if tasks is not None:
         known = set(predictor.task_vocabulary)
@@ -523,32 +508,139 @@ def main(argv: list[str]) -> int:
         if held_out.tasks is not None
         else {}
     )
+    if per_task:
+        targets["beats_copy_psnr_moving_every_task"] = all(
+            scores["psnr_moving"] > scores["copy_psnr_moving"] for scores in per_task.values()
+        )
     direction: dict[str, Any] = {"task_direction": None}
     if condition == "task" and held_out.remaining is not None and args.direction_pairs:
         predictor.set_sampler(*default)
         direction = task_direction(predictor, held_out, args.direction_pairs, args.seed)
-    current, future = held_out.current, held_out.future
-    moving_fraction = ((future - current).abs() / 2.0 > args.moving_threshold).float().mean()
-    summary = {
+    return {
         "default": {"sampler": args.default_sampler, "steps": args.default_steps},
         "rows": rows,
         "per_task": per_task,
         **direction,
         "targets": targets,
-        "checkpoint": str(args.checkpoint),
+        "checkpoint": str(checkpoint),
         "condition": condition,
         "guidance_scale": args.guidance_scale,
+        "precision": predictor.precision,  # "auto" resolved
+    }
+
+
+def dream_costs(
+    predictors: Sequence[SubgoalPredictor], default: tuple[str, int], rounds: int
+) -> list[dict[str, float]]:
+    """GFLOP and median ms of one batch-1 dream with the default sampler, per model; the
+    models take turns in each timing round, so their ms compare within this run."""
+    for predictor in predictors:
+        predictor.set_sampler(*default)
+    gflops = [dream_gflop(predictor) for predictor in predictors]
+    ms = interleaved_ms({i: predict_call(p) for i, p in enumerate(predictors)}, rounds)
+    return [{"gflops": g, "ms_per_dream": ms[i]} for i, g in enumerate(gflops)]
+
+
+def main(argv: list[str]) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    predictors = [
+        SubgoalPredictor.from_checkpoint(
+            path, device=args.device, precision=args.precision, guidance_scale=args.guidance_scale
+        )
+        for path in args.checkpoint
+    ]
+    predictor = predictors[0]
+    for path, other in zip(args.checkpoint[1:], predictors[1:], strict=True):
+        if other.image_size != predictor.image_size:
+            raise ValueError(
+                f"{path} dreams {other.image_size} px frames and {args.checkpoint[0]} "
+                f"{predictor.image_size} px: models compared on the same pairs need one size"
+            )
+    condition = args.condition or ("task" if predictor.task_vocabulary is not None else "none")
+    for path, model in zip(args.checkpoint, predictors, strict=True):
+        if condition == "task" and model.task_vocabulary is None:
+            parser.error(f"--condition task: {path} is not task-conditioned")
+    given = {
+        "dataset_id": args.dataset,
+        "k": args.k,
+        "num_episodes": args.num_episodes,
+        "tasks": args.tasks,
+        "val_fraction": args.val_fraction,
+        "test_fraction": args.test_fraction,
+        "split_seed": args.split_seed,
+        "render_preset": args.render_preset,
+    }
+    # What neither the command line nor the first checkpoint says comes from the data
+    # module's own defaults.
+    data_class_path = args.datamodule
+    module_name, class_name = data_class_path.rsplit(".", 1)
+    defaults = inspect.signature(getattr(importlib.import_module(module_name), class_name))
+    data = {}
+    for key in DATA_CONFIG_KEYS:
+        if key == "image_size":
+            continue
+        if given.get(key, UNSET) is not UNSET:
+            data[key] = given[key]
+        elif key in predictor.data_config:
+            data[key] = predictor.data_config[key]
+        elif key in defaults.parameters:
+            data[key] = defaults.parameters[key].default
+    held_out = load_held_out_pairs(
+        data_class_path,
+        predictor.image_size,
+        args.pairs,
+        args.split,
+        **data,
+        cache_dir=args.cache_dir,
+        batch_size=TIMING_BATCH,
+    )
+    default = (args.default_sampler, args.default_steps)
+    costs = dream_costs(predictors, default, args.timing_repeats)
+    reports = []
+    for path, model, cost in zip(args.checkpoint, predictors, costs, strict=True):
+        report = {**score_model(model, path, held_out, args, condition), **cost}
+        reports.append(report)
+        if len(predictors) > 1:
+            print(f"\n{path}: {cost['gflops']:.3f} GFLOP, {cost['ms_per_dream']:.1f} ms a dream")
+        if report["per_task"]:
+            task_rows = [{"task": task, **values} for task, values in report["per_task"].items()]
+            print(format_table(task_rows, TASK_COLUMNS) + "\n", flush=True)
+        if len(predictors) > 1:
+            print(format_table(report["rows"], COLUMNS), flush=True)
+    current, future = held_out.current, held_out.future
+    moving_fraction = ((future - current).abs() / 2.0 > args.moving_threshold).float().mean()
+    summary = {
+        **reports[0],
         "split": args.split,
         "dataset": data.get("dataset_id"),
         "num_episodes": data.get("num_episodes"),
         "image_size": predictor.image_size,
-        "precision": predictor.precision,  # "auto" resolved
         "moving_threshold": args.moving_threshold,
         "moving_fraction": moving_fraction.item(),
         "device": str(predictor.device),
+        "cpu": cpu_description(),
+        "threads": torch.get_num_threads(),
     }
-    if per_task:
-        task_rows = [{"task": task, **values} for task, values in per_task.items()]
-        print(format_table(task_rows, TASK_COLUMNS) + "\n", flush=True)
-    emit_report(summary, rows, COLUMNS)
+    if len(predictors) == 1:
+        emit_report(summary, summary["rows"], COLUMNS)
+        return 0
+    chosen = [
+        next(r for r in rep["rows"] if (r["sampler"], r["steps"]) == default) for rep in reports
+    ]
+    models = [
+        {
+            "checkpoint": rep["checkpoint"],
+            "gflops": rep["gflops"],
+            "ms_per_dream": rep["ms_per_dream"],
+            "psnr": row["psnr"],
+            "psnr_moving": row["psnr_moving"],
+            "task_direction": rep["task_direction"],
+            "report": rep,
+        }
+        for rep, row in zip(reports, chosen, strict=True)
+    ]
+    summary["models"] = models
+    print()
+    emit_report(summary, models, MODEL_COLUMNS)
     return 0

@@ -50,6 +50,7 @@ class ConditionalUNet(nn.Module):
         time_embedding_dim: int | None = 128,
         act_fn: str = "silu",
         task_vocabulary: Sequence[str] | None = None,
+        patch_size: int = 1,
     ) -> None:
         super().__init__()
         if task_vocabulary is not None and (
@@ -58,11 +59,15 @@ class ConditionalUNet(nn.Module):
             raise ValueError(
                 f"task_vocabulary must list distinct task names, got {task_vocabulary!r}"
             )
+        if patch_size < 1:
+            raise ValueError(f"patch_size must be ≥ 1, got {patch_size}")
         downsamplings = len(block_out_channels) - 1
-        if sample_size % 2**downsamplings:
+        divisor = patch_size * 2**downsamplings
+        if sample_size % divisor:
             raise ValueError(
-                f"sample_size {sample_size} must be divisible by 2**{downsamplings} = "
-                f"{2**downsamplings}: the UNet halves the resolution {downsamplings} times"
+                f"sample_size {sample_size} must be divisible by patch_size × 2**{downsamplings}"
+                f" = {divisor}: the UNet folds {patch_size}×{patch_size} patches into channels, "
+                f"then halves the resolution {downsamplings} times"
             )
         bad_groups = [c for c in block_out_channels if c % norm_num_groups]
         if bad_groups:
@@ -84,11 +89,13 @@ class ConditionalUNet(nn.Module):
             "time_embedding_dim": time_embedding_dim,
             "act_fn": act_fn,
             "task_vocabulary": list(task_vocabulary) if task_vocabulary is not None else None,
+            "patch_size": patch_size,
         }
+        folded = patch_size * patch_size
         self.unet = UNet2DModel(
-            sample_size=sample_size,
-            in_channels=2 * image_channels,
-            out_channels=image_channels,
+            sample_size=sample_size // patch_size,
+            in_channels=2 * image_channels * folded,
+            out_channels=image_channels * folded,
             block_out_channels=tuple(block_out_channels),
             down_block_types=tuple(down_block_types),
             up_block_types=tuple(up_block_types),
@@ -163,4 +170,12 @@ class ConditionalUNet(nn.Module):
                 (noisy_future.shape[0],), self.null_task, dtype=torch.long, device=current.device
             )
         inputs = torch.cat([noisy_future, current], dim=1)
-        return self.unet(inputs, timestep, class_labels=task).sample
+        patch = self.config["patch_size"]
+        if patch == 1:
+            return self.unet(inputs, timestep, class_labels=task).sample
+        # Space-to-depth: each patch of pixels becomes channels of one position, so every
+        # layer runs at 1/patch² of the positions (≈ 1/patch² of the FLOPs); the output
+        # channels fold back into the patch's pixels. The reshapes lose nothing.
+        folded = nn.functional.pixel_unshuffle(inputs, patch)
+        output = self.unet(folded, timestep, class_labels=task).sample
+        return nn.functional.pixel_shuffle(output, patch)

@@ -12,6 +12,9 @@ only, where torch emulates bfloat16, one batch-1 DDIM-1 dream of the shipped mod
 
 from __future__ import annotations
 
+import platform
+from pathlib import Path
+
 import torch
 
 # torch's own checks of the CPU features its bfloat16 kernels (oneDNN) dispatch on:
@@ -32,3 +35,18 @@ def bfloat16_is_native(device: str | torch.device) -> bool:
     if device.type == "cuda":
         return torch.cuda.get_device_capability(device)[0] >= _CUDA_BFLOAT16_MAJOR
     return False
+
+
+def cpu_description() -> str:
+    """The CPU's model name and whether it has bfloat16 units, for beside a timing: these
+    machines differ, and timings compare only on one CPU."""
+    name = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    units = "bfloat16 units" if bfloat16_is_native("cpu") else "no bfloat16 units"
+    return f"{name} ({units})"

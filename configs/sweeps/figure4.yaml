@@ -3,8 +3,8 @@
 #
 #   python -m src.cli sweep --config configs/sweeps/figure4.yaml [--address HOST:6379]
 #
-# - The paper's three PPO curves, 5 seeds each: ppo_state, ppo_image, ppo_dreamer (DESIGN.md:
-#   seeds differ by 2-5x, so a claim needs ≥ 5 seeds and intervals).
+# - The paper's three PPO curves, 5 seeds each: ppo_state, ppo_image, ppo_dreamer
+#   (docs/design.md: seeds differ by 2-5x, so a claim needs ≥ 5 seeds and intervals).
 # - The ablations that take ppo_dreamer apart, 3 seeds each: ppo_dreamer_input (subgoal
 #   as input, sparse reward), ppo_dreamer_reward (pixel reward, no subgoal in the input),
 #   ppo_dreamer_sparse (pixel + sparse reward); each config's header says what it isolates.

@@ -5,6 +5,13 @@ overrides (``--seed 3 --total_timesteps 200000 --output_dir runs/x --env.kwargs.
 m.safetensors``) are type-checked, an unknown key is an error, and nothing is ever
 ``eval``-ed. The env's own kwargs are checked against the env class's signature and
 annotations before any env is built, so a typo fails in a second, not after an hour.
+
+A variant file holds only what it changes: its top-level ``base: <file>`` (relative to the
+variant's own file) names the config it starts from, which may name its own base; mappings
+merge key by key, the variant's value winning, and any other value (a list, a scalar,
+``null``) replaces the base's whole. A variant cannot delete a key of its base, so a base
+holds only what all its variants share. What a run saves (``config.yaml``) is the resolved
+config, with no ``base``: it loads on its own.
 """
 
 from __future__ import annotations
@@ -13,11 +20,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from jsonargparse import ActionConfigFile, ArgumentParser
+import yaml
+from jsonargparse import ActionConfigFile, ArgumentParser, get_loader
 
 from src.kitchen.tasks import validate_tasks
 
 DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
+BASE_KEY = "base"
 # The paper's multitask set; select it with
 # --env.tasks "[microwave, kettle, bottom burner, light switch]"
 PAPER_TASKS = ("microwave", "kettle", "bottom burner", "light switch")
@@ -32,6 +41,8 @@ _RESERVED_ENV_KWARGS = {
     "render_mode": "the evaluation env sets it",
     "predictor": "pass env.kwargs.checkpoint (a file) instead",
     "external_imagination": "make_dreamer_vec_env sets it",
+    # The discount lives in one place: the algorithm's own.
+    "shaping_gamma": "the training code sets it from ppo.gamma / sac.gamma",
 }
 
 
@@ -92,7 +103,7 @@ class PolicyConfig:
 
 @dataclass
 class PPOConfig:
-    """Defaults are the paper's PPO hyperparameters (DESIGN.md)."""
+    """Defaults are the paper's PPO hyperparameters (docs/design.md)."""
 
     learning_rate: float = 3e-4
     n_steps: int = 2048
@@ -172,6 +183,64 @@ class ExperimentConfig:
         return self.ppo if self.algo == "ppo" else self.sac
 
 
+def merge_configs(base: dict[str, Any], variant: dict[str, Any]) -> dict[str, Any]:
+    """``variant`` over ``base``: mappings merge key by key, anything else replaces."""
+    merged = dict(base)
+    for key, value in variant.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = merge_configs(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def load_composed_config(
+    path: str | Path, parser: ArgumentParser, _chain: tuple[Path, ...] = ()
+) -> dict[str, Any]:
+    """The values of the config file ``path`` over those of its ``base`` chain.
+
+    Each file's own keys are checked against ``parser`` on their own, so a misspelt key
+    is reported with the file that holds it; a missing base, a base that is not a file
+    name, and a cycle of bases raise ``ValueError`` naming the file.
+    """
+    path = Path(path)
+    resolved = path.resolve()
+    if resolved in _chain:
+        cycle = " -> ".join(str(file) for file in (*_chain, resolved))
+        raise ValueError(f"{_chain[-1]}: its base {path} makes a cycle of bases: {cycle}")
+    try:
+        values = get_loader(parser.parser_mode)(path.read_text())
+    except OSError as error:
+        referrer = f"{_chain[-1]}: its base " if _chain else ""
+        raise ValueError(f"{referrer}{path}: cannot read the config ({error.strerror})") from error
+    except yaml.YAMLError as error:
+        raise ValueError(f"{path}: {error}") from error
+    if values is None:
+        values = {}
+    if not isinstance(values, dict):
+        kind = type(values).__name__
+        raise ValueError(f"{path}: a config file must be a mapping of keys, got a {kind}")
+    base = values.pop(BASE_KEY, None)
+    try:
+        parser.parse_object(values, defaults=False)
+    except Exception as error:  # jsonargparse's ArgumentError, with its own wording
+        raise ValueError(f"{path}: {error}") from error
+    if base is None:
+        return values
+    if not isinstance(base, str) or not base:
+        raise ValueError(f"{path}: {BASE_KEY} must be a config file name, got {base!r}")
+    base_values = load_composed_config(path.parent / base, parser, (*_chain, resolved))
+    return merge_configs(base_values, values)
+
+
+class ComposedConfigFile(ActionConfigFile):
+    """``--config FILE``, FILE resolved through its ``base`` chain (load_composed_config)."""
+
+    def __call__(self, parser, cfg, values, option_string=None):
+        composed = load_composed_config(values, parser)
+        self.apply_config(parser, cfg, self.dest, yaml.safe_dump(composed, sort_keys=False))
+
+
 def build_parser() -> ArgumentParser:
     parser = ArgumentParser(
         prog="python -m src.cli rl",
@@ -180,7 +249,11 @@ def build_parser() -> ArgumentParser:
         # A misspelt key must fail, not expand to the nearest option.
         allow_abbrev=False,
     )
-    parser.add_argument("--config", action=ActionConfigFile, help="an experiment YAML file")
+    parser.add_argument(
+        "--config",
+        action=ComposedConfigFile,
+        help="an experiment YAML file; its top-level base: names the file it overrides",
+    )
     parser.add_class_arguments(ExperimentConfig)
     return parser
 
@@ -251,6 +324,12 @@ def validate(config: ExperimentConfig) -> None:
             raise ValueError(
                 "sac.her needs the goal-conditioned Dict observation: "
                 f"env.id {DREAMER_KITCHEN_ID} with env.observation 'dict'"
+            )
+        if config.sac.her and env.kwargs.get("reward_type") == "shaped":
+            raise ValueError(
+                "sac.her relabels rewards from (achieved, desired) frames alone, and "
+                "env.kwargs.reward_type 'shaped' also needs the previous frame and dream; "
+                "use reward_type 'pixel', 'pixel+sparse' or 'sparse' with HER"
             )
 
 

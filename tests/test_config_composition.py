@@ -1,0 +1,99 @@
+"""RL configs composed from bases (``base:``) resolve to the settings the variants had as
+whole files, and a broken chain of bases fails naming the file."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from src.rl.config import parse_config
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIGS = REPO / "configs" / "rl"
+# Each variant's resolved config (parse_config's dump) when every variant was a whole file,
+# written before they were composed from configs/rl/base/.
+RESOLVED_BEFORE = REPO / "tests" / "data" / "rl_configs_resolved.json"
+# The only settings changed on purpose since then, key -> (before, now): the configs'
+# budget is the study's (configs/sweeps/figure4.yaml runs 150k steps).
+DELIBERATE_CHANGES = {"total_timesteps": (100_000, 150_000)}
+
+
+def resolved(path: Path, *overrides: str) -> dict:
+    return yaml.safe_load(parse_config(["--config", str(path), *overrides])[1])
+
+
+def test_every_recorded_variant_is_still_a_config():
+    before = json.loads(RESOLVED_BEFORE.read_text())
+    assert len(before) == 9
+    assert {name for name in before if not (CONFIGS / f"{name}.yaml").is_file()} == set()
+
+
+@pytest.mark.parametrize("variant", sorted(json.loads(RESOLVED_BEFORE.read_text())))
+def test_variant_resolves_to_its_recorded_settings(variant):
+    expected = json.loads(RESOLVED_BEFORE.read_text())[variant]
+    for key, (old, new) in DELIBERATE_CHANGES.items():
+        assert expected[key] == old, f"{variant}: the record's {key} is not the old value"
+        expected[key] = new
+    assert resolved(CONFIGS / f"{variant}.yaml") == expected
+
+
+def test_saved_config_is_resolved_and_loads_alone(tmp_path):
+    _, dumped = parse_config(["--config", str(CONFIGS / "ppo_dreamer_input.yaml")])
+    assert "base" not in yaml.safe_load(dumped)
+    saved = tmp_path / "config.yaml"
+    saved.write_text(dumped)
+    assert resolved(saved) == resolved(CONFIGS / "ppo_dreamer_input.yaml")
+
+
+def test_command_line_overrides_the_composed_file():
+    values = resolved(CONFIGS / "ppo_dreamer_sparse.yaml", "--env.kwargs.goal_interval", "3")
+    assert values["env"]["kwargs"] == {
+        "goal_source": "diffusion",
+        "goal_interval": 3,
+        "reward_type": "pixel+sparse",
+    }
+
+
+def test_variant_merges_mappings_and_replaces_the_rest(tmp_path):
+    (tmp_path / "base.yaml").write_text(
+        "variant: b\nenv:\n  tasks: [kettle, microwave]\n  kwargs: {goal_interval: 5}\n"
+    )
+    (tmp_path / "variant.yaml").write_text(
+        "base: base.yaml\nvariant: v\nenv:\n  tasks: [microwave]\n  kwargs: {image_size: 32}\n"
+    )
+    values = resolved(tmp_path / "variant.yaml")
+    assert values["variant"] == "v"
+    assert values["env"]["tasks"] == ["microwave"]
+    assert values["env"]["kwargs"] == {"goal_interval": 5, "image_size": 32}
+
+
+def test_missing_base_names_the_file(tmp_path):
+    variant = tmp_path / "variant.yaml"
+    variant.write_text("base: base/nothere.yaml\nvariant: v\n")
+    with pytest.raises(ValueError, match=r"variant\.yaml: its base .*nothere\.yaml: cannot read"):
+        parse_config(["--config", str(variant)])
+
+
+def test_cycle_of_bases_names_the_files(tmp_path):
+    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "b.yaml").write_text("base: a.yaml\nseed: 1\n")
+    with pytest.raises(ValueError, match=r"b\.yaml: its base .*a\.yaml makes a cycle") as error:
+        parse_config(["--config", str(tmp_path / "a.yaml")])
+    assert "a.yaml -> " in str(error.value) and "b.yaml -> " in str(error.value)
+
+
+def test_base_that_is_not_a_file_name_is_rejected(tmp_path):
+    variant = tmp_path / "variant.yaml"
+    variant.write_text("base: [a.yaml, b.yaml]\n")
+    with pytest.raises(ValueError, match=r"variant\.yaml: base must be a config file name"):
+        parse_config(["--config", str(variant)])
+
+
+def test_unknown_key_in_a_base_names_the_base(tmp_path):
+    (tmp_path / "base.yaml").write_text("ppo:\n  n_step: 64\n")
+    (tmp_path / "variant.yaml").write_text("base: base.yaml\nvariant: v\n")
+    with pytest.raises(ValueError, match=r"base\.yaml: .*n_step"):
+        parse_config(["--config", str(tmp_path / "variant.yaml")])

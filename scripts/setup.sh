@@ -16,9 +16,26 @@ if [[ ! -x .venv/bin/python ]]; then
 fi
 echo "[setup] installing into .venv (first time: a few minutes)"
 .venv/bin/python -m pip install --quiet --upgrade pip
-# torch first and pinned: 2.13.0 is the CPU wheel kept on the project's machines; left
-# to the resolver, torch would come as a multi-GB CUDA build.
-.venv/bin/python -m pip install --quiet "torch==2.13.0"
+# torch first and pinned, as the CPU build: left to the resolver (PyPI), torch 2.13.0
+# comes as a multi-GB CUDA build. PyTorch's CPU wheel index has the CPU build; where it
+# cannot be reached (offline machines with their own wheel mirror, as the project's
+# are), the plain pin installs what that mirror keeps. The probe gives up after 5 s.
+TORCH="torch==2.13.0"
+TORCH_CPU_INDEX="https://download.pytorch.org/whl/cpu"
+if .venv/bin/python - "$TORCH_CPU_INDEX/torch/" <<'PROBE'
+import sys
+import urllib.request
+
+try:
+    urllib.request.urlopen(sys.argv[1], timeout=5).close()
+except Exception:  # unreachable: no network, no DNS, a proxy that refuses
+    sys.exit(1)
+PROBE
+then
+    .venv/bin/python -m pip install --quiet --index-url "$TORCH_CPU_INDEX" "$TORCH"
+else
+    .venv/bin/python -m pip install --quiet "$TORCH"
+fi
 .venv/bin/python -m pip install --quiet -e ".[dev]"
 rm -f .venv/.installed-*
 touch "$STAMP"

@@ -21,6 +21,8 @@ from pathlib import Path
 import yaml
 from jsonargparse import get_loader, set_loader
 
+from src.kitchen.gl import GLUnavailableError
+
 LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
 
 # command -> (module, function, one-line help); each function takes the remaining argv.
@@ -50,7 +52,8 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
 # What a user can fix: a bad value, a missing or occupied path. Raised by the project's
 # own code these carry a message written for the user; raised inside a library they may
 # be a bug, and keep their traceback.
-USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError)
+# A machine without a working OpenGL library is one too: the message names the package.
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, GLUnavailableError)
 PACKAGE_DIR = Path(__file__).resolve().parent
 DEBUG_ENV = "DREAMER_DEBUG"
 _JSONARGPARSE_YAML_LOAD = get_loader("yaml")

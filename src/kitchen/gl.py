@@ -10,11 +10,17 @@ import os
 import sys
 
 GL_INSTALL_HINT = (
-    "MuJoCo could not create an OpenGL context for offscreen rendering. On Debian/Ubuntu "
-    "install Mesa's EGL and OSMesa libraries (`apt-get install libegl1 libgl1-mesa-dri "
-    "libosmesa6`) and use MUJOCO_GL=egl (GPU or llvmpipe) or MUJOCO_GL=osmesa (software); "
-    "with a display, MUJOCO_GL=glfw. MUJOCO_GL is currently {value!r}."
+    "MuJoCo could not create an OpenGL context for offscreen rendering ({cause}). On "
+    "Debian/Ubuntu install Mesa's EGL (`apt-get install libegl1 libegl-mesa0 "
+    "libgl1-mesa-dri`) and use MUJOCO_GL=egl (GPU or llvmpipe), or install OSMesa "
+    "(`apt-get install libosmesa6`) and use MUJOCO_GL=osmesa (software); with a display, "
+    "MUJOCO_GL=glfw. MUJOCO_GL is currently {value!r}."
 )
+
+
+class GLUnavailableError(RuntimeError):
+    """No OpenGL backend works: the machine lacks a library the user can install. The
+    CLI prints it as an ``error:`` line, not a traceback."""
 
 
 def configure_headless_gl() -> str | None:
@@ -31,6 +37,7 @@ def configure_headless_gl() -> str | None:
     return os.environ.get("MUJOCO_GL")
 
 
-def gl_error(cause: BaseException) -> RuntimeError:
+def gl_error(cause: BaseException) -> GLUnavailableError:
     """The error to raise when no GL backend works, naming what to install."""
-    return RuntimeError(GL_INSTALL_HINT.format(value=os.environ.get("MUJOCO_GL")))
+    text = f"{type(cause).__name__}: {cause}"
+    return GLUnavailableError(GL_INSTALL_HINT.format(cause=text, value=os.environ.get("MUJOCO_GL")))

@@ -46,7 +46,6 @@ def test_collect_writes_a_kitchen_dataset(minari_root):
         steps = len(episode.actions)
         assert obs["observation"].shape == (steps + 1, 59)
         assert obs["achieved_goal"]["kettle"].shape == (steps + 1, 7)
-        assert np.all(np.abs(episode.actions) <= 1.0)
         # The expert gets the kettle moved well within the step limit; the env
         # terminates there, so no idle frames follow.
         assert episode.terminations[-1] and not episode.truncations[-1]

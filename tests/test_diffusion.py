@@ -256,7 +256,27 @@ def test_evaluation_subcommands_run_from_a_checkpoint(tiny_run, subcommand, monk
     monkeypatch.chdir(tiny_run)
     checkpoint = "runs/diffusion/tiny/checkpoints/last.ckpt"
     args = [subcommand, "--config", TINY_CONFIG, "--data", DATA, "--ckpt_path", checkpoint]
+    results = []
+    run = getattr(pl.Trainer, subcommand)
+
+    @functools.wraps(run)  # LightningCLI reads the subcommand's options off its signature
+    def recording(trainer, *a, **k):
+        results.append(run(trainer, *a, **k))
+        return results[-1]
+
+    monkeypatch.setattr(pl.Trainer, subcommand, recording)
     assert cli_main(args) == 0
+    (result,) = results
+    if subcommand == "predict":
+        # A dream per pair of the 16, batch by batch, shaped as the frames.
+        assert [tuple(batch.shape) for batch in result] == [(4, 1, 32, 32)] * 4
+        assert all(torch.isfinite(batch).all() for batch in result)
+    else:
+        # The stage's own metrics, computed: the loss and the dreams' scores.
+        (metrics,) = result
+        stage = {"validate": "val", "test": "test"}[subcommand]
+        assert {f"{stage}/loss", f"{stage}/psnr"} <= set(metrics)
+        assert all(np.isfinite(value) for value in metrics.values())
 
 
 def test_print_config_round_trips(tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""scripts/early_success.py: the README's early-success table from a study's CSVs."""
+"""scripts/analysis/early_success.py: the README's early-success table from a study's CSVs."""
 
 import csv
 import importlib.util
@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).parents[1] / "scripts" / "early_success.py"
+SCRIPT = Path(__file__).parents[1] / "scripts" / "analysis" / "early_success.py"
 
 
 def _script():

@@ -1,7 +1,7 @@
 """How a saved policy's Gaussian actions sit against the [−1, 1] action bounds (the
 numbers behind checkpoints/README.md's "why the mean action fails"):
 
-    python scripts/policy_action_stats.py [--policy checkpoints/ppo_dreamer_kettle.zip]
+    python scripts/analysis/policy_action_stats.py [--policy checkpoints/ppo_dreamer_kettle.zip]
         [--seed 20000] [--steps 60]
 
 Steps the policy's evaluation env with its mean action from a seeded reset and prints,

@@ -2,7 +2,7 @@
 README's check that the ``ppo_state`` env (FrankaKitchen-v1) and the ``ppo_image`` env
 (DreamerKitchen-v0) are equally easy for an untrained agent.
 
-    python scripts/exploration_success.py [--episodes 20] [--variants ppo_state ppo_image]
+    python scripts/analysis/exploration_success.py [--episodes 20] [--variants ppo_state ppo_image]
 
 Acts as a freshly initialised PPO policy does (mean ≈ 0, std 1: N(0, 1) actions,
 clipped to the bounds), with the same action draws and the same episode seeds in every

@@ -1,7 +1,7 @@
 """Do a run's first training episodes foretell whether it learns the task? The README's
 early-success check, from the committed per-run CSVs of a study:
 
-    python scripts/early_success.py [--results results/figure4] [--learned 0.1]
+    python scripts/analysis/early_success.py [--results results/figure4] [--learned 0.1]
 
 Each run's training-rollout success (SB3's ``rollout/success_rate``: the last 100
 training episodes, sampled actions) at its first evaluation (16,384 steps in

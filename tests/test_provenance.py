@@ -2,7 +2,7 @@
 
 import subprocess
 
-from src.utils.provenance import git_commit
+from src.utils.provenance import git_commit, uncommitted_files
 
 
 def _git(repo, *args):
@@ -43,3 +43,27 @@ def test_only_changes_to_code_mark_the_commit(tmp_path):
 
 def test_outside_a_checkout_the_commit_is_unknown(tmp_path):
     assert git_commit(tmp_path).startswith("unknown")
+
+
+def test_uncommitted_files_names_the_read_files_git_does_not_hold(tmp_path):
+    for name in ("src/a.py", "src/b.py", "src/c.py"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("x = 1\n")
+    _git(tmp_path, "init", "-q")
+    _git(tmp_path, "add", ".")
+    _git(tmp_path, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "c")
+    read = [tmp_path / "src" / name for name in ("a.py", "b.py", "new.py")]
+    (tmp_path / "src" / "new.py").write_text("y = 1\n")  # untracked
+    (tmp_path / "src" / "c.py").write_text("changed\n")  # changed, but not read
+    assert uncommitted_files(read, tmp_path) == ["src/new.py"]
+    (tmp_path / "src" / "a.py").write_text("changed\n")
+    _git(tmp_path, "mv", "src/b.py", "src/b2.py")  # a staged rename: b.py is gone
+    assert uncommitted_files(read, tmp_path) == ["src/a.py", "src/b.py", "src/new.py"]
+    # Files outside the checkout are not git's to judge.
+    assert uncommitted_files([tmp_path.parent / "elsewhere.py"], tmp_path) == []
+    assert uncommitted_files(read[:1], tmp_path / "src" / "..") == ["src/a.py"]
+
+
+def test_outside_a_checkout_uncommitted_files_is_unknown(tmp_path):
+    (tmp_path / "a.py").write_text("x = 1\n")
+    assert uncommitted_files([tmp_path / "a.py"], tmp_path) is None

@@ -32,3 +32,39 @@ def git_commit(repo: Path = REPO) -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
     return commit + (" (with uncommitted changes)" if status.strip() else "")
+
+
+def uncommitted_files(paths: list[Path], repo: Path = REPO) -> list[str] | None:
+    """Those of ``paths`` (files) whose bytes the checkout's commit does not hold: changed,
+    staged, new or untracked, as paths relative to ``repo``, sorted. Paths outside
+    ``repo`` are not its to judge and are left out. None outside a git checkout."""
+    repo = repo.resolve()
+    inside = []
+    for path in paths:
+        try:
+            inside.append(str(Path(path).resolve().relative_to(repo)))
+        except ValueError:
+            continue
+    if not inside:
+        return []
+    try:
+        # -z: paths as they are, without quoting; a rename or copy puts its source after.
+        status = subprocess.run(
+            ["git", "-C", str(repo), "status", "--porcelain", "-z", "--untracked-files=all",
+             "--", *inside],  # fmt: skip
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    changed, entries = set(), iter(status.split("\0"))
+    for entry in entries:
+        if not entry:
+            continue
+        changed.add(entry[3:])
+        if entry[0] in "RC":
+            source = next(entries, "")
+            if entry[0] == "R":  # gone from where the commit has it
+                changed.add(source)
+    return sorted(changed & set(inside))

@@ -1,0 +1,365 @@
+"""A run's fingerprint: what decides its learning, so that a study can show it compares
+one experiment, not several.
+
+Every ``rl`` run writes ``fingerprint.json`` into its run directory when training starts
+(:func:`record_run_fingerprint`). Its five parts, each hashed, and their hash, the short
+**fingerprint** (12 hex digits of a SHA-256):
+
+- ``config``: the resolved config, the env's kwargs completed with the env class's
+  defaults, less what decides neither the learning nor what is measured of it
+  (:data:`CONFIG_NOT_LEARNING`): the seed (the axis a study repeats over, so a variant's
+  seeds share a fingerprint), the variant's name, ``total_timesteps`` (a run's curve up
+  to a step does not depend on where it will stop; ``compare`` cuts every run at a common
+  budget), ``checkpoint_freq`` (saving reads the state, draws nothing), where the run
+  goes and how it is shown (``output_dir``, ``resume``, ``progress_bar``), and the path of
+  the subgoal model (its bytes are the ``model`` part). The evaluation settings stay in:
+  they decide what is measured, and a GIF episode moves the evaluation env's dream
+  generator between evaluations.
+- ``model``: the SHA-256 of the subgoal model the env loads (``env.kwargs.checkpoint``,
+  default the shipped ``checkpoints/subgoal_cpu.safetensors``) and of the JSON config
+  beside a ``.safetensors`` export; null for variants that imagine nothing.
+- ``source``: the SHA-256 of each of the project's modules (``src/``) loaded when training
+  starts, less those that only launch, report or record (:data:`NOT_LEARNING`), so
+  that ``python -m src.cli rl`` and a sweep's trial of the same code agree. A change that
+  makes a run import another module changes a file it imported already, so a check that
+  rehashes a recorded file list (the sweep's) sees it.
+- ``versions``: Python and the libraries that compute the learning (:data:`PACKAGES`).
+- ``precision``: the subgoal model's precision and SAC's/PPO's first layers' dtype as
+  resolved ("auto" chosen on this machine), and whether the CPU multiplies bfloat16
+  natively (what "auto" chooses by, src/utils/precision.py).
+
+Beside the hash, each start of the run records its step, its commit and whether it was
+**dirty**: git had uncommitted changes in a file the run read (a source file above, or
+the subgoal model when it lies in the checkout), so the commit alone would not give the
+run's code back. A resume that runs with another fingerprint adds it: the run then has
+two, and ``compare`` marks it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import hashlib
+import importlib.metadata
+import inspect
+import json
+import math
+import platform
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import src
+from src.rl.config import _RESERVED_ENV_KWARGS, DREAMER_KITCHEN_ID, ExperimentConfig, env_class
+from src.utils.io import atomic_path
+from src.utils.precision import bfloat16_is_native
+from src.utils.provenance import git_commit, uncommitted_files
+
+FINGERPRINT_FILE = "fingerprint.json"
+# Beside a committed per-run CSV seed<k>.csv: seed<k>.fingerprint.json.
+FINGERPRINT_SUFFIX = ".fingerprint.json"
+PARTS = ("config", "model", "source", "versions", "precision")
+HASH_DIGITS = 12
+CONFIG_NOT_LEARNING = (
+    "variant",
+    "seed",
+    "total_timesteps",
+    "checkpoint_freq",
+    "output_dir",
+    "resume",
+    "progress_bar",
+)
+# Modules under src/ that a run may have loaded but that do not train: command lines
+# that hand their arguments on, benchmarks, the sweep's launcher, what reads results or
+# saved policies afterwards, tables for people, and the recording of provenance itself.
+NOT_LEARNING = (
+    "src/cli.py",
+    "src/*/cli.py",
+    "src/quickstart.py",
+    "src/*/bench*.py",
+    "src/rl/sweep.py",
+    "src/rl/compare.py",
+    "src/rl/evaluate.py",
+    "src/rl/export_policy.py",
+    "src/diffusion/export.py",
+    "src/diffusion/gallery.py",
+    "src/data/preview.py",
+    "src/kitchen/collect.py",
+    "src/utils/report.py",
+    "src/rl/fingerprint.py",
+    "src/rl/run_provenance.py",
+    "src/utils/provenance.py",
+)
+PACKAGES = ("torch", "stable-baselines3", "gymnasium", "gymnasium-robotics", "mujoco", "numpy")
+SOURCE_ROOT = Path(src.__file__).resolve().parent
+
+
+def digest(value: Any) -> str:
+    """The short hash of a JSON value, keys sorted."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:HASH_DIGITS]
+
+
+def file_sha256(path: Path) -> str | None:
+    """The SHA-256 of a file's bytes; None when there is no file."""
+    if not path.is_file():
+        return None
+    sha = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            sha.update(block)
+    return sha.hexdigest()
+
+
+def is_learning_source(relative: str) -> bool:
+    """Whether ``src/…`` (a path relative to the repository) counts as learning code."""
+    return relative.startswith("src/") and not any(
+        fnmatch.fnmatchcase(relative, pattern) for pattern in NOT_LEARNING
+    )
+
+
+def loaded_learning_sources() -> list[str]:
+    """The learning modules this process has loaded, as ``src/…`` paths, sorted."""
+    paths = set()
+    for module in list(sys.modules.values()):
+        file = getattr(module, "__file__", None)
+        if not file or not file.endswith(".py"):
+            continue
+        try:
+            relative = Path(file).resolve().relative_to(SOURCE_ROOT.parent).as_posix()
+        except ValueError:
+            continue
+        if is_learning_source(relative):
+            paths.add(relative)
+    return sorted(paths)
+
+
+def _env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
+    """``env.kwargs`` completed with the env class's defaults, less the ones the training
+    code sets and the model's path."""
+    defaults = {
+        name: parameter.default
+        for name, parameter in inspect.signature(env_class(config.env.id)).parameters.items()
+        if parameter.default is not inspect.Parameter.empty
+        and name not in _RESERVED_ENV_KWARGS
+        and name != "checkpoint"
+    }
+    given = {key: value for key, value in config.env.kwargs.items() if key != "checkpoint"}
+    # Round-trip through JSON: tuples and lists of defaults read alike.
+    return json.loads(json.dumps({**defaults, **given}, default=str))
+
+
+def learning_config(config: ExperimentConfig) -> dict[str, Any]:
+    """The ``config`` part: the resolved config less :data:`CONFIG_NOT_LEARNING`."""
+    resolved = dataclasses.asdict(config)
+    for key in CONFIG_NOT_LEARNING:
+        resolved.pop(key)
+    resolved["env"]["kwargs"] = _env_kwargs(config)
+    return json.loads(json.dumps(resolved, default=str))
+
+
+def model_files(config: ExperimentConfig) -> list[Path]:
+    """The subgoal-model files the env of ``config`` reads: the weights, and the JSON
+    config beside a ``.safetensors`` export; [] for a variant that imagines nothing."""
+    kwargs = config.env.kwargs
+    if config.env.id != DREAMER_KITCHEN_ID or _env_kwargs(config)["goal_source"] != "diffusion":
+        return []
+    from src.envs.dreamer_kitchen import DEFAULT_CHECKPOINT
+
+    path = Path(kwargs["checkpoint"]) if kwargs.get("checkpoint") else DEFAULT_CHECKPOINT
+    return [path, path.with_suffix(".json")] if path.suffix == ".safetensors" else [path]
+
+
+def imagination_precision(config: ExperimentConfig) -> str | None:
+    """The precision the env's subgoal model runs in, "auto" resolved as
+    ``SubgoalPredictor`` resolves it; None for a variant that imagines nothing."""
+    if not model_files(config):
+        return None
+    from src.diffusion.predictor import resolve_device
+
+    kwargs = _env_kwargs(config)
+    precision = kwargs["sampler_precision"]
+    if precision == "auto":
+        precision = "bf16" if bfloat16_is_native(resolve_device(kwargs["device"])) else "32"
+    return precision
+
+
+def versions() -> dict[str, str | None]:
+    found: dict[str, str | None] = {"python": platform.python_version()}
+    for package in PACKAGES:
+        try:
+            found[package] = importlib.metadata.version(package)
+        except importlib.metadata.PackageNotFoundError:
+            found[package] = None
+    return found
+
+
+def fingerprint_parts(
+    config: ExperimentConfig, first_layer_dtype: str, sources: list[str]
+) -> dict[str, Any]:
+    """The five parts for a run of ``config`` whose first layers run in
+    ``first_layer_dtype`` (as resolved), with the bytes of ``sources`` (``src/…`` paths)
+    as they are now in this checkout."""
+    files = model_files(config)
+    return {
+        "config": learning_config(config),
+        "model": {path.suffix.lstrip("."): file_sha256(path) for path in files} or None,
+        "source": {path: file_sha256(SOURCE_ROOT.parent / path) for path in sources},
+        "versions": versions(),
+        "precision": {
+            "imagination": imagination_precision(config),
+            "first_layer_dtype": first_layer_dtype,
+            "cpu_bfloat16_native": bfloat16_is_native("cpu"),
+        },
+    }
+
+
+def _flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(value, Mapping) and value:
+        flat = {}
+        for key, item in value.items():
+            flat.update(_flatten(item, f"{prefix}.{key}" if prefix else str(key)))
+        return flat
+    return {prefix: value}
+
+
+def _change(old: Mapping[str, Any], new: Mapping[str, Any], path: str) -> str:
+    if old.get(path) is None:
+        return "added"
+    return "removed" if new.get(path) is None else "changed"
+
+
+def differing_parts(recorded: Mapping[str, Any], current: Mapping[str, Any]) -> list[str]:
+    """What differs between two sets of parts, one phrase per differing part, naming the
+    keys, files or versions: ``source (src/envs/rewards.py changed)``."""
+    phrases = []
+    for part in PARTS:
+        old, new = recorded.get(part), current.get(part)
+        if digest(old) == digest(new):
+            continue
+        if part == "source":
+            old, new = old or {}, new or {}
+            changes = [
+                f"{path} {_change(old, new, path)}"
+                for path in sorted(set(old) | set(new))
+                if old.get(path) != new.get(path)
+            ]
+        else:
+            old_flat, new_flat = _flatten(old), _flatten(new)
+            changes = [
+                f"{key or part} {old_flat.get(key)!r} → {new_flat.get(key)!r}"
+                for key in sorted(set(old_flat) | set(new_flat))
+                if old_flat.get(key) != new_flat.get(key)
+            ]
+        phrases.append(f"{part} ({'; '.join(changes)})")
+    return phrases
+
+
+@dataclass
+class RunFingerprints:
+    """A run's ``fingerprint.json``: its kept starts (step, fingerprint, dirty, commit)
+    in order, and the parts of each fingerprint."""
+
+    starts: list[dict[str, Any]]
+    parts: dict[str, dict[str, Any]]
+
+    @property
+    def hashes(self) -> list[str]:
+        """The distinct fingerprints of the run's kept training, in order."""
+        return list(dict.fromkeys(start["fingerprint"] for start in self.starts))
+
+    @property
+    def dirty(self) -> bool:
+        return any(start["dirty"] for start in self.starts)
+
+    def describe(self) -> str:
+        """``ab12… then cd34… from step 8192``, each marked ``(dirty)`` where it was."""
+        words, last = [], None
+        for start in self.starts:
+            if start["fingerprint"] == last:
+                continue
+            word = start["fingerprint"] + " (dirty)" * bool(start["dirty"])
+            words.append(word if last is None else f"{word} from step {start['step']}")
+            last = start["fingerprint"]
+        return " then ".join(words)
+
+
+def kept_starts(starts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The starts whose training the run kept: a start that a later one replaced, by
+    resuming from a step at or before its own, trained nothing that was kept (as the
+    run's ``commits.txt`` is read)."""
+    kept, replaced_from = [], math.inf
+    for start in reversed(starts):
+        if start["step"] < replaced_from:
+            kept.append(start)
+            replaced_from = start["step"]
+    return kept[::-1]
+
+
+def fingerprint_path(source: Path) -> Path:
+    """Where the fingerprint of a run read from ``source`` is: a run directory's
+    ``fingerprint.json`` (for its directory or its ``evaluations.csv``), or the file
+    beside a committed per-run CSV."""
+    if source.is_dir():
+        return source / FINGERPRINT_FILE
+    if source.suffix == ".csv" and (source.parent / FINGERPRINT_FILE).is_file():
+        return source.parent / FINGERPRINT_FILE
+    return source.with_name(source.stem + FINGERPRINT_SUFFIX)
+
+
+def read_fingerprints(path: Path) -> RunFingerprints | None:
+    """The run fingerprints in ``path``; None when there is no file (a run from before
+    runs recorded one). ``ValueError`` when it is not one of ours."""
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        starts = kept_starts(list(data["starts"]))
+        parts = dict(data["fingerprints"])
+        missing = [start["fingerprint"] for start in starts if start["fingerprint"] not in parts]
+    except (ValueError, KeyError, TypeError) as error:
+        raise ValueError(f"{path} is not a readable run fingerprint ({error!r})") from error
+    if missing or not starts:
+        raise ValueError(f"{path} is not a readable run fingerprint (no parts of {missing})")
+    return RunFingerprints(starts, parts)
+
+
+def record_run_fingerprint(
+    run_dir: Path, config: ExperimentConfig, first_layer_dtype: str, step: int
+) -> dict[str, Any]:
+    """Add this start's fingerprint to the run's ``fingerprint.json`` (written
+    atomically) and return the start's entry; call it when training is about to start,
+    with every module the run uses loaded. A resume with another fingerprint than the
+    run's last says which parts differ."""
+    sources = loaded_learning_sources()
+    parts = fingerprint_parts(config, first_layer_dtype, sources)
+    fingerprint = digest(parts)
+    checkout = SOURCE_ROOT.parent
+    read = [checkout / path for path in sources] + model_files(config)
+    uncommitted = uncommitted_files(read, checkout)
+    start = {
+        "step": step,
+        "fingerprint": fingerprint,
+        # Unknown outside a git checkout (an installed package): counted as dirty, since
+        # no commit gives the code back.
+        "dirty": uncommitted is None or bool(uncommitted),
+        "uncommitted": uncommitted,
+        "commit": git_commit(checkout),
+    }
+    path = run_dir / FINGERPRINT_FILE
+    data = json.loads(path.read_text()) if path.is_file() else {"starts": [], "fingerprints": {}}
+    previous = kept_starts([entry for entry in data["starts"] if entry["step"] < step])
+    if previous and previous[-1]["fingerprint"] != fingerprint:
+        before = previous[-1]["fingerprint"]
+        changed = differing_parts(data["fingerprints"][before], parts)
+        print(
+            f"note: {run_dir} resumes from step {step} with fingerprint {fingerprint}, not its "
+            f"{before}: {'; '.join(changed)}; the run now has both"
+        )
+    data["starts"].append(start)
+    data["fingerprints"][fingerprint] = parts
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+    return start

@@ -1,0 +1,224 @@
+"""A run's fingerprint (src/rl/fingerprint.py), and which runs of a study shared their
+learning code from git alone (scripts/analysis/learning_code_versions.py)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from src.rl import fingerprint
+from src.rl.config import parse_config
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "scripts" / "analysis" / "learning_code_versions.py"
+STATE = str(REPO / "configs" / "rl" / "ppo_state.yaml")
+
+
+def _git(repo: Path, *args: str) -> str:
+    return subprocess.run(
+        ["git", "-C", str(repo), *args], check=True, capture_output=True, text=True
+    ).stdout
+
+
+def _commit(repo: Path, message: str = "c") -> str:
+    if not (repo / ".git").exists():
+        _git(repo, "init", "-q")
+    _git(repo, "add", "-A")
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", message)
+    return _git(repo, "rev-parse", "HEAD").strip()
+
+
+def _write(root: Path, files: dict[str, str]) -> None:
+    for name, text in files.items():
+        (root / name).parent.mkdir(parents=True, exist_ok=True)
+        (root / name).write_text(text)
+
+
+def _config(*extra: str):
+    return parse_config(["--config", STATE, *extra])[0]
+
+
+def _model(tmp_path: Path, weights: bytes) -> Path:
+    path = tmp_path / "model.safetensors"
+    path.write_bytes(weights)
+    path.with_suffix(".json").write_text("{}")
+    return path
+
+
+def test_the_fingerprint_is_stable_and_changes_with_config_model_and_source(
+    tmp_path, monkeypatch
+):
+    monkeypatch.setattr(fingerprint, "SOURCE_ROOT", tmp_path / "src")
+    _write(tmp_path, {"src/learn.py": "x = 1\n"})
+    sources = ["src/learn.py"]
+
+    def hashed(config, dtype="float32"):
+        return fingerprint.digest(fingerprint.fingerprint_parts(config, dtype, sources))
+
+    base = fingerprint.fingerprint_parts(_config(), "float32", sources)
+    assert base["model"] is None and base["precision"]["imagination"] is None
+    assert hashed(_config()) == fingerprint.digest(base)
+    # The seed, the budget, checkpointing and where the run goes decide no learning.
+    same = _config("--seed", "7", "--total_timesteps", "5", "--checkpoint_freq", "3",
+                   "--output_dir", str(tmp_path / "elsewhere"))  # fmt: skip
+    assert hashed(same) == fingerprint.digest(base)
+    # A default spelt out is the same config.
+    assert hashed(_config("--env.kwargs.object_noise_ratio", "0.0005")) == hashed(_config())
+
+    changed = fingerprint.fingerprint_parts(_config("--ppo.gamma", "0.98"), "float32", sources)
+    assert fingerprint.digest(changed) != fingerprint.digest(base)
+    assert fingerprint.differing_parts(base, changed) == ["config (ppo.gamma 0.99 → 0.98)"]
+    assert hashed(_config(), "bfloat16") != hashed(_config())
+
+    (tmp_path / "src" / "learn.py").write_text("x = 2\n")
+    edited = fingerprint.fingerprint_parts(_config(), "float32", sources)
+    assert fingerprint.differing_parts(base, edited) == ["source (src/learn.py changed)"]
+
+    dreamer = [
+        "--config", str(REPO / "configs" / "rl" / "ppo_dreamer.yaml"),
+        "--env.kwargs.checkpoint", str(_model(tmp_path, b"weights one")),
+    ]  # fmt: skip
+    first = fingerprint.fingerprint_parts(parse_config(dreamer)[0], "float32", sources)
+    assert set(first["model"]) == {"safetensors", "json"}
+    assert first["precision"]["imagination"] in ("32", "bf16")
+    _model(tmp_path, b"weights two")
+    second = fingerprint.fingerprint_parts(parse_config(dreamer)[0], "float32", sources)
+    (difference,) = fingerprint.differing_parts(first, second)
+    assert difference.startswith("model (safetensors ")
+    # The path is not the model: the same bytes elsewhere are the same fingerprint.
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    for name in ("model.safetensors", "model.json"):
+        (moved / name).write_bytes((tmp_path / name).read_bytes())
+    dreamer[-1] = str(moved / "model.safetensors")
+    third = fingerprint.fingerprint_parts(parse_config(dreamer)[0], "float32", sources)
+    assert fingerprint.digest(third) == fingerprint.digest(second)
+
+
+def test_a_run_records_its_fingerprint_dirty_and_a_resume_with_another(
+    tmp_path, monkeypatch, capsys
+):
+    checkout = tmp_path / "checkout"
+    _write(checkout, {"src/learn.py": "x = 1\n", "src/cli.py": "y = 1\n"})
+    commit = _commit(checkout)
+    monkeypatch.setattr(fingerprint, "SOURCE_ROOT", checkout / "src")
+    for name in ("learn", "cli"):  # as if the run had imported both
+        spec = importlib.util.spec_from_file_location(f"_fp_{name}", checkout / f"src/{name}.py")
+        monkeypatch.setitem(sys.modules, f"_fp_{name}", importlib.util.module_from_spec(spec))
+    assert fingerprint.loaded_learning_sources() == ["src/learn.py"]  # cli.py only launches
+
+    run_dir = tmp_path / "run"
+    first = fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 0)
+    assert (first["dirty"], first["uncommitted"], first["commit"]) == (False, [], commit)
+    # A change to a file the run does not train with leaves it clean.
+    (checkout / "src" / "cli.py").write_text("y = 2\n")
+    assert not fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 0)["dirty"]
+    # A resume on an uncommitted edit of its code: dirty, and a second fingerprint.
+    (checkout / "src" / "learn.py").write_text("x = 2\n")
+    second = fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 64)
+    assert (second["dirty"], second["uncommitted"]) == (True, ["src/learn.py"])
+    assert "source (src/learn.py changed)" in capsys.readouterr().out
+
+    recorded = fingerprint.read_fingerprints(run_dir / fingerprint.FINGERPRINT_FILE)
+    assert recorded.hashes == [first["fingerprint"], second["fingerprint"]]
+    assert recorded.dirty
+    assert recorded.describe() == (
+        f"{first['fingerprint']} then {second['fingerprint']} (dirty) from step 64"
+    )
+    # Started over from step 0 (killed before its first checkpoint): one fingerprint again.
+    (checkout / "src" / "learn.py").write_text("x = 1\n")
+    fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 0)
+    again = fingerprint.read_fingerprints(run_dir / fingerprint.FINGERPRINT_FILE)
+    assert again.hashes == [first["fingerprint"]] and not again.dirty
+    assert len(json.loads((run_dir / fingerprint.FINGERPRINT_FILE).read_text())["starts"]) == 4
+
+
+def test_a_damaged_fingerprint_file_is_an_error_naming_it(tmp_path):
+    path = tmp_path / fingerprint.FINGERPRINT_FILE
+    assert fingerprint.read_fingerprints(path) is None
+    path.write_text('{"starts": [{"step": 0, "fingerprint": "ab"}], "fingerprints": {}}')
+    with pytest.raises(ValueError, match="not a readable run fingerprint"):
+        fingerprint.read_fingerprints(path)
+
+
+def _script(monkeypatch):
+    spec = importlib.util.spec_from_file_location("learning_code_versions", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    # Its dataclasses resolve their annotations through sys.modules.
+    monkeypatch.setitem(sys.modules, spec.name, module)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_code_versions_of_a_study_from_git(tmp_path, monkeypatch):
+    repo = tmp_path / "repo"
+    config = "# the variant\nvariant: v\nppo:\n  gamma: 0.99\n"
+    _write(repo, {
+        "src/__init__.py": "",
+        "src/rl/__init__.py": "",
+        # Imported at the top, and inside a function, relatively.
+        "src/rl/train.py": "from src.utils import helper\ndef main():\n    from .config import x\n",
+        "src/rl/config.py": "x = 1\n",
+        "src/rl/compare.py": "from src.rl import train\n",
+        "src/utils/__init__.py": "",
+        "src/utils/helper.py": "def f():\n    return 1\n",
+        "src/utils/unused.py": "z = 1\n",
+        "configs/rl/v.yaml": config,
+    })  # fmt: skip
+    first = _commit(repo)
+    _write(repo, {"src/utils/unused.py": "z = 2\n", "src/rl/compare.py": "w = 1\n"})
+    not_imported = _commit(repo)
+    _write(repo, {"src/utils/helper.py": 'def f():\n    """Say why."""\n    return 1  # one\n',
+                  "configs/rl/v.yaml": config.replace("# the variant", "# a comment")})  # fmt: skip
+    prose_only = _commit(repo)
+    _write(repo, {"src/utils/helper.py": "def f():\n    return 2\n"})
+    helper_changed = _commit(repo)
+    _write(repo, {"configs/rl/v.yaml": config.replace("0.99", "0.98")})
+    config_changed = _commit(repo)
+    assert len({first, not_imported, prose_only, helper_changed, config_changed}) == 5
+
+    results = tmp_path / "results" / "study"
+    _write(results, {
+        "sweep.yaml": "variants:\n- config: configs/rl/v.yaml\n  seeds: [0]\noverrides: {}\n",
+        "commit.txt": "".join(f"v/seed{seed} {text}\n" for seed, text in enumerate([
+            first,
+            not_imported,
+            prose_only,
+            helper_changed,
+            f"{first} then {helper_changed} from step 64",
+            f"{first} (with uncommitted changes)",
+            config_changed,
+            "unknown (the run did not record it)",
+        ])),
+    })  # fmt: skip
+    script = _script(monkeypatch)
+    analysis = script.analyse(results, repo)
+    files = analysis["sources"][first]
+    assert sorted(files) == [
+        "src/__init__.py", "src/rl/__init__.py", "src/rl/config.py", "src/rl/train.py",
+        "src/utils/__init__.py", "src/utils/helper.py",
+    ]  # fmt: skip
+    codes = {row["run"]: row["code"] for row in analysis["runs"]}
+    assert codes["v/seed0"] == codes["v/seed1"] == codes["v/seed2"] == "V1"
+    assert codes["v/seed3"] == "V2"
+    assert codes["v/seed4"] == "mixed: V1 then V2 from step 64"
+    assert codes["v/seed5"].startswith("unknown") and "uncommitted" in codes["v/seed5"]
+    assert codes["v/seed6"] == "V3"
+    assert codes["v/seed7"].startswith("unknown")
+    assert {label: (v["source"], v["config"]) for label, v in analysis["versions"].items()} == {
+        "V1": ("S1", "C1"),
+        "V2": ("S2", "C1"),
+        "V3": ("S2", "C2"),
+    }
+
+    out = tmp_path / "code_versions.md"
+    assert script.main(["--results", str(results), "--repo", str(repo), "--out", str(out)]) == 0
+    text = out.read_text()
+    assert "seed0, seed1 and seed2 share V1" in text
+    assert "src/utils/helper.py: f" in text  # what changed between S1 and S2
+    assert "`ppo.gamma` 0.99 → 0.98" in text

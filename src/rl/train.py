@@ -3,7 +3,8 @@
 Read :func:`main` top to bottom: parse and check the config, build the training and
 evaluation envs, build (or resume) the agent, attach the callbacks, learn. A run lands in
 ``runs/<variant>/seed<k>/``: TensorBoard events, ``config.yaml``, ``evaluations.csv``
-(one row per evaluation), ``commits.txt`` (the code of each start), ``checkpoints/`` and
+(one row per evaluation), ``commits.txt`` (the code of each start), ``fingerprint.json``
+(what decides its learning: :mod:`src.rl.fingerprint`), ``checkpoints/`` and
 ``gifs/``, so ``tensorboard --logdir runs``
 shows the variants side by side.
 """
@@ -58,6 +59,7 @@ from src.rl.checkpoints import (
 )
 from src.rl.config import ExperimentConfig, parse_config
 from src.rl.evaluations import EVALUATIONS_CSV
+from src.rl.fingerprint import record_run_fingerprint
 from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16, lean_actor_update
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
 from src.rl.run_provenance import RunClock, record_run_commit
@@ -350,6 +352,10 @@ def main(argv: list[str] | None = None) -> int:
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.yaml").write_text(config_yaml)
     record_run_commit(run_dir, model.num_timesteps)
+    # Here, with the envs and the model built: every module the run trains with is loaded.
+    start = record_run_fingerprint(run_dir, config, model.first_layer_dtype, model.num_timesteps)
+    dirty = f" (uncommitted: {', '.join(start['uncommitted'] or ['unknown'])})"
+    print(f"fingerprint {start['fingerprint']}{dirty * start['dirty']}")
     model.set_logger(configure(str(run_dir), ["stdout", "tensorboard"]))
 
     clock = RunClock(checkpoint["elapsed_s"] if checkpoint else 0.0)

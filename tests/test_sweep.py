@@ -221,3 +221,53 @@ def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
     assert _checkpoint_step(resumed) == 32
     assert [row["step"] for row in read_evaluations(resumed / EVALUATIONS_CSV)] == [16, 32]
     assert "resuming" in (resumed / sweep.TRIAL_LOG).read_text()
+
+
+def test_a_trial_with_another_fingerprint_than_its_variants_finished_runs_is_refused(
+    tmp_path, monkeypatch, capsys
+):
+    assert rl_main(_smoke_rl_args(tmp_path, 0, 32)) == 0
+    assert rl_main(_smoke_rl_args(tmp_path, 1, 16)) == 0  # to resume
+    started = []
+
+    def ray(trials, *args):
+        started.extend((t.variant, t.seed) for t in trials)
+        return {}
+
+    monkeypatch.setattr(sweep, "run_on_ray", ray)
+    # The same code and config as the finished seed and its own start: seed1 resumes.
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    assert started == [("ppo_state", 1)]
+
+    started.clear()
+    smoke = yaml.safe_load(SMOKE.read_text())
+    variants = [{"config": str(REPO / smoke["variants"][0]["config"]), "seeds": [0, 1],
+                 "overrides": {"ppo.gamma": 0.98}}]  # fmt: skip
+    mixed = _sweep_args(tmp_path, "--variants", json.dumps(variants))
+    assert sweep.main(mixed) == 2
+    error = capsys.readouterr().err
+    assert "ppo_state/seed1 differs from seed0, seed1 (its own start) (fingerprint " in error
+    assert "config (ppo.gamma 0.99 → 0.98)" in error and "--allow_mixed" in error
+    assert started == []
+
+    # Code changed since seed0 trained, and a library: both named.
+    path = tmp_path / "runs" / "ppo_state" / "seed0" / "fingerprint.json"
+    recorded = json.loads(path.read_text())
+    (parts,) = recorded["fingerprints"].values()
+    parts["source"]["src/rl/train.py"] = "0" * 64
+    parts["versions"]["torch"] = "1.0"
+    path.write_text(json.dumps(recorded))
+    assert sweep.main(_sweep_args(tmp_path)) == 2
+    error = capsys.readouterr().err
+    assert "source (src/rl/train.py changed)" in error and "versions (torch '1.0' → " in error
+
+    assert sweep.main(_sweep_args(tmp_path, "--allow_mixed")) == 0
+    assert "note: --allow_mixed: ppo_state/seed1 differs" in capsys.readouterr().err
+    assert started == [("ppo_state", 1)]
+
+    # A finished run from before fingerprints cannot be checked: a note, not a refusal.
+    started.clear()
+    path.unlink()
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    assert "ppo_state seed0 record no fingerprint" in capsys.readouterr().err
+    assert started == [("ppo_state", 1)]

@@ -53,6 +53,7 @@ from typing import Any
 
 import src
 from src.rl.config import _RESERVED_ENV_KWARGS, DREAMER_KITCHEN_ID, ExperimentConfig, env_class
+from src.rl.evaluations import EVALUATIONS_CSV
 from src.utils.io import atomic_path
 from src.utils.precision import bfloat16_is_native
 from src.utils.provenance import git_commit, uncommitted_files
@@ -304,7 +305,7 @@ def fingerprint_path(source: Path) -> Path:
     beside a committed per-run CSV."""
     if source.is_dir():
         return source / FINGERPRINT_FILE
-    if source.suffix == ".csv" and (source.parent / FINGERPRINT_FILE).is_file():
+    if source.name == EVALUATIONS_CSV:
         return source.parent / FINGERPRINT_FILE
     return source.with_name(source.stem + FINGERPRINT_SUFFIX)
 
@@ -360,6 +361,35 @@ def record_run_fingerprint(
         )
     data["starts"].append(start)
     data["fingerprints"][fingerprint] = parts
+    _write(path, data)
+    return start
+
+
+def _write(path: Path, data: Mapping[str, Any]) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
-    return start
+
+
+def write_fingerprints(recorded: RunFingerprints, path: Path) -> None:
+    """``recorded`` (its kept starts and their parts) as a fingerprint file at ``path``:
+    beside a committed per-run CSV, so the results keep what their runs ran."""
+    parts = {fingerprint: recorded.parts[fingerprint] for fingerprint in recorded.hashes}
+    _write(path, {"starts": recorded.starts, "fingerprints": parts})
+
+
+def describe_variant(recorded: list[RunFingerprints | None]) -> tuple[str, str]:
+    """Whether a variant's runs are one code: ("one", its fingerprint), ("mixed", the
+    fingerprints) where two or more are recorded, else ("unknown", how many runs record
+    none), never "one" unless every run records that same fingerprint. Marked
+    ``(dirty)`` where a run's start was."""
+    hashes = list(dict.fromkeys(h for run in recorded if run is not None for h in run.hashes))
+    missing = sum(run is None for run in recorded)
+    dirty = " (dirty)" * any(run is not None and run.dirty for run in recorded)
+    of = f"{missing} of {len(recorded)} runs record none"
+    if len(hashes) > 1:
+        return "mixed", f"MIXED: {', '.join(hashes)}{dirty}" + f"; {of}" * bool(missing)
+    if missing == len(recorded):
+        return "unknown", f"unknown: {of}"
+    if missing:
+        return "unknown", f"unknown: {of}, the others {hashes[0]}{dirty}"
+    return "one", hashes[0] + dirty

@@ -29,6 +29,15 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   from (``commit.txt``).
   A run whose committed ``runs/<variant>/seed<k>.csv`` reached the budget counts as
   finished even without its run directory, so a fresh clone does not train it again.
+- **One code per variant.** Before Ray starts, each trial to start or resume is checked
+  against the fingerprints (:mod:`src.rl.fingerprint`) of its variant's finished runs
+  and of its own earlier starts: its config, subgoal model, library versions and
+  precisions as they would be here, and the bytes of each source file those runs
+  trained with as they are in this checkout. A difference is an error naming the runs
+  and the parts that differ, unless ``--allow_mixed`` (``compare`` then marks the
+  variant). Finished runs that record no fingerprint cannot be checked, and are named
+  in a note. Precisions are resolved on the driver's machine: a trial on a host with
+  other bfloat16 units records its own, and ``compare`` shows it.
 
 Paths in the YAML (variant configs, output_root, results_dir) are relative to the working
 directory, as for ``rl --config``.
@@ -52,6 +61,13 @@ from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentP
 from src.rl.checkpoints import load_latest_checkpoint
 from src.rl.config import parse_config
 from src.rl.evaluations import read_evaluations
+from src.rl.fingerprint import (
+    RunFingerprints,
+    differing_parts,
+    fingerprint_parts,
+    fingerprint_path,
+    read_fingerprints,
+)
 from src.rl.run_provenance import describe_run_starts, read_run_starts
 from src.utils.io import atomic_path
 from src.utils.report import format_table
@@ -134,6 +150,13 @@ def build_parser() -> ArgumentParser:
         help="print each trial's status and the step of its last checkpoint, then exit: "
         "nothing runs and nothing is written (safe beside a running sweep)",
     )
+    parser.add_argument(
+        "--allow_mixed",
+        action=ActionYesNo,
+        default=False,
+        help="start trials whose fingerprint differs from their variant's finished runs "
+        "(refused by default; compare marks such a variant)",
+    )
     return parser
 
 
@@ -201,6 +224,68 @@ def plan(config: SweepConfig) -> list[Trial]:
     if len(set(names)) != len(names):
         raise ValueError("a (variant, seed) appears twice in the study")
     return trials
+
+
+def _recorded(trial: Trial) -> RunFingerprints | None:
+    source = trial.source if trial.status == "finished" else trial.run_dir
+    return read_fingerprints(fingerprint_path(source)) if source is not None else None
+
+
+def _first_layer_dtype(config) -> str:
+    """What a trial's first layers would run in here (imports the training stack)."""
+    import torch
+
+    from src.rl.train import first_layer_dtype_of
+
+    return first_layer_dtype_of(config, torch.device(config.device))
+
+
+def fingerprint_conflicts(trials: list[Trial]) -> list[str]:
+    """One line per (trial to start or resume, fingerprint it would differ from): the
+    runs of its variant that have that fingerprint (finished ones, and its own earlier
+    starts) and the parts that differ. Notes on stderr the finished runs without one."""
+    references: dict[str, dict[str, tuple[dict, list[str]]]] = {}  # variant → hash → …
+    unknown: dict[str, list[str]] = {}
+    for trial in trials:
+        if trial.status != "finished":
+            continue
+        recorded = _recorded(trial)
+        if recorded is None:
+            unknown.setdefault(trial.variant, []).append(f"seed{trial.seed}")
+            continue
+        for fingerprint in recorded.hashes:
+            entry = references.setdefault(trial.variant, {}).setdefault(
+                fingerprint, (recorded.parts[fingerprint], [])
+            )
+            entry[1].append(f"seed{trial.seed}")
+    for variant, seeds in unknown.items():
+        print(
+            f"note: {variant} {', '.join(seeds)} record no fingerprint (runs from before "
+            "fingerprints): new trials cannot be checked against them",
+            file=sys.stderr,
+        )
+    conflicts = []
+    for trial in trials:
+        if trial.status == "finished":
+            continue
+        against = dict(references.get(trial.variant, {}))
+        own = _recorded(trial) if trial.status == "resume" else None
+        for fingerprint in own.hashes if own else []:
+            parts, runs = against.get(fingerprint, (own.parts[fingerprint], []))
+            against[fingerprint] = (parts, [*runs, f"seed{trial.seed} (its own start)"])
+        if not against:
+            continue
+        config = parse_config(trial.argv)[0]
+        dtype = _first_layer_dtype(config)
+        for fingerprint, (parts, runs) in against.items():
+            current = fingerprint_parts(config, dtype, sorted(parts["source"]))
+            differing = differing_parts(parts, current)
+            if differing:
+                conflicts.append(
+                    f"{trial.variant}/seed{trial.seed} differs from {', '.join(runs)} "
+                    f"(fingerprint {fingerprint}) in {'; '.join(differing)}"
+                )
+    return conflicts
 
 
 def committed_run_csv(config: SweepConfig, variant: str, seed: int) -> Path:
@@ -368,11 +453,11 @@ def _print_trials(trials: list[Trial], total: int) -> None:
 
 def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
     """(the sweep config, its YAML for ``sweep.yaml``, and the command's own options:
-    ``address`` and ``status``); ``ArgumentError`` on a bad key."""
+    ``address``, ``status`` and ``allow_mixed``); ``ArgumentError`` on a bad key."""
     parser = build_parser()
     namespace = parser.parse_args(argv)
     namespace.pop("config", None)
-    options = {key: namespace.pop(key) for key in ("address", "status")}
+    options = {key: namespace.pop(key) for key in ("address", "status", "allow_mixed")}
     config = SweepConfig(**vars(parser.instantiate(namespace)))
     return config, parser.dump(namespace), options
 
@@ -386,9 +471,18 @@ def main(argv: list[str] | None = None) -> int:
         if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
             raise ValueError(f"cpus_per_trial must be in (0, {cores}], got {config.cpus_per_trial}")
         trials = plan(config)
+        conflicts = [] if status_only else fingerprint_conflicts(trials)
+        if conflicts and not options["allow_mixed"]:
+            raise ValueError(
+                "trials would mix fingerprints within a variant:\n  "
+                + "\n  ".join(conflicts)
+                + "\npass --allow_mixed to run them anyway (compare then marks the variant)"
+            )
     except (ArgumentError, ValueError) as error:  # a bad sweep key, or a bad key of a trial
         print(f"error: {error}", file=sys.stderr)
         return 2
+    for conflict in conflicts:
+        print(f"note: --allow_mixed: {conflict}", file=sys.stderr)
     _print_trials(trials, config.total_timesteps)
     if status_only:
         return 0

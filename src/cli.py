@@ -46,6 +46,8 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "subgoal_nets": ("src.diffusion.bench_nets", "main", "GFLOP and ms of cheaper subgoal nets"),
     "env": ("src.envs.bench", "main", "DreamerKitchen-v0 vs rendered FrankaKitchen-v1 steps/s"),
     "train": ("src.rl.bench_train", "main", "PPO training steps/s: state, image, dreamer"),
+    "precision": ("src.rl.bench_precision", "main", "bfloat16 vs float32: dreams, SAC layers"),
+    "sac_update": ("src.rl.bench_sac_update", "main", "ms per SAC update under settings"),
 }
 
 

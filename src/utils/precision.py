@@ -7,7 +7,7 @@ first measured on, bfloat16 imagination was ≈ 1.5x faster than float32 and bfl
 made sac_her_dreamer's updates take 0.55 of the float32 time. On an AMD EPYC with AVX2
 only, where torch emulates bfloat16, one batch-1 DDIM-1 dream of the shipped model took
 64x as long as in float32 (55.5 against 3,550 ms) and a 256 x 8,260 x 256 product 7.3x
-(``scripts/time_bfloat16.py``; docs/performance.md, "Precision").
+(``python -m src.cli bench precision``; docs/performance.md, "Precision").
 """
 
 from __future__ import annotations

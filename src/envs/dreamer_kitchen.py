@@ -7,6 +7,18 @@ is task-conditioned; the current frame itself, every step (``"current"``, the ab
 without imagination); or nothing (``"none"``, state only). The dense
 reward is the paper's −‖I_{t+1} − Î_t‖₂ / √(H·W); the kitchen's sparse task reward and
 ``is_success`` are always in ``info``, so every variant is scored on the same metric.
+
+``reward_type="shaped"`` is the sparse task reward plus potential-based shaping (Ng,
+Harada & Russell 1999), which leaves the optimal policy of the sparse task unchanged:
+
+    r_t = sparse_t + λ · (γ · Φ(s_{t+1}) − Φ(s_t)),    Φ(s) = −d(I, Î)
+
+with d the pixel distance between the frame I and the dream Î the observation of s
+shows, γ the agent's own discount (``shaping_gamma``, which the rl training code sets
+from ``ppo.gamma`` / ``sac.gamma``) and λ ``shaping_scale``. A step after which a new
+dream is shown takes that dream into Φ(s_{t+1}), so over an episode the terms telescope
+to γ^T Φ(s_T) − Φ(s_0). Φ = 0 once the episode terminates (its tasks are done); at a
+truncation (the step limit) the episode goes on in principle, and Φ(s_T) is the real one.
 """
 
 from __future__ import annotations
@@ -29,7 +41,10 @@ from src.kitchen.tasks import validate_tasks
 from src.utils.panels import gray_to_rgb, side_by_side
 
 GOAL_SOURCES = ("diffusion", "current", "none")
-REWARD_TYPES = ("sparse", "pixel", "pixel+sparse")
+REWARD_TYPES = ("sparse", "pixel", "pixel+sparse", "shaped")
+# λ of reward_type "shaped". Measured on the scripted expert's kettle episodes (see
+# SHAPING_SCALE_MEASUREMENT below).
+DEFAULT_SHAPING_SCALE = 1.0
 DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINT
 # A new subgoal every k = 5 steps: the model imagines I_{t+5}, so the agent gets the
 # horizon the model was trained for to reach it.
@@ -77,6 +92,8 @@ class DreamerKitchenEnv(gym.Env):
         reward_type: str = "pixel",
         pixel_reward_scale: float = 1.0,
         sparse_reward_scale: float = 1.0,
+        shaping_scale: float = DEFAULT_SHAPING_SCALE,
+        shaping_gamma: float | None = None,
         include_state: bool = True,
         image_size: int | None = None,
         render_preset: str | None = None,
@@ -105,6 +122,17 @@ class DreamerKitchenEnv(gym.Env):
                 f"goal_source='none' has no subgoal frame to reward; use reward_type='sparse' "
                 f"(got {reward_type!r})"
             )
+        if reward_type == "shaped":
+            if goal_source != "diffusion":
+                raise ValueError(
+                    "reward_type='shaped' shapes by the dream and needs goal_source='diffusion' "
+                    f"(got {goal_source!r}; with 'current' the potential −d(I, I) is 0 everywhere)"
+                )
+            if shaping_gamma is None or not 0 < shaping_gamma <= 1:
+                raise ValueError(
+                    "reward_type='shaped' needs shaping_gamma, the agent's discount in (0, 1] "
+                    f"(got {shaping_gamma!r}); `python -m src.cli rl` passes ppo.gamma / sac.gamma"
+                )
         if not isinstance(goal_interval, int) or goal_interval < 1:
             raise ValueError(f"goal_interval must be an int ≥ 1, got {goal_interval!r}")
         if render_mode not in (None, *self.metadata["render_modes"]):
@@ -118,6 +146,8 @@ class DreamerKitchenEnv(gym.Env):
         self.reward_type = reward_type
         self.pixel_reward_scale = float(pixel_reward_scale)
         self.sparse_reward_scale = float(sparse_reward_scale)
+        self.shaping_scale = float(shaping_scale)
+        self.shaping_gamma = None if shaping_gamma is None else float(shaping_gamma)
         self.include_state = include_state
         self.render_mode = render_mode
         self.external_imagination = external_imagination
@@ -175,6 +205,10 @@ class DreamerKitchenEnv(gym.Env):
         self._frame: np.ndarray | None = None
         self._goal: np.ndarray | None = None
         self._steps_since_goal = 0
+        # reward_type "shaped": Φ of the state the last observation showed, and whether the
+        # step that led there still owes the change of a dream installed after it.
+        self._potential: float | None = None
+        self._refresh_owed = False
         self._completed: list[str] = []
         self._generator = torch.Generator()
         self._view_renderer: KitchenRenderer | None = None
@@ -199,11 +233,26 @@ class DreamerKitchenEnv(gym.Env):
         ``subgoal_condition="task"``, else None (an unconditioned dream)."""
         return self.current_task() if self.subgoal_condition == "task" else None
 
-    def set_goal(self, goal: np.ndarray) -> None:
-        """Install a subgoal frame, uint8 (H, W) or (1, H, W), made outside the env."""
+    def set_goal(self, goal: np.ndarray) -> float:
+        """Install a subgoal frame, uint8 (H, W) or (1, H, W), made outside the env.
+
+        Returns the reward that the step just taken still owes for the new dream (0 for
+        other rewards, after a reset, or when no step is waiting for its dream): with
+        ``reward_type="shaped"`` that step's Φ(s_{t+1}) is of the dream its observation
+        shows, which arrives after :meth:`step` returned when a vectorised wrapper
+        imagines it; the wrapper adds this to the step's reward."""
         goal = np.asarray(goal, dtype=np.uint8).reshape(1, self.image_size, self.image_size)
         self._goal = goal.copy()
         self._steps_since_goal = 0
+        if self.reward_type != "shaped":
+            return 0.0
+        potential = self._potential_shown()
+        owed = 0.0
+        if self._refresh_owed:
+            owed = self.shaping_scale * self.shaping_gamma * (potential - self._potential)
+        self._potential = potential
+        self._refresh_owed = False
+        return owed
 
     def _refresh_goal(self) -> None:
         if not self.goal_due():
@@ -229,6 +278,8 @@ class DreamerKitchenEnv(gym.Env):
         self._generator.manual_seed(int(self.np_random.integers(2**63)))
         self._goal = None
         self._steps_since_goal = 0
+        self._potential = None
+        self._refresh_owed = False
         self._completed = []
         self._update_frame()
         self._refresh_goal()
@@ -246,6 +297,11 @@ class DreamerKitchenEnv(gym.Env):
             )
         if not np.isfinite(checked).all():
             raise ValueError(f"action must be finite, got {checked.tolist()}")
+        if self.reward_type == "shaped" and self._potential is None:
+            raise ValueError(
+                "reward_type='shaped' needs the dream of the state the step starts from: with "
+                "external_imagination=True, call set_goal after reset"
+            )
         kitchen_obs, sparse_reward, terminated, truncated, kitchen_info = self.kitchen.step(action)
         previous_goal = self._goal
         self._update_frame()
@@ -258,17 +314,46 @@ class DreamerKitchenEnv(gym.Env):
         }
         if previous_goal is not None:
             info["pixel_distance"] = float(pixel_distance(self._frame, previous_goal))
+        if self.reward_type == "shaped":
+            reward = self._shaped_reward(float(sparse_reward), bool(terminated))
+        elif previous_goal is not None:
             # One code path for the reward: what HER recomputes is what the agent got.
             reward = float(self.compute_reward(self._frame, previous_goal, info))
+            self._refresh_goal()
         else:
             reward = self.sparse_reward_scale * float(sparse_reward) * (self.reward_type != "pixel")
-        self._refresh_goal()
+            self._refresh_goal()
         return self._observation(kitchen_obs), reward, bool(terminated), bool(truncated), info
+
+    def _shaped_reward(self, sparse_reward: float, terminated: bool) -> float:
+        """sparse + λ(γΦ(s_{t+1}) − Φ(s_t)) of the step just taken, its frame rendered."""
+        potential = self._potential
+        self._refresh_goal()  # a dream due now is part of s_{t+1}
+        next_potential = 0.0 if terminated else self._potential_shown()
+        self._potential = next_potential
+        # Imagined outside (external_imagination): the dream due now comes with set_goal.
+        self._refresh_owed = not terminated and self.goal_due()
+        shaping = self.shaping_gamma * next_potential - potential
+        return self.sparse_reward_scale * sparse_reward + self.shaping_scale * shaping
+
+    def _potential_shown(self) -> float:
+        """Φ = −d(I, Î) of the frame and the dream the observation shows."""
+        return -float(pixel_distance(self._frame, self._goal))
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
         """Reward for (batches of) frames, as :meth:`step` computes it: (B,) for
         Stable-Baselines3's ``HerReplayBuffer``. The sparse term, which does not depend
-        on the goal frame, is taken from ``info["sparse_reward"]`` when given."""
+        on the goal frame, is taken from ``info["sparse_reward"]`` when given.
+
+        Not for ``reward_type="shaped"``: its shaping term needs the previous frame and
+        dream (Φ(s_t)), which an (achieved, desired) pair does not hold."""
+        if self.reward_type == "shaped":
+            raise ValueError(
+                "compute_reward cannot recompute reward_type='shaped': its term "
+                "γΦ(s_{t+1}) − Φ(s_t) needs the previous frame and dream, which HER's "
+                "(achieved_goal, desired_goal) pairs do not hold; relabel with reward_type "
+                "'pixel', 'pixel+sparse' or 'sparse'"
+            )
         achieved_goal = np.asarray(achieved_goal)
         reward = np.zeros(achieved_goal.shape[:-3], np.float32)
         if self.reward_type != "sparse":

@@ -28,7 +28,7 @@ class KitchenStateObservation(gym.Wrapper):
     ``info`` the names DreamerKitchen-v0 uses — ``is_success`` (every requested task
     done, by the kitchen's own test) and ``sparse_reward`` — so one evaluation scores
     every variant. ``render`` uses the project's renderer: FrankaKitchen's own
-    ``rgb_array`` renders at ≈1.4 frames/s on a CPU (DESIGN.md)."""
+    ``rgb_array`` renders at ≈1.4 frames/s on a CPU (docs/design.md)."""
 
     def __init__(self, env: gym.Env, tasks: Sequence[str]) -> None:
         super().__init__(env)
@@ -142,7 +142,10 @@ class BatchedImagination(VecEnvWrapper):
     after every reset and step this wrapper asks which envs owe a subgoal
     (``goal_due``), predicts them from their current frames, each toward its own
     env's task in progress when the envs dream task-conditioned (``subgoal_task``), and
-    installs them (``set_goal``) before the observation goes on to the agent.
+    installs them (``set_goal``) before the observation goes on to the agent. What
+    ``set_goal`` returns after a step (the shaped reward's charge for the new dream,
+    ``reward_type="shaped"``) is added to that env's reward; the per-env ``Monitor``
+    below this wrapper records the rewards without it.
     """
 
     def __init__(self, venv: VecEnv, predictor, seed: int = 0) -> None:
@@ -158,7 +161,10 @@ class BatchedImagination(VecEnvWrapper):
             self.generator.manual_seed(seed)
         return self.venv.seed(seed)
 
-    def _imagine(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def _imagine(self, observations: dict[str, np.ndarray]) -> tuple[dict, np.ndarray]:
+        """The observations with the due subgoals installed, and per env the reward its
+        last step still owes for them (:meth:`DreamerKitchenEnv.set_goal`)."""
+        owed = np.zeros(self.num_envs, np.float32)
         due = np.flatnonzero(self.venv.env_method("goal_due"))
         if due.size:
             frames = observations["achieved_goal"][due, 0]
@@ -171,16 +177,17 @@ class BatchedImagination(VecEnvWrapper):
                 np.ascontiguousarray(frames), generator=self.generator, tasks=tasks
             )
             for index, goal in zip(due, goals, strict=True):
-                self.venv.env_method("set_goal", goal, indices=[int(index)])
+                (owed[index],) = self.venv.env_method("set_goal", goal, indices=[int(index)])
                 observations["desired_goal"][index, 0] = goal
-        return observations
+        return observations, owed
 
     def reset(self):
-        return self._imagine(self.venv.reset())
+        return self._imagine(self.venv.reset())[0]
 
     def step_wait(self):
         observations, rewards, dones, infos = self.venv.step_wait()
-        return self._imagine(observations), rewards, dones, infos
+        observations, owed = self._imagine(observations)
+        return observations, rewards + owed, dones, infos
 
 
 def make_dreamer_vec_env(

@@ -108,6 +108,9 @@ def make_env(
         )
     else:
         kwargs = {"tasks_to_complete": env.tasks, **env.kwargs}
+        if reward_type_of(config) == "shaped":
+            # The shaping's γ is the agent's own discount, not a second constant.
+            kwargs["shaping_gamma"] = config.algo_config.gamma
         if evaluation:
             kwargs["render_mode"] = "rgb_array"
         venv = make_dreamer_vec_env(

@@ -22,7 +22,7 @@ SELF_CONTAINED = (README, DOCS, REPO / "src", REPO / "configs")
 OUTSIDE_REFERENCE = re.compile(r"\.\./shared/|shared/DESIGN|DESIGN\.md")
 
 FENCE = re.compile(r"^( {0,3})(`{3,}|~{3,})")
-CODE_SPAN = re.compile(r"(`+).*?\1")
+CODE_SPAN = re.compile(r"(`+)(.+?)\1", re.DOTALL)  # a span may wrap onto the next line
 # [text](target) and ![alt](target); the target may be <bracketed> and carry a "title".
 INLINE_LINK = re.compile(
     r"!?\[(?:[^\[\]]|\[[^\]]*\])*\]"  # the text, which may hold one level of [brackets]
@@ -33,6 +33,13 @@ REFERENCE_DEFINITION = re.compile(
     r"^ {0,3}\[[^\]]+\]:\s*(<[^>]*>|\S+)(?:\s+(?:\"[^\"]*\"|'[^']*'|\([^)]*\)))?\s*$"
 )
 EXTERNAL = re.compile(r"^(?:[a-zA-Z][a-zA-Z0-9+.-]*:|//)")  # http:, https:, mailto:, //host
+# A path into the repository's inputs, as code spans and blocks name them (`python
+# scripts/x.py`, `configs/rl/y.yaml`); outputs (runs/, results/, outputs/) may not exist yet.
+REPO_PATH = re.compile(r"^(?:scripts|src|configs|tests|notebooks)/[\w./-]*$")
+CODE_BLOCK_TEXT = re.compile(
+    r"^ {0,3}(`{3,}|~{3,})[^\n]*\n(.*?)^ {0,3}\1", re.MULTILINE | re.DOTALL
+)
+TOKEN_SEPARATORS = re.compile(r"[\s\"'=,;()\[\]]+")
 
 
 def link_targets(markdown: str) -> list[str]:
@@ -76,6 +83,24 @@ def broken_links(page: Path, repo: Path = REPO) -> list[str]:
     return broken
 
 
+def named_paths(markdown: str) -> list[str]:
+    """The repository paths (scripts, sources, configs, tests, notebooks) that the code
+    spans and code blocks of ``markdown`` name; placeholders (``<k>``, ``*``, ``{a,b}``,
+    ``…``) are not paths."""
+    code = [match.group(2) for match in CODE_BLOCK_TEXT.finditer(markdown)]
+    prose = CODE_BLOCK_TEXT.sub("", markdown)
+    code += [match.group(2) for match in CODE_SPAN.finditer(prose)]
+    tokens = (token.rstrip(".:") for chunk in code for token in TOKEN_SEPARATORS.split(chunk))
+    return [token for token in tokens if REPO_PATH.match(token)]
+
+
+def missing_paths(page: Path, repo: Path = REPO) -> list[str]:
+    """The paths ``page`` names in code (:func:`named_paths`) that do not exist in
+    ``repo``: a script that moved, a config that was renamed."""
+    return [path for path in named_paths(page.read_text(encoding="utf-8"))
+            if not (repo / path).exists()]  # fmt: skip
+
+
 def test_link_targets_skip_code_and_read_every_link_form():
     markdown = "\n".join(
         [
@@ -103,10 +128,27 @@ def test_broken_links_finds_a_missing_file_and_a_path_outside_the_repository(tmp
     assert broken_links(page, repo) == ["docs/gone.md", "../shared/NOTES.md"]
 
 
+def test_missing_paths_finds_a_moved_script_and_skips_outputs_and_placeholders(tmp_path):
+    (tmp_path / "scripts" / "analysis").mkdir(parents=True)
+    (tmp_path / "scripts" / "analysis" / "early.py").write_text("")
+    page = tmp_path / "page.md"
+    page.write_text(
+        "Run `python scripts/analysis/early.py --out runs/x` or `python scripts/early.py`.\n"
+        "```bash\npython -m src.cli rl --config configs/rl/gone.yaml  # configs/rl/*.yaml\n```\n"
+        "`configs/rl/<variant>.yaml` writes `results/mine/summary.md`.\n"
+    )
+    assert missing_paths(page, tmp_path) == ["configs/rl/gone.yaml", "scripts/early.py"]
+
+
 @pytest.mark.parametrize("page", LINKED_PAGES, ids=lambda page: str(page.relative_to(REPO)))
 def test_every_link_resolves_inside_the_repository(page):
     assert page.exists(), f"{page.relative_to(REPO)} is missing"
     assert broken_links(page) == [], f"{page.relative_to(REPO)} links to missing files"
+
+
+@pytest.mark.parametrize("page", LINKED_PAGES, ids=lambda page: str(page.relative_to(REPO)))
+def test_every_path_named_in_code_exists(page):
+    assert missing_paths(page) == [], f"{page.relative_to(REPO)} names files that do not exist"
 
 
 def test_readme_is_short():

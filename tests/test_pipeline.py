@@ -67,21 +67,23 @@ def test_datamodule_trains_on_collected_expert_data(expert_dataset, tmp_path):
 def test_quickstart_end_to_end(minari_store, tiny_models, tmp_path, capsys):
     from src.cli import main
 
-    pairs_config = tmp_path / "pairs.yaml"
-    pairs_config.write_text(
-        f"pairs:\n  k: 5\n  num_episodes: 2\n  image_size: 32\ncache_dir: {tmp_path / 'cache'}\n"
-    )
     argv = [
         "quickstart", "--collect_config", "configs/data/quickstart.yaml",
-        "--pairs_config", str(pairs_config), "--out", str(tmp_path / "out"),
+        "--cache_dir", str(tmp_path / "cache"), "--out", str(tmp_path / "out"),
         "--agent", "expert", "--checkpoint", str(tiny_models[32]), "--rollout_steps", "12",
     ]  # fmt: skip
     assert main(argv) == 0
-    assert (tmp_path / "out" / "pairs.png").read_bytes().startswith(b"\x89PNG")
+    first = capsys.readouterr().out
     import imageio.v3 as iio
 
+    # Step 2 dreams on the new episodes' pairs, rendered at the model's 32 px: rows of
+    # current | true I_t+k | dream.
+    assert "pairs from 5 episodes: dream PSNR" in first
+    assert (tmp_path / "out" / "dreams.png").read_bytes().startswith(b"\x89PNG")
     gif = iio.imread(tmp_path / "out" / "rollout.gif", index=None)
     assert gif.shape[0] == 12 and gif.shape[1:3] == (32 * 3, 64 * 3)  # current | imagined
+    # 12 steps are too few for the expert to move the kettle: the line says so.
+    assert "episode 0 (the GIF): kettle not done in 12 steps" in first
     assert main(argv) == 0  # a second run reuses the dataset and the cache
     assert "already in the local Minari store" in capsys.readouterr().out
 
@@ -121,8 +123,10 @@ def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(
     for scores in report["per_task"].values():
         assert {"psnr", "psnr_moving", "copy_psnr", "copy_psnr_moving", "pairs"} <= set(scores)
     # The val episode does both tasks: its early states have two left to choose between.
-    assert 0.0 <= report["task_direction"] <= 1.0
     assert 1 <= report["task_direction_states"] <= 6 and report["task_direction_chance"] == 0.5
+    # A count of hits over those states, not a mean distance or score.
+    hits = report["task_direction"] * report["task_direction_states"]
+    assert hits == pytest.approx(round(hits), abs=1e-9)
     assert any(line.startswith("| task") for line in out)
 
 

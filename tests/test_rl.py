@@ -753,7 +753,9 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
         2,
         8,
     )
-    assert 0 <= report["success_rate"] <= 1
+    # 8 steps are too few to move the kettle (the shipped agent's fastest episodes take
+    # 16), so neither episode succeeds, and the kitchen's reward paid nothing.
+    assert report["success_rate"] == report["sparse_return"] == 0.0
     # The env's own reward beside the kitchen's: ppo_dreamer's pixel reward, ≤ 0, over
     # two episodes of 8 steps each.
     assert report["return"] < 0
@@ -801,11 +803,14 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
         assert again["success_rate"] == report["success_rate"]
         assert again["sparse_return"] == report["sparse_return"]
 
-    # quickstart's rollout with that agent at the controls: one episode, current | subgoal.
-    from src.quickstart import GIF_SCALE, policy_rollout_gif
+    # quickstart's rollout with that agent at the controls: the same episodes as
+    # evaluate's, in the config's mode, the first recorded as current | subgoal.
+    from src.quickstart import GIF_SCALE, policy_rollout
 
-    summary = policy_rollout_gif(tmp_path / "quickstart.gif", exported, seed=3)
-    assert summary["steps"] == 8
+    summary = policy_rollout(tmp_path / "quickstart.gif", exported, seed=3, episodes=2)
+    assert summary["tasks"] == ["kettle"]
+    assert [e["steps"] for e in summary["episodes"]] == [8, 8]
+    assert [e["done_at"] for e in summary["episodes"]] == [{}, {}]  # kettle not done
     assert iio.imread(tmp_path / "quickstart.gif").shape == (8, 32 * GIF_SCALE, 64 * GIF_SCALE, 3)
 
     # A sampling policy replays too: the seed fixes its action draws (the GIFs show the
@@ -914,10 +919,18 @@ def test_the_shipped_agent_fits_its_config_and_acts():
 
     model, env, config, _ = load_policy(SHIPPED_POLICY, seed=0)
     assert config.variant == "ppo_dreamer" and config.env.tasks == ["kettle"]
+    # It acts as it was selected: sampling its actions (checkpoints/README.md).
+    assert config.eval.deterministic is False
+    # The shipped weights, not a fresh initialisation (std 1 on every joint): the action
+    # std per joint that checkpoints/README.md quotes, 1.13-1.48, 1.28 on average.
+    std = model.policy.log_std.exp().detach().numpy()
+    assert 1.125 <= std.min() and std.max() <= 1.485
+    assert std.mean() == pytest.approx(1.28, abs=0.005)
     observation = env.reset()
     for _ in range(3):
+        mean_action, _ = model.predict(observation, deterministic=True)
         action, _ = model.predict(observation, deterministic=config.eval.deterministic)
-        assert np.all(np.abs(action) <= 1)
+        assert not np.allclose(action, mean_action)
         observation, *_ = env.step(action)
     env.close()
 

@@ -3,6 +3,7 @@ learning code from git alone (scripts/analysis/learning_code_versions.py)."""
 
 from __future__ import annotations
 
+import csv
 import importlib.util
 import json
 import subprocess
@@ -222,3 +223,60 @@ def test_code_versions_of_a_study_from_git(tmp_path, monkeypatch):
     assert "seed0, seed1 and seed2 share V1" in text
     assert "src/utils/helper.py: f" in text  # what changed between S1 and S2
     assert "`ppo.gamma` 0.99 → 0.98" in text
+
+
+def _committed_run(results: Path, variant: str, seed: int, parts: dict | None, dirty=False):
+    """A per-run CSV as compare commits it, its fingerprint beside it unless ``parts`` is
+    None."""
+    from src.rl.compare import RUN_CSV_COLUMNS
+
+    path = results / "runs" / variant / f"seed{seed}.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rows = [",".join(RUN_CSV_COLUMNS)]
+    rows += [f"{16 * k},{(k + seed) % 2},0.0,8.0,{k}.0,0.5" for k in range(1, 4)]
+    path.write_text("\n".join(rows) + "\n")
+    if parts is not None:
+        start = {"step": 0, "fingerprint": fingerprint.digest(parts), "dirty": dirty,
+                 "uncommitted": ["src/x.py"] * dirty, "commit": "c"}  # fmt: skip
+        recorded = fingerprint.RunFingerprints([start], {start["fingerprint"]: parts})
+        fingerprint.write_fingerprints(recorded, fingerprint.fingerprint_path(path))
+
+
+def test_compare_marks_mixed_and_unknown_variants_and_strict_refuses_them(tmp_path, capsys):
+    from src.cli import main as cli_main
+    from src.rl.compare import compare
+
+    same = fingerprint.fingerprint_parts(_config(), "float32", [])
+    other = fingerprint.fingerprint_parts(_config("--ppo.gamma", "0.98"), "float32", [])
+    results = tmp_path / "committed"
+    for seed in (0, 1):
+        _committed_run(results, "one", seed, same, dirty=seed == 1)
+        _committed_run(results, "unknown", seed, None)
+    _committed_run(results, "mixed", 0, same)
+    _committed_run(results, "mixed", 1, other)
+
+    out = tmp_path / "out"
+    assert cli_main(["compare", str(results), "--out", str(out), "--reps", "20", "--strict"]) == 2
+    error = capsys.readouterr().err
+    assert "--strict" in error and "mixed (MIXED: " in error
+    assert "unknown (unknown: 2 of 2 runs record none)" in error and "one (" not in error
+    assert not out.exists()
+
+    compare([results], out, reps=20)
+    printed = capsys.readouterr().out
+    with (out / "summary.csv").open() as handle:
+        marks = {row["variant"]: row["fingerprint"] for row in csv.DictReader(handle)}
+    hashes = fingerprint.digest(same), fingerprint.digest(other)
+    assert marks == {
+        "one": f"{hashes[0]} (dirty)",
+        "mixed": f"MIXED: {hashes[0]}, {hashes[1]}",
+        "unknown": "unknown: 2 of 2 runs record none",
+    }
+    for table in ((out / "summary.md").read_text(), printed):
+        assert f"MIXED: {hashes[0]}, {hashes[1]}" in table and "unknown: 2 of 2" in table
+    assert f"| {hashes[0]} (dirty) " in (out / "per_run.md").read_text()
+    assert f"MIXED mixed: {hashes[1]} differs from {hashes[0]} in config (ppo.gamma" in printed
+    # The committed copies keep each run's fingerprint, and none for a run without.
+    copied = fingerprint.read_fingerprints(out / "runs" / "mixed" / "seed1.fingerprint.json")
+    assert copied.hashes == [hashes[1]]
+    assert not (out / "runs" / "unknown" / "seed0.fingerprint.json").exists()

@@ -34,6 +34,17 @@ interval. Written to ``--out``:
   return, episode length, wall-clock, and the training-rollout success at that step),
   small enough to commit and to compare again.
 
+Each run's fingerprint (what decided its learning, :mod:`src.rl.fingerprint`: its
+run directory's ``fingerprint.json``, or ``runs/<variant>/<run>.fingerprint.json``
+beside a committed CSV, where compare writes it too) groups the runs: every table marks
+each variant as one fingerprint, ``MIXED`` where its seeds (or a resumed seed's starts)
+have several, or ``unknown`` where runs record none (runs from before fingerprints: one
+code is then not shown, nor is a mix), and ``(dirty)`` where a run started with
+uncommitted changes to its code. ``summary.csv`` has it in its ``fingerprint`` column,
+``per_run.md`` each run's own; after the summary compare prints each run's fingerprint
+and, for a mixed variant, the parts that differ. ``--strict`` refuses to compare a
+variant that is not one fingerprint, mixed or unknown.
+
 Its last printed line names the files it wrote.
 """
 
@@ -52,6 +63,14 @@ from jsonargparse import ArgumentParser
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
+from src.rl.fingerprint import (
+    RunFingerprints,
+    describe_variant,
+    differing_parts,
+    fingerprint_path,
+    read_fingerprints,
+    write_fingerprints,
+)
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
@@ -89,6 +108,8 @@ class Run:
     name: str
     evaluations: dict[str, np.ndarray]  # RUN_CSV_COLUMNS → (T,), NaN where not logged
     metric: str = "success_rate"
+    # None for a run that records none.
+    fingerprints: RunFingerprints | None = None
 
     @property
     def steps(self) -> np.ndarray:
@@ -324,6 +345,7 @@ def summarise(
     row["wall_clock_s_per_100k"] = (
         float(np.nanmean(wall_clock)) if not np.isnan(wall_clock).all() else math.nan
     )
+    row["fingerprint"] = describe_variant([run.fingerprints for run in runs])[1]
     return row
 
 
@@ -485,6 +507,7 @@ def write_tables(
             "final success, IQM [95% CI]": _with_interval(row, "final_success", ".2f"),
             "final mean": f"{row['final_success_mean']:.2f}",
             "s per 100k": row["wall_clock_s_per_100k"],
+            "fingerprint": row["fingerprint"],
         }
         key = f"p_improvement_vs_{baseline}"
         if key in row:
@@ -522,6 +545,7 @@ def write_run_table(
                     "max success": f"{np.nanmax(run.success):.2f}",
                     "last step": f"{run.steps[-1]}",
                     "wall-clock s": f"{run.evaluations['wall_clock_s'][-1]:.0f}",
+                    "fingerprint": run.fingerprints.describe() if run.fingerprints else "unknown",
                 }
             )
     notes = (
@@ -534,6 +558,8 @@ def write_run_table(
 
 
 def write_run_csv(run: Run, path: Path) -> None:
+    """The run's evaluations at ``path``, and its fingerprint beside them (none left
+    there when the run records none)."""
     with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=RUN_CSV_COLUMNS)
         writer.writeheader()
@@ -544,6 +570,26 @@ def write_run_csv(run: Run, path: Path) -> None:
                     for column, values in run.evaluations.items()
                 }
             )
+    if run.fingerprints is not None:
+        write_fingerprints(run.fingerprints, fingerprint_path(path))
+    else:
+        fingerprint_path(path).unlink(missing_ok=True)
+
+
+def print_fingerprints(variants: dict[str, list[Run]]) -> None:
+    """Each run's fingerprints; for a variant that mixes them, what differs from the
+    first."""
+    print("\nfingerprints (what decided each run's learning):")
+    for variant, runs in variants.items():
+        for run in runs:
+            described = run.fingerprints.describe() if run.fingerprints else "unknown"
+            print(f"  {variant}/{run.name}: {described}")
+        known = [run.fingerprints for run in runs if run.fingerprints is not None]
+        parts = {h: fp.parts[h] for fp in known for h in fp.hashes}
+        first, *others = list(parts) or [None]
+        for other in others:
+            differing = "; ".join(differing_parts(parts[first], parts[other]))
+            print(f"  MIXED {variant}: {other} differs from {first} in {differing}")
 
 
 def run_csv_path(out: Path, variant: str, name: str) -> Path:
@@ -560,6 +606,7 @@ def compare(
     reps: int = 2000,
     metric: str = "success_rate",
     write_runs: bool = True,
+    strict: bool = False,
 ) -> list[Path]:
     """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
     there is nothing to compare, or a run lacks ``metric``. ``write_runs`` False leaves
@@ -571,6 +618,7 @@ def compare(
         run = load_run(variant, name, source)
         if run is not None:
             run.metric = metric
+            run.fingerprints = read_fingerprints(fingerprint_path(source))
             variants.setdefault(variant, []).append(run)
     if not variants:
         raise ValueError(f"no runs with evaluations under {' '.join(map(str, paths))}")
@@ -582,6 +630,18 @@ def compare(
             f"before the column, or a run whose events lack {ROLLOUT_SUCCESS_TAG}; compare "
             "their run directories, or leave them out"
         )
+    if strict:  # before anything is written
+        refused = [
+            f"{variant} ({text})"
+            for variant, runs in variants.items()
+            for kind, text in [describe_variant([run.fingerprints for run in runs])]
+            if kind != "one"
+        ]
+        if refused:
+            raise ValueError(
+                f"--strict: not one fingerprint per variant: {'; '.join(refused)}; compare "
+                "without --strict to see them marked"
+            )
     budget = common_budget(every_run)
     reference = None
     if baseline in variants:
@@ -608,6 +668,7 @@ def compare(
         write_run_csv(run, path)
         written.append(path)
     print((out / "summary.md").read_text(), end="")
+    print_fingerprints(variants)
     return written
 
 
@@ -632,10 +693,25 @@ def main(argv: list[str] | None = None) -> int:
         choices=list(SUCCESS_METRICS),
         help="success_rate: the evaluations; rollout_success_rate: the training rollouts",
     )
+    parser.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse (error, status 2) when a variant's runs are not one fingerprint: mixed "
+        "(seeds, or a resumed seed's starts, of different config, subgoal model, source, "
+        "library versions or precisions), or unknown (runs from before fingerprints, such "
+        "as results/figure4's). Without it such variants are marked MIXED or unknown in "
+        "every table",
+    )
     args = parser.parse_args(argv)
     try:
         written = compare(
-            args.runs, args.out, args.threshold, args.baseline, args.reps, args.metric
+            args.runs,
+            args.out,
+            args.threshold,
+            args.baseline,
+            args.reps,
+            args.metric,
+            strict=args.strict,
         )
     except (ValueError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)

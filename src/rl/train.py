@@ -269,7 +269,7 @@ def configure_torch(threads: int) -> None:
     zero gradients, and Adam's first moment of each such weight decays by beta1 (0.9)
     every update into the denormal range and stays there: 75 % of sac_her_dreamer's
     actor first moments and 51 % of its critic's at 16,384 steps, which made its
-    optimizer steps 7.8x slower (29.7 against 3.8 ms, scripts/adam_denormals.py).
+    optimizer steps 7.8x slower (29.7 against 3.8 ms: docs/performance.md, SAC updates).
     Flushing changes no value above 1.2e-38. The flag is per thread, and
     the OpenMP worker threads that torch starts copy it from the thread that starts them,
     so it must be set before any parallel torch operation starts them."""

@@ -1,5 +1,6 @@
-"""RL configs composed from bases (``base:``) resolve to the settings the variants had as
-whole files, and a broken chain of bases fails naming the file."""
+"""One source per setting: the RL variants composed from bases (``base:``) and the
+diffusion presets without their copies resolve to the settings they had as whole files,
+and a broken chain of bases fails naming the file."""
 
 from __future__ import annotations
 
@@ -9,16 +10,23 @@ from pathlib import Path
 import pytest
 import yaml
 
-from src.rl.config import parse_config
+from src.diffusion.cli import main as diffusion_cli
+from src.rl.config import build_parser, parse_config
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs" / "rl"
-# Each variant's resolved config (parse_config's dump) when every variant was a whole file,
-# written before they were composed from configs/rl/base/.
+DIFFUSION_CONFIGS = REPO / "configs" / "diffusion"
+# Each RL variant's resolved config (parse_config's dump) when every variant was a whole
+# file, recorded before they were composed from configs/rl/base/.
 RESOLVED_BEFORE = REPO / "tests" / "data" / "rl_configs_resolved.json"
-# The only settings changed on purpose since then, key -> (before, now): the configs'
+# The only RL settings changed on purpose since then, key -> (before, now): the configs'
 # budget is the study's (configs/sweeps/figure4.yaml runs 150k steps).
 DELIBERATE_CHANGES = {"total_timesteps": (100_000, 150_000)}
+# Per diffusion preset (its --config files, in order): every value its files set, as
+# ``fit --print_config`` resolved it before the presets lost their copies. Keys the files
+# never set are library defaults, left out so that a new parameter with a default in
+# Lightning or in the project's classes does not count as a change of preset.
+PRINTED_BEFORE = REPO / "tests" / "data" / "diffusion_configs_printed.json"
 
 
 def resolved(path: Path, *overrides: str) -> dict:
@@ -31,13 +39,35 @@ def test_every_recorded_variant_is_still_a_config():
     assert {name for name in before if not (CONFIGS / f"{name}.yaml").is_file()} == set()
 
 
+def flatten(values: dict, prefix: str = "") -> dict:
+    """``{"a.b": leaf}``; a list of mappings becomes ``a.#`` (its length) and ``a.0.…``."""
+    flat = {}
+    for key, value in values.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(flatten(value, f"{path}."))
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            flat[f"{path}.#"] = len(value)
+            for index, item in enumerate(value):
+                flat.update(flatten(item, f"{path}.{index}."))
+        else:
+            flat[path] = value
+    return flat
+
+
 @pytest.mark.parametrize("variant", sorted(json.loads(RESOLVED_BEFORE.read_text())))
 def test_variant_resolves_to_its_recorded_settings(variant):
     expected = json.loads(RESOLVED_BEFORE.read_text())[variant]
     for key, (old, new) in DELIBERATE_CHANGES.items():
         assert expected[key] == old, f"{variant}: the record's {key} is not the old value"
         expected[key] = new
-    assert resolved(CONFIGS / f"{variant}.yaml") == expected
+    now = flatten(resolved(CONFIGS / f"{variant}.yaml"))
+    assert {key: now.get(key, "<missing>") for key in flatten(expected)} == flatten(expected)
+    # A key added to the config classes since the record must hold its default.
+    parser = build_parser()
+    defaults = flatten(yaml.safe_load(parser.dump(parser.get_defaults(), skip_none=False)))
+    added = {key: value for key, value in now.items() if key not in flatten(expected)}
+    assert added == {key: defaults[key] for key in added}
 
 
 def test_saved_config_is_resolved_and_loads_alone(tmp_path):
@@ -97,3 +127,17 @@ def test_unknown_key_in_a_base_names_the_base(tmp_path):
     (tmp_path / "variant.yaml").write_text("base: base.yaml\nvariant: v\n")
     with pytest.raises(ValueError, match=r"base\.yaml: .*n_step"):
         parse_config(["--config", str(tmp_path / "variant.yaml")])
+
+
+@pytest.mark.parametrize("preset", sorted(json.loads(PRINTED_BEFORE.read_text())))
+def test_diffusion_preset_prints_its_recorded_settings(preset, capsys):
+    record = json.loads(PRINTED_BEFORE.read_text())[preset]
+    argv = ["fit"]
+    for config in record["configs"]:
+        argv += ["--config", str(DIFFUSION_CONFIGS / config)]
+    with pytest.raises(SystemExit) as exit_info:
+        diffusion_cli([*argv, "--print_config"])
+    assert exit_info.value.code in (0, None)
+    printed = flatten(yaml.safe_load(capsys.readouterr().out))
+    expected = record["settings"]
+    assert {key: printed.get(key, "<missing>") for key in expected} == expected

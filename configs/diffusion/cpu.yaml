@@ -1,16 +1,16 @@
 # The largest run that trains a useful task-conditioned subgoal model on 2 CPU cores in
 # about an hour.
 #
-# Why these choices (speeds from DESIGN.md and from 20-step runs of this preset):
+# Why these choices (speeds from docs/design.md and from 20-step runs of this preset):
 # - Network: the paper's, unchanged (1.8 M parameters, attention at the lowest level).
 #   Shrinking it saves less than shrinking the image and costs quality.
 # - 64 px, not 120: a training sample costs ~4x less (bf16: 22.6 vs 5.2 samples/s in
-#   DESIGN.md; 17-27/s at batch 16 measured here), so an hour is 60-95k samples.
+#   docs/design.md; 17-27/s at batch 16 measured here), so an hour is 60-95k samples.
 #   At 120 px the same hour gives a third of that, which leaves a DDPM blurry.
 #   64 = 4 x 16: attention runs at 16x16. The predictor's image_size is then 64:
 #   the env renders to 64 px, with the data's render preset (lite, the default).
-# - bf16-mixed: 1.4x faster than fp32 here (DESIGN.md: 22.6 vs 16 samples/s); the loss
-#   is computed in fp32.
+# - bf16-mixed: 1.4x faster than fp32 here (docs/design.md: 22.6 vs 16 samples/s); the
+#   loss is computed in fp32.
 # - batch 16, lr 2e-4: a CPU runs a batch of 16 ~1.3x faster per sample than one of 8
 #   and far faster than the paper's 2; with 8x fewer optimizer steps than batch 2, a
 #   2x higher learning rate recovers most of the progress per sample. EMA 0.999 spans
@@ -22,7 +22,8 @@
 # - Task-conditioned: the task in progress at I_t enters as a class embedding, dropped
 #   to the null task for 10 % of the pairs (classifier-free guidance), so the same
 #   weights also dream without a task. The unconditioned run of the same budget, to
-#   compare with: add --config configs/diffusion/cpu_unconditioned.yaml.
+#   compare with: add --config configs/diffusion/cpu_unconditioned.yaml (a variant of
+#   this preset holds only what differs: see its header).
 # - On a machine whose cores are busy with other work, run with OMP_NUM_THREADS=1:
 #   two threads contending with other processes measured 1.5-6 samples/s, one 17.
 seed_everything: 0
@@ -44,7 +45,7 @@ trainer:
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/diffusion/cpu/checkpoints
+        dirpath: &checkpoints runs/diffusion/cpu/checkpoints
         filename: "epoch={epoch}-step={step}-psnr={val/psnr:.2f}"
         auto_insert_metric_name: false
         monitor: val/psnr
@@ -55,7 +56,7 @@ trainer:
     # the latest epoch.
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/diffusion/cpu/checkpoints
+        dirpath: *checkpoints
         filename: last
         monitor: null
         save_top_k: 1
@@ -93,8 +94,9 @@ model:
   # model starts from "nothing moves" and spends its capacity on the pixels that move.
   prediction_target: residual
   # Predict x0 (the residual) rather than ε: static pixels are then an output of 0, not
-  # an exact 1/σ_t rescaling of the input; the shipped 36-minute run samples clean frames
-  # (27.4 dB val PSNR; with ε, the residual model was still speckled after 6 epochs).
+  # an exact 1/σ_t rescaling of the input; the shipped model (1,857 steps, ≈ 80 min:
+  # checkpoints/README.md) samples clean frames (26.90 dB val PSNR; with ε, the residual
+  # model was still speckled after 6 epochs).
   prediction_type: sample
   condition_dropout: 0.1
   eval_sampler: ddim

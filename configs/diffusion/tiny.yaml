@@ -18,18 +18,16 @@ trainer:
   callbacks:
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/diffusion/tiny/checkpoints
+        dirpath: &checkpoints runs/diffusion/tiny/checkpoints
         filename: "epoch={epoch}-step={step}-psnr={val/psnr:.2f}"
         auto_insert_metric_name: false
         monitor: val/psnr
         mode: max
         save_top_k: 1
-    # Lightning 2.6 refreshes the best callback's last.ckpt only when a new best is
-    # saved; this one rewrites last.ckpt every epoch, so --ckpt_path last resumes from
-    # the latest epoch.
+    # last.ckpt every epoch, for --ckpt_path last (why a second callback: cpu.yaml).
     - class_path: lightning.pytorch.callbacks.ModelCheckpoint
       init_args:
-        dirpath: runs/diffusion/tiny/checkpoints
+        dirpath: *checkpoints
         filename: last
         monitor: null
         save_top_k: 1

@@ -350,7 +350,15 @@ def record_run_fingerprint(
         "commit": git_commit(checkout),
     }
     path = run_dir / FINGERPRINT_FILE
-    data = json.loads(path.read_text()) if path.is_file() else {"starts": [], "fingerprints": {}}
+    data = {"starts": [], "fingerprints": {}}
+    if path.is_file():
+        try:
+            data = json.loads(path.read_text())
+        except ValueError as error:
+            raise ValueError(
+                f"{path} is not a readable run fingerprint ({error}); move it aside to "
+                "continue the run (its earlier fingerprints are then lost)"
+            ) from error
     previous = kept_starts([entry for entry in data["starts"] if entry["step"] < step])
     if previous and previous[-1]["fingerprint"] != fingerprint:
         before = previous[-1]["fingerprint"]

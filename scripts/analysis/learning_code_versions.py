@@ -12,7 +12,10 @@ A run's code, at each commit it trained from (a resumed run may have several), i
   a package's lazy ``_EXPORTS``), less the modules that do not train
   (``src.rl.fingerprint.NOT_LEARNING``: command lines, benchmarks, the sweep's
   launcher, compare, what reads saved policies, report tables, provenance). Read
-  statically, so a file counts when the run could import it;
+  statically, so a file counts when the run could import it. Compared as code: each
+  top-level function and class by its syntax tree, the rest of a module as one, so
+  comments, docstrings and layout do not count, nor the functions that only record a
+  run's commits (:data:`PROVENANCE_UNITS`);
 - the variant's **config**: its YAML as parsed (comments do not count) with the study's
   overrides (``sweep.yaml``); the defaults it does not set are code, in
   ``src/rl/config.py``;
@@ -464,8 +467,9 @@ def report(analysis: dict[str, Any], results: Path) -> str:
         "",
         "Computed from git by `python scripts/analysis/learning_code_versions.py --results "
         f"{results.as_posix()}`. What counts (its docstring): the files under `src/` that "
-        "`src/rl/train.py` imports, less the modules that do not train; the variant's config "
-        "as parsed, with the study's overrides; the subgoal model's files. Runs of one code "
+        "`src/rl/train.py` imports, less the modules that do not train, compared function by "
+        "function without comments and docstrings; the variant's config as parsed, with the "
+        "study's overrides; the subgoal model's files. Runs of one code "
         "version (V) ran the same learning code; library versions and the machine's "
         "precisions are not in git, so they may still differ in those. A start with "
         "uncommitted changes ran code git does not hold: unknown.",

@@ -11,10 +11,12 @@ Every ``rl`` run writes ``fingerprint.json`` into its run directory when trainin
   seeds share a fingerprint), the variant's name, ``total_timesteps`` (a run's curve up
   to a step does not depend on where it will stop; ``compare`` cuts every run at a common
   budget), ``checkpoint_freq`` (saving reads the state, draws nothing), where the run
-  goes and how it is shown (``output_dir``, ``resume``, ``progress_bar``), and the path of
-  the subgoal model (its bytes are the ``model`` part). The evaluation settings stay in:
-  they decide what is measured, and a GIF episode moves the evaluation env's dream
-  generator between evaluations.
+  goes and how it is shown (``output_dir``, ``resume``, ``progress_bar``), the path of
+  the subgoal model (its bytes are the ``model`` part) and the other algorithm's
+  settings (``sac`` in a PPO run, ``ppo`` in a SAC run). The evaluation settings stay in,
+  GIFs' included: they decide what is measured, and with ``eval.deterministic`` false
+  every evaluation or GIF episode samples its actions from torch's global generator,
+  the one training samples from.
 - ``model``: the SHA-256 of the subgoal model the env loads (``env.kwargs.checkpoint``,
   default the shipped ``checkpoints/subgoal_cpu.safetensors``) and of the JSON config
   beside a ``.safetensors`` export; null for variants that imagine nothing.
@@ -153,9 +155,10 @@ def _env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
 
 
 def learning_config(config: ExperimentConfig) -> dict[str, Any]:
-    """The ``config`` part: the resolved config less :data:`CONFIG_NOT_LEARNING`."""
+    """The ``config`` part: the resolved config less :data:`CONFIG_NOT_LEARNING` and the
+    settings of the algorithm the run does not use."""
     resolved = dataclasses.asdict(config)
-    for key in CONFIG_NOT_LEARNING:
+    for key in (*CONFIG_NOT_LEARNING, "sac" if config.algo == "ppo" else "ppo"):
         resolved.pop(key)
     resolved["env"]["kwargs"] = _env_kwargs(config)
     return json.loads(json.dumps(resolved, default=str))

@@ -3,6 +3,9 @@
 # (achieved_goal), and DreamerKitchenEnv.compute_reward scores it with the same pixel
 # reward as step(), so missed imagined subgoals still teach reaching real frames.
 #
+# - vs sac_state: the dreamer's input and reward (imagined subgoal frame, pixel reward)
+#   with HER's relabelling, the same algorithm; vs ppo_dreamer: the algorithm (off-policy
+#   with relabelling), the same subgoals and reward.
 # - Env: as ppo_dreamer.yaml (default model, subgoal every 5 steps, pixel reward), with
 #   the Dict observation HER needs.
 # - With --env.kwargs.reward_type pixel+sparse the buffer keeps each transition's infos

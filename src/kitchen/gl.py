@@ -6,6 +6,7 @@ run before that import; ``src.kitchen`` imports it first for that reason.
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 
@@ -38,6 +39,22 @@ def configure_headless_gl() -> str | None:
 
 
 def gl_error(cause: BaseException) -> GLUnavailableError:
-    """The error to raise when no GL backend works, naming what to install."""
+    """The error to raise when no GL backend works, naming what to install.
+
+    The failed attempt's traceback holds MuJoCo's half-made GL context, whose ``__del__``
+    fails ("Exception ignored in GLContext.__del__", with a traceback) when it is freed;
+    it is dropped here, that one complaint unheard, so the user sees the error line only."""
     text = f"{type(cause).__name__}: {cause}"
+    previous = sys.unraisablehook
+
+    def quiet_mujoco_del(unraisable) -> None:
+        if not getattr(unraisable.object, "__module__", "").startswith("mujoco"):
+            previous(unraisable)
+
+    sys.unraisablehook = quiet_mujoco_del
+    try:
+        cause.__traceback__ = None
+        gc.collect()
+    finally:
+        sys.unraisablehook = previous
     return GLUnavailableError(GL_INSTALL_HINT.format(cause=text, value=os.environ.get("MUJOCO_GL")))

@@ -141,3 +141,41 @@ def test_diffusion_preset_prints_its_recorded_settings(preset, capsys):
     printed = flatten(yaml.safe_load(capsys.readouterr().out))
     expected = record["settings"]
     assert {key: printed.get(key, "<missing>") for key in expected} == expected
+
+
+def test_code_versions_read_a_variant_over_its_bases(tmp_path, monkeypatch):
+    """scripts/analysis/learning_code_versions.py compares a variant's learning settings
+    between commits: a change in its base is a change of the variant."""
+    import importlib.util
+    import subprocess
+    import sys
+
+    script = REPO / "scripts" / "analysis" / "learning_code_versions.py"
+    spec = importlib.util.spec_from_file_location("learning_code_versions", script)
+    module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, module)  # its dataclasses resolve through it
+    spec.loader.exec_module(module)
+
+    def commit(files: dict[str, str]) -> str:
+        for name, text in files.items():
+            (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+            (tmp_path / name).write_text(text)
+        git = ["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t"]
+        subprocess.run([*git, "init", "-q"], check=True)
+        subprocess.run([*git, "add", "-A"], check=True)
+        subprocess.run([*git, "commit", "-q", "-m", "c"], check=True)
+        return subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()  # fmt: skip
+
+    first = commit({
+        "configs/rl/base/ppo.yaml": "algo: ppo\nppo:\n  gamma: 0.99\n  n_steps: 64\n",
+        "configs/rl/v.yaml": "base: base/ppo.yaml\nvariant: v\nppo:\n  n_steps: 32\n",
+    })  # fmt: skip
+    second = commit({"configs/rl/base/ppo.yaml": "algo: ppo\nppo:\n  gamma: 0.9\n  n_steps: 64\n"})
+    git = module.Git(tmp_path)
+    configs = [module.variant_config(git, c, "configs/rl/v.yaml", {}) for c in (first, second)]
+    assert [config["ppo"] for config in configs] == [
+        {"gamma": 0.99, "n_steps": 32},
+        {"gamma": 0.9, "n_steps": 32},
+    ]
+    assert configs[0]["algo"] == "ppo" and "base" not in configs[0]

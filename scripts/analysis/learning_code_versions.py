@@ -35,6 +35,7 @@ from __future__ import annotations
 import argparse
 import ast
 import json
+import posixpath
 import re
 import subprocess
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ from typing import Any
 
 import yaml
 
+from src.rl.config import BASE_KEY, merge_configs
 from src.rl.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_source
 from src.utils.io import atomic_path
 from src.utils.report import format_table
@@ -262,13 +264,24 @@ def _set_dotted(config: dict, key: str, value: Any) -> None:
 
 
 def variant_config(git: Git, commit: str, path: str, overrides: dict[str, Any]) -> dict | None:
-    """The variant's YAML at ``commit`` as parsed, the overrides applied, less the keys
-    that decide no learning (as a run's fingerprint leaves them out); None when the file
-    is not there."""
-    blob = git.blob_id(commit, path)
-    if blob is None:
+    """The variant's YAML at ``commit`` as parsed, over its ``base`` chain at the same
+    commit (src/rl/config.py), the overrides applied, less the keys that decide no
+    learning (as a run's fingerprint leaves them out); None when a file is not there."""
+    config: dict = {}
+    seen: set[str] = set()
+    while path not in seen:
+        seen.add(path)
+        blob = git.blob_id(commit, path)
+        if blob is None:
+            return None
+        values = yaml.safe_load(git.blob(blob)) or {}
+        base = values.pop(BASE_KEY, None)
+        config = merge_configs(values, config)
+        if base is None:
+            break
+        path = posixpath.normpath(posixpath.join(posixpath.dirname(path), base))
+    else:  # a cycle of bases: parse_config refuses it, so no run trained from it
         return None
-    config = yaml.safe_load(git.blob(blob)) or {}
     for key, value in overrides.items():
         _set_dotted(config, key, value)
     for key in CONFIG_NOT_LEARNING:

@@ -108,7 +108,7 @@ def test_missing_base_names_the_file(tmp_path):
 
 
 def test_cycle_of_bases_names_the_files(tmp_path):
-    (tmp_path / "a.yaml").write_text("base: b.yaml\n")
+    (tmp_path / "a.yaml").write_text("base: b.yaml\nvariant: a\n")
     (tmp_path / "b.yaml").write_text("base: a.yaml\nseed: 1\n")
     with pytest.raises(ValueError, match=r"b\.yaml: its base .*a\.yaml makes a cycle") as error:
         parse_config(["--config", str(tmp_path / "a.yaml")])
@@ -120,6 +120,16 @@ def test_base_that_is_not_a_file_name_is_rejected(tmp_path):
     variant.write_text("base: [a.yaml, b.yaml]\n")
     with pytest.raises(ValueError, match=r"variant\.yaml: base must be a config file name"):
         parse_config(["--config", str(variant)])
+
+
+def test_variant_with_a_base_names_its_own_variant(tmp_path):
+    # Else its runs would go to runs/ppo_dreamer/, and resume ppo_dreamer's.
+    variant = tmp_path / "variant.yaml"
+    variant.write_text(f"base: {CONFIGS / 'ppo_dreamer.yaml'}\nseed: 3\n")
+    with pytest.raises(ValueError, match=r"variant\.yaml: a config that names a base must name"):
+        parse_config(["--config", str(variant)])
+    with pytest.raises(ValueError, match=r"ppo\.yaml: a config that names a base must name"):
+        parse_config(["--config", str(CONFIGS / "base" / "ppo.yaml")])
 
 
 def test_unknown_key_in_a_base_names_the_base(tmp_path):

@@ -201,7 +201,8 @@ def load_composed_config(
 
     Each file's own keys are checked against ``parser`` on their own, so a misspelt key
     is reported with the file that holds it; a missing base, a base that is not a file
-    name, and a cycle of bases raise ``ValueError`` naming the file.
+    name, a cycle of bases, and a file with a base but no ``variant`` of its own raise
+    ``ValueError`` naming the file.
     """
     path = Path(path)
     resolved = path.resolve()
@@ -229,6 +230,9 @@ def load_composed_config(
         return values
     if not isinstance(base, str) or not base:
         raise ValueError(f"{path}: {BASE_KEY} must be a config file name, got {base!r}")
+    if not _chain and "variant" not in values:
+        # Else it would take its base's variant, and so its runs' directory.
+        raise ValueError(f"{path}: a config that names a {BASE_KEY} must name its own variant")
     base_values = load_composed_config(path.parent / base, parser, (*_chain, resolved))
     return merge_configs(base_values, values)
 

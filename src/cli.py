@@ -68,8 +68,9 @@ def _usage() -> str:
     for name, (_, _, text) in COMMANDS.items():
         lines.append(f"  {name:<14} {text}")
     lines.append(f"  {'bench':<14} benchmarks: " + ", ".join(BENCHMARKS))
+    width = max(map(len, BENCHMARKS))
     for name, (_, _, text) in BENCHMARKS.items():
-        lines.append(f"    bench {name:<8} {text}")
+        lines.append(f"    bench {name:<{width}} {text}")
     return "\n".join(lines)
 
 

@@ -166,6 +166,24 @@ def _option(key: str, value: Any) -> list[str]:
     return [f"--{key}", value if isinstance(value, str) else json.dumps(value)]
 
 
+def trial_options(config: SweepConfig, spec: VariantSpec, seed: int) -> tuple[list[str], str]:
+    """The ``rl`` options that make a trial of ``spec`` this seed's run (its config, seed
+    and overrides, parsed: ``ValueError`` naming a bad key) and its variant's name; the
+    sweep adds where the run goes and how far (``replicate`` reruns a trial from them)."""
+    overrides = {**config.overrides, **spec.overrides}
+    for key in overrides:
+        if key in TRIAL_KEYS:
+            raise ValueError(f"overrides: {key} is set by the sweep (study settings)")
+    argv = ["--config", str(Path(spec.config).resolve()), "--seed", str(seed)]
+    for key, value in overrides.items():
+        argv += _option(key, value)
+    try:
+        variant = parse_config(argv)[0].variant
+    except ValueError as error:
+        raise ValueError(f"{spec.config} (seed {seed}): {error}") from error
+    return argv, variant
+
+
 def plan(config: SweepConfig) -> list[Trial]:
     """Every trial of the study with its ``rl`` argv and what it owes; each argv is
     parsed here, so a bad key fails before Ray starts (``ValueError`` naming it).
@@ -178,18 +196,8 @@ def plan(config: SweepConfig) -> list[Trial]:
     is answered before a later stage's trials take the machine."""
     trials = []
     for spec in config.variants:
-        overrides = {**config.overrides, **spec.overrides}
-        for key in overrides:
-            if key in TRIAL_KEYS:
-                raise ValueError(f"overrides: {key} is set by the sweep (study settings)")
         for rank, seed in enumerate(spec.seeds):
-            argv = ["--config", str(Path(spec.config).resolve()), "--seed", str(seed)]
-            for key, value in overrides.items():
-                argv += _option(key, value)
-            try:
-                variant = parse_config(argv)[0].variant
-            except ValueError as error:
-                raise ValueError(f"{spec.config} (seed {seed}): {error}") from error
+            argv, variant = trial_options(config, spec, seed)
             run_dir = (Path(config.output_root) / variant / f"seed{seed}").resolve()
             checkpoint = load_latest_checkpoint(run_dir)
             step = checkpoint["step"] if checkpoint else 0

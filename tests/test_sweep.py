@@ -97,6 +97,11 @@ def test_plan_runs_stage_by_stage_and_every_variants_first_seed_before_any_secon
         (["--overrides", '{"seed": 3}'], "seed is set by the sweep"),
         (["--cpus_per_trail", "2"], "cpus_per_trail"),
         (["--cpus_per_trial", "1000"], "cpus_per_trial must be in"),
+        (["--resources_per_trial", '{"dreamer_test": 1}'], "resources_per_trial needs --address"),
+        (
+            ["--resources_per_trial", '{"CPU": 1}', "--address", "127.0.0.1:1"],
+            "custom resources only",
+        ),
     ],
 )
 def test_a_bad_key_fails_before_ray_starts(extra, message, tmp_path, capsys, monkeypatch):
@@ -154,12 +159,14 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
     assert all(len(line.split()[1]) == 40 for line in lines)
 
     # A sweep killed while compare writes (a session's end) has named the commits first.
+    import shutil
+
     import src.rl.compare
 
     def killed(*args, **kwargs):
         raise KeyboardInterrupt
 
-    (results / "commit.txt").unlink()
+    shutil.rmtree(results)
     monkeypatch.setattr(src.rl.compare, "compare", killed)
     with pytest.raises(KeyboardInterrupt):
         sweep.main(_sweep_args(tmp_path))
@@ -192,6 +199,50 @@ def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(
     # A committed run that stopped short is trained again from the start.
     short = _config(tmp_path, "--total_timesteps", "48")
     assert [t.status for t in sweep.plan(short)] == ["new", "new"]
+
+
+def test_results_are_what_the_trials_hand_back_not_what_output_root_holds(
+    tmp_path, monkeypatch, capsys
+):
+    # As on a cluster with no shared filesystem: the trials trained on another host's
+    # disk, and the driver's output_root never holds them.
+    elsewhere = tmp_path / "worker"
+    for seed in (0, 1):
+        assert rl_main(_smoke_rl_args(elsewhere, seed, 32)) == 0
+
+    def ray(trials, config, address, on_trial_done):
+        for trial in trials:
+            run_dir = elsewhere / "runs" / trial.variant / f"seed{trial.seed}"
+            # Through JSON, as Tune carries a reported result.
+            handed = json.loads(json.dumps(sweep.run_results(run_dir)))
+            on_trial_done(f"{trial.variant}_seed{trial.seed}", handed)
+        return {}
+
+    monkeypatch.setattr(sweep, "run_on_ray", ray)
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    assert not (tmp_path / "runs").exists()
+    results = tmp_path / "results" / "smoke"
+    with (results / "summary.csv").open() as handle:
+        (row,) = csv.DictReader(handle)
+    assert (row["variant"], row["seeds"]) == ("ppo_state", "2")
+    for seed in (0, 1):
+        trained = elsewhere / "runs" / "ppo_state" / f"seed{seed}"
+        rows = read_evaluations(results / "runs" / "ppo_state" / f"seed{seed}.csv")
+        expected = read_evaluations(trained / EVALUATIONS_CSV)
+        assert [r["step"] for r in rows] == [r["step"] for r in expected] == [16, 32]
+        assert [r["success_rate"] for r in rows] == [r["success_rate"] for r in expected]
+        assert all(0 <= r["rollout_success_rate"] <= 1 for r in rows)  # from its events
+        recorded = json.loads((trained / "fingerprint.json").read_text())
+        stored = results / "runs" / "ppo_state" / f"seed{seed}.fingerprint.json"
+        assert json.loads(stored.read_text())["fingerprints"] == recorded["fingerprints"]
+    lines = (results / "commit.txt").read_text().splitlines()
+    assert [line.split()[0] for line in lines] == ["ppo_state/seed0", "ppo_state/seed1"]
+    assert all(len(line.split()[1]) == 40 for line in lines)
+
+    # The same command again: both finished, from the results alone.
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    assert "| ppo_state | 1    | finished |" in capsys.readouterr().out
 
 
 # These two start a local Ray cluster on every core: ≈ 25 s each with both cores busy.
@@ -250,8 +301,9 @@ def test_a_trial_with_another_fingerprint_than_its_variants_finished_runs_is_ref
     assert "config (ppo.gamma 0.99 → 0.98)" in error and "--allow_mixed" in error
     assert started == []
 
-    # Code changed since seed0 trained, and a library: both named.
-    path = tmp_path / "runs" / "ppo_state" / "seed0" / "fingerprint.json"
+    # Code changed since seed0 trained, and a library: both named. Its fingerprints as
+    # the sweep stored them with its results, which it checks against from then on.
+    path = tmp_path / "results" / "smoke" / "runs" / "ppo_state" / "seed0.fingerprint.json"
     recorded = json.loads(path.read_text())
     (parts,) = recorded["fingerprints"].values()
     parts["source"]["src/rl/train.py"] = "0" * 64

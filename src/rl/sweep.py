@@ -50,6 +50,7 @@ import io
 import json
 import os
 import sys
+import tempfile
 from collections.abc import Callable
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass, field
@@ -77,6 +78,8 @@ TRIAL_LOG = "rl.log"
 COMMITS = "commit.txt"
 # rl options that the sweep sets for each trial.
 TRIAL_KEYS = ("config", "seed", "total_timesteps", "output_dir", "resume", "progress_bar")
+# The key of a trial's reported result that carries its run's results (run_results).
+RESULTS_KEY = "run_results"
 
 
 @dataclass
@@ -101,13 +104,18 @@ class SweepConfig:
     overrides: dict[str, Any] = field(default_factory=dict)
     # Ray CPUs each trial holds: with n cores, n / cpus_per_trial trials run at once.
     cpus_per_trial: float = 1.0
+    # Custom Ray resources each trial holds besides its CPUs, e.g. {"kitchen_host": 1}:
+    # trials run only on the nodes that ``ray start --resources`` gave them (needs
+    # --address: the local Ray that the command starts has none).
+    resources_per_trial: dict[str, float] = field(default_factory=dict)
     output_root: str = "runs"
     results_dir: str = "results"
     # compare's options.
     threshold: float = 0.9
     baseline: str = "ppo_state"
     bootstrap_reps: int = 2000
-    # Ray Tune's own experiment logs; default ~/ray_results.
+    # Ray Tune's storage_path, its own experiment state and trial logs: a local path
+    # (default ~/ray_results), an NFS mount, or a URI (s3://bucket/prefix) on a cluster.
     ray_storage: str | None = None
 
 
@@ -124,8 +132,9 @@ class Trial:
     # Position of the seed in its variant's list: within a stage, trials run in order
     # of rank.
     rank: int = 0
-    # Where compare reads its evaluations: the run directory, or, for a run finished on
-    # another machine (no run directory here), its committed per-run CSV.
+    # Where its results are: the run directory (a run finished here before the sweep
+    # looked), or its per-run CSV in <results_dir>/<study>/runs/, written from what its
+    # trial handed back or committed in an earlier session. compare reads only the CSVs.
     source: Path | None = None
     # The variant's stage: trials run stage by stage, 0 first.
     stage: int = 0
@@ -203,12 +212,14 @@ def plan(config: SweepConfig) -> list[Trial]:
             step = checkpoint["step"] if checkpoint else 0
             source = run_dir
             committed = committed_run_csv(config, variant, seed)
-            if checkpoint is None and committed.is_file():
-                # Finished in an earlier session or on another machine and committed:
-                # its results are here even though its run directory is not.
-                step = max((row["step"] for row in read_evaluations(committed)), default=0)
-                if step >= config.total_timesteps:
-                    source = committed
+            if (checkpoint is None or step >= config.total_timesteps) and committed.is_file():
+                # Finished, its results handed back by its trial or committed: they are
+                # here whether its run directory is (a shared or local output_root) or
+                # not (another host's disk, a fresh clone).
+                rows = read_evaluations(committed)
+                committed_step = max((row["step"] for row in rows), default=0)
+                if committed_step >= config.total_timesteps:
+                    source, step = committed, committed_step
             if source == committed:
                 status = "finished"
             elif checkpoint is None:
@@ -303,38 +314,78 @@ def committed_run_csv(config: SweepConfig, variant: str, seed: int) -> Path:
     return run_csv_path(Path(config.results_dir) / config.study, variant, f"seed{seed}")
 
 
-def refresh_step(trial: Trial) -> None:
-    """Re-read how far a trial's run got, from its run directory, after Tune ran it."""
-    checkpoint = load_latest_checkpoint(trial.run_dir)
-    trial.step = checkpoint["step"] if checkpoint else 0
+def run_results(run_dir: Path) -> dict[str, Any]:
+    """What a finished run hands to the driver, small and as text: its per-run CSV as
+    ``compare`` writes it (its evaluations, and its training-rollout success from its
+    TensorBoard events), its fingerprints (None for a run from before them), the line
+    of ``commit.txt`` for it, and the step of its last checkpoint. Read where the run
+    trained, so the driver needs no filesystem in common with the trial's host."""
+    from src.rl.compare import find_runs, load_run, write_run_csv
+
+    ((variant, name, source),) = find_runs([run_dir])
+    run = load_run(variant, name, source)
+    if run is None:
+        raise ValueError(f"{run_dir} holds no evaluations")
+    run.fingerprints = read_fingerprints(fingerprint_path(source))
+    with tempfile.TemporaryDirectory() as directory:
+        csv_path = Path(directory) / f"{name}.csv"
+        write_run_csv(run, csv_path)
+        fingerprints = fingerprint_path(csv_path)
+        handed = {
+            "csv": csv_path.read_text(),
+            "fingerprints": fingerprints.read_text() if fingerprints.is_file() else None,
+        }
+    starts = read_run_starts(run_dir)
+    # None recorded: a run from before runs recorded their code.
+    handed["commit"] = describe_run_starts(starts) or "unknown (the run did not record it)"
+    checkpoint = load_latest_checkpoint(run_dir)
+    handed["step"] = checkpoint["step"] if checkpoint else 0
+    return handed
+
+
+def store_run_results(config: SweepConfig, trial: Trial, handed: dict[str, Any]) -> None:
+    """Write a run's handed-back results (:func:`run_results`) into the study's results,
+    where ``compare`` and a later sweep read them: its line of ``commit.txt`` first, then
+    its fingerprints, then its per-run CSV, so a sweep killed between these writes never
+    leaves a result without its commit, and a CSV that shows the run finished (what
+    :func:`plan` skips) is the last thing written."""
+    path = committed_run_csv(config, trial.variant, trial.seed)
+    commits_path = path.parents[2] / COMMITS
+    commits = _read_commits(commits_path)
+    commits[f"{trial.variant}/seed{trial.seed}"] = handed["commit"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(commits_path) as tmp:
+        tmp.write_text("".join(f"{name} {commits[name]}\n" for name in sorted(commits)))
+    fingerprints = fingerprint_path(path)
+    if handed["fingerprints"] is None:
+        fingerprints.unlink(missing_ok=True)
+    else:
+        with atomic_path(fingerprints) as tmp:
+            tmp.write_text(handed["fingerprints"])
+    with atomic_path(path, suffix=".csv") as tmp:
+        tmp.write_text(handed["csv"])
+    trial.source, trial.step = path, handed["step"]
 
 
 def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> list[Path]:
-    """``compare`` over the finished trials into ``<results_dir>/<study>/``, beside the
-    sweep config and the commits each run was trained from (``commit.txt``: one line per
-    run, from the run's own ``commits.txt``; a run committed as a CSV keeps its line).
-    Raises ValueError when no trial has finished."""
+    """``compare`` over the finished trials' per-run CSVs into ``<results_dir>/<study>/``,
+    beside the sweep config and the commits each run was trained from (``commit.txt``:
+    one line per run, each start of a resumed run in turn; a run committed as a CSV
+    keeps its line). A run that finished in this host's ``output_root`` before the sweep
+    looked is first stored as its trial would hand it back. Raises ValueError when no
+    trial has finished."""
     from src.rl.compare import ROLLOUT_SUCCESS, compare
 
     finished = [trial for trial in trials if trial.step >= config.total_timesteps]
     if not finished:
         raise ValueError("no finished runs to compare")
     out = Path(config.results_dir) / config.study
-    # Provenance first: a sweep killed between these writes leaves every new result
-    # already named in commit.txt, never a result without its commit.
     out.mkdir(parents=True, exist_ok=True)
     with atomic_path(out / "sweep.yaml") as tmp:
         tmp.write_text(sweep_yaml)
-    commits = _read_commits(out / COMMITS)
     for trial in finished:
-        name = f"{trial.variant}/seed{trial.seed}"
-        recorded = read_run_starts(trial.run_dir)
-        if recorded:
-            commits[name] = describe_run_starts(recorded)
-        else:  # committed earlier (kept), or a run from before runs recorded their code
-            commits.setdefault(name, "unknown (the run did not record it)")
-    with atomic_path(out / COMMITS) as tmp:
-        tmp.write_text("".join(f"{name} {commits[name]}\n" for name in sorted(commits)))
+        if trial.source != committed_run_csv(config, trial.variant, trial.seed):
+            store_run_results(config, trial, run_results(trial.run_dir))
     sources = [trial.source for trial in finished]
     settings = (config.threshold, config.baseline, config.bootstrap_reps)
     with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
@@ -361,7 +412,8 @@ def run_trial(config: dict) -> None:
     """One Tune trial: the ``rl`` command in the driver's working directory (Tune starts
     trials in their own log directory), so relative paths in overrides resolve as typed.
     Its output goes to ``rl.log`` in the run directory, not to the sweep's console, which
-    would interleave every trial's training tables."""
+    would interleave every trial's training tables. It reports its run's results
+    (:func:`run_results`) to Tune, which carries them to the driver from any host."""
     from ray import tune
 
     from src.rl.train import main as rl_main
@@ -375,18 +427,22 @@ def run_trial(config: dict) -> None:
         code = rl_main(params["argv"])
     if code != 0:
         raise RuntimeError(f"rl exited with status {code}; its output is in {log}")
-    checkpoint = load_latest_checkpoint(run_dir)
-    tune.report({"env_steps": checkpoint["step"]})
+    handed = run_results(run_dir)
+    # One string: Tune's loggers flatten nested results and drop or split what is not a
+    # number; a string reaches the driver as it was sent.
+    tune.report({"env_steps": handed["step"], RESULTS_KEY: json.dumps(handed)})
 
 
 def run_on_ray(
     trials: list[Trial],
     config: SweepConfig,
     address: str | None,
-    on_trial_done: Callable[[str], None] | None = None,
+    on_trial_done: Callable[[str, dict[str, Any]], None] | None = None,
 ) -> dict[str, str]:
     """Run ``trials`` as Tune trials; returns the error of each failed one by name.
-    ``on_trial_done(name)`` is called in this process as each trial ends, failed or not."""
+    ``on_trial_done(name, handed)`` is called in this process as each trial finishes,
+    with the results it handed back (:func:`run_results`). ``ValueError`` before any
+    trial starts when the cluster lacks a resource that each trial needs."""
     import ray
     from ray import tune
 
@@ -394,12 +450,22 @@ def run_on_ray(
         ray.init(address="local", num_cpus=os.cpu_count(), include_dashboard=False)
     else:
         ray.init(address=address)
+    needed = {"CPU": config.cpus_per_trial, **config.resources_per_trial}
+    available = ray.cluster_resources()
+    # Tune would wait forever for a trial that no node can hold.
+    lacking = [f"{key} {amount:g} (it has {available.get(key, 0):g})"
+               for key, amount in needed.items() if available.get(key, 0) < amount]  # fmt: skip
+    if lacking:
+        ray.shutdown()
+        raise ValueError(f"each trial needs what the Ray cluster lacks: {', '.join(lacking)}")
     by_name = {f"{trial.variant}_seed{trial.seed}": trial for trial in trials}
     params = [
         {"name": name, "argv": trial.argv, "run_dir": str(trial.run_dir), "cwd": os.getcwd()}
         for name, trial in by_name.items()
     ]
-    storage = str(Path(config.ray_storage).expanduser().resolve()) if config.ray_storage else None
+    storage = config.ray_storage
+    if storage is not None and "://" not in storage:  # a URI (s3://…) goes to Tune as it is
+        storage = str(Path(storage).expanduser().resolve())
     callbacks = []
     if on_trial_done is not None:
 
@@ -408,15 +474,13 @@ def run_on_ray(
             disk (to commit) while the rest of the sweep still runs."""
 
             def on_trial_complete(self, iteration, trials, trial, **info) -> None:
-                on_trial_done(trial.config["trial"]["name"])
-
-            def on_trial_error(self, iteration, trials, trial, **info) -> None:
-                on_trial_done(trial.config["trial"]["name"])
+                handed = json.loads(trial.last_result[RESULTS_KEY])
+                on_trial_done(trial.config["trial"]["name"], handed)
 
         callbacks.append(TrialDone())
     try:
         tuner = tune.Tuner(
-            tune.with_resources(run_trial, {"cpu": config.cpus_per_trial}),
+            tune.with_resources(run_trial, {"cpu": config.cpus_per_trial, **needed}),
             param_space={"trial": tune.grid_search(params)},
             tune_config=tune.TuneConfig(
                 trial_name_creator=_trial_name,
@@ -478,6 +542,17 @@ def main(argv: list[str] | None = None) -> int:
         # Tune would wait forever for a trial that the local Ray cannot hold.
         if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
             raise ValueError(f"cpus_per_trial must be in (0, {cores}], got {config.cpus_per_trial}")
+        for key, amount in config.resources_per_trial.items():
+            if key.lower() in ("cpu", "gpu", "memory") or amount <= 0:
+                raise ValueError(
+                    f"resources_per_trial: {key}: {amount:g}: custom resources only (CPUs "
+                    "are cpus_per_trial), each a positive amount"
+                )
+        if config.resources_per_trial and address is None:
+            raise ValueError(
+                "resources_per_trial needs --address: the local Ray that the sweep starts "
+                "has no custom resources"
+            )
         trials = plan(config)
         conflicts = [] if status_only else fingerprint_conflicts(trials)
         if conflicts and not options["allow_mixed"]:
@@ -498,9 +573,9 @@ def main(argv: list[str] | None = None) -> int:
     pending = [trial for trial in trials if trial.status != "finished"]
     by_name = {f"{trial.variant}_seed{trial.seed}": trial for trial in pending}
 
-    def trial_done(name: str) -> None:
+    def trial_done(name: str, handed: dict[str, Any]) -> None:
         trial = by_name[name]
-        refresh_step(trial)
+        store_run_results(config, trial, handed)
         if trial.step >= config.total_timesteps:
             try:
                 written = write_results(trials, config, sweep_yaml)
@@ -509,12 +584,16 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(f"{name} finished; results updated in {written[0].parent}", flush=True)
 
-    errors = run_on_ray(pending, config, address, trial_done) if pending else {}
+    try:
+        errors = run_on_ray(pending, config, address, trial_done) if pending else {}
+    except ValueError as error:  # the cluster cannot hold a trial
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     for name, trial in by_name.items():
-        refresh_step(trial)
         if name in errors:
             trial.status = "failed"
         else:  # a sweep stopped early (Ctrl-C) leaves trials unstarted or part-done
+            # (their steps as planned: the driver reads no run directory after Ray)
             trial.status = "finished" if trial.step >= config.total_timesteps else "unfinished"
     _print_trials(trials, config.total_timesteps)
     for name, error in errors.items():

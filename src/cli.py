@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "rl": ("src.rl.train", "main", "train an SB3 agent from configs/rl/<variant>.yaml"),
     "compare": ("src.rl.compare", "main", "IQM learning curves and a table at a common budget"),
     "sweep": ("src.rl.sweep", "main", "(variant × seed) rl runs on Ray Tune, then compare"),
+    "replicate": ("src.rl.replicate", "main", "rerun a study's run to N steps: same evaluations?"),
     "evaluate": ("src.rl.evaluate", "main", "score a saved policy on seeded episodes, a GIF"),
     "export_policy": ("src.rl.export_policy", "main", "a run's policy alone, small, to ship"),
 }

@@ -126,3 +126,46 @@ def test_bench_subgoal_nets_reports_each_candidate_against_the_shipped_network(c
     assert rows["shipped network"]["gflops_ratio"] == 1.0
     assert rows["patch 2, mid attention only"]["gflops_ratio"] >= 4.0
     assert report["threads"] == 1 and report["cpu"]
+
+
+def test_a_bare_shipped_model_name_pins_that_shipped_model(tmp_path, monkeypatch):
+    from src.envs.dreamer_kitchen import DEFAULT_CHECKPOINT, subgoal_checkpoint_path
+    from src.utils.shipped import shipped_file
+
+    monkeypatch.chdir(tmp_path)
+    assert subgoal_checkpoint_path(None) == DEFAULT_CHECKPOINT
+    assert subgoal_checkpoint_path("subgoal_cpu.safetensors") == shipped_file(
+        "subgoal_cpu.safetensors"
+    )
+    assert subgoal_checkpoint_path("subgoal_cpu.safetensors").is_file()
+    # A file of that name here is what the user means; so is any path with a directory.
+    (tmp_path / "subgoal_cpu.safetensors").write_bytes(b"")
+    assert subgoal_checkpoint_path("subgoal_cpu.safetensors") == tmp_path.joinpath(
+        "subgoal_cpu.safetensors"
+    ).relative_to(tmp_path)
+    assert subgoal_checkpoint_path("models/x.safetensors") == tmp_path.joinpath(
+        "models/x.safetensors"
+    ).relative_to(tmp_path)
+
+
+def test_train_timesteps_limit_the_times_trained_on():
+    from src.diffusion.module import SubgoalDDPM
+
+    seen = []
+
+    class Recorder(ConditionalUNet):
+        def forward(self, noisy, timestep, current, task=None):
+            seen.append(timestep.clone())
+            return super().forward(noisy, timestep, current, task)
+
+    net = Recorder(**TINY_NET)
+    batch = (torch.zeros(4, 1, 32, 32), torch.zeros(4, 1, 32, 32))
+    one_step = SubgoalDDPM(net, prediction_type="sample", train_timesteps=(999, 1000))
+    one_step.model_step(batch, net)
+    assert seen[-1].tolist() == [999] * 4
+    uniform = SubgoalDDPM(net, prediction_type="sample")
+    uniform.model_step((torch.zeros(64, 1, 32, 32),) * 2, net, torch.Generator().manual_seed(0))
+    assert len(set(seen[-1].tolist())) > 50  # all of [0, 1000)
+    for bad in ((5, 5), (-1, 10), (0, 1001)):
+        with pytest.raises(ValueError, match="train_timesteps must be"):
+            SubgoalDDPM(ConditionalUNet(**TINY_NET), train_timesteps=bad)

@@ -7,6 +7,11 @@
 #       --config configs/diffusion/cpu_patch2.yaml
 # Only what differs from cpu.yaml:
 # - the network's patch_size and block types;
+# - one step: trained only at t = T − 1, the one time DDIM-1 (the env's sampler) calls the
+#   network, and validated with DDIM-1. The cpu preset's uniform times over the same
+#   network scored 23.65 dB val PSNR after epoch 1 (DDIM-5), below copy-current and the
+#   cpu model's 24.79 at that point: at a quarter of the compute, capacity spent on the
+#   denoising steps DDIM-1 never takes was missed. Multi-step samplers are not trained.
 # - float32: it was trained on an AMD EPYC with AVX2 only, where torch emulates bfloat16;
 # - the budget of the model it replaces (1,857 optimizer steps at batch 16, 3 epochs);
 # - its own run directory.
@@ -36,6 +41,8 @@ trainer:
         save_on_train_epoch_end: true
         enable_version_counter: false
 model:
+  train_timesteps: [999, 1000]
+  eval_steps: 1
   net:
     init_args:
       patch_size: 2

@@ -88,6 +88,12 @@ class SubgoalDDPM(pl.LightningModule):
     SSIM / MSE of frames sampled with ``eval_sampler`` at ``eval_steps`` steps,
     conditioned on the true task at ``eval_guidance_scale``; every
     ``image_every_n_epochs`` a current | imagined | true grid goes to TensorBoard.
+
+    ``train_timesteps`` [low, high) limits the diffusion times trained on (and scored by
+    the val/test loss). ``[T - 1, T]`` makes a one-step model: DDIM-1 (trailing spacing)
+    calls the network once, at t = T − 1, where x_t is almost pure noise, so a model of
+    ``prediction_type="sample"`` trained only there learns the conditional mean that DDIM-1
+    returns, with all of its capacity, and nothing for the multi-step samplers.
     """
 
     def __init__(
@@ -112,9 +118,17 @@ class SubgoalDDPM(pl.LightningModule):
         prediction_type: str = "epsilon",
         condition_dropout: float = 0.1,
         eval_guidance_scale: float = 1.0,
+        train_timesteps: tuple[int, int] | None = None,
     ) -> None:
         super().__init__()
         check_prediction_target(prediction_target)
+        if train_timesteps is not None and not (
+            0 <= train_timesteps[0] < train_timesteps[1] <= num_train_timesteps
+        ):
+            raise ValueError(
+                f"train_timesteps must be [low, high) with 0 ≤ low < high ≤ "
+                f"num_train_timesteps = {num_train_timesteps}, got {list(train_timesteps)}"
+            )
         if not 0.0 <= condition_dropout <= 1.0:
             raise ValueError(f"condition_dropout must be in [0, 1], got {condition_dropout}")
         if eval_sampler not in SAMPLERS:
@@ -184,14 +198,19 @@ class SubgoalDDPM(pl.LightningModule):
         drop_condition: bool = False,
     ) -> torch.Tensor:
         """MSE of ``net``'s ε (or x0, with ``prediction_type="sample"``) on one batch, at
-        uniformly drawn diffusion times; the task is dropped at random when training."""
+        diffusion times drawn uniformly from ``train_timesteps`` (default: all); the task
+        is dropped at random when training."""
         current, future, labels = self._check_batch(batch)
         noise = torch.randn(
             future.shape, generator=generator, device=future.device, dtype=future.dtype
         )
-        timesteps = torch.randint(
+        low, high = self.hparams.train_timesteps or (
             0,
             self.noise_scheduler.config.num_train_timesteps,
+        )
+        timesteps = torch.randint(
+            low,
+            high,
             (future.shape[0],),
             generator=generator,
             device=future.device,

@@ -9,7 +9,8 @@ its training wall-clock, which counts rollouts, updates, the evaluation and the 
 checkpoint, not building the envs or loading the subgoal model. ``ratio_vs_state`` is
 each rate ÷ ppo_state's, measured in the same run (higher is better).
 ``--imagination batched in_env`` trains ppo_dreamer once per imagination layout
-(``env.imagination``), so the two are compared in the same run.
+(``env.imagination``), and ``--checkpoint A B`` once per subgoal model, so that layouts
+or models are compared in the same run. ``dreamer_ratio`` is the first ppo_dreamer row's.
 """
 
 from __future__ import annotations
@@ -32,17 +33,23 @@ from src.utils.report import emit_report
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "rl"
 VARIANTS = ("ppo_state", "ppo_image", "ppo_dreamer")
 PAPER_BATCH_SIZE = 64
-COLUMNS = ("variant", "n_envs", "vec_env", "imagination", "env_steps", "train_s")
+COLUMNS = ("variant", "checkpoint", "n_envs", "vec_env", "imagination", "env_steps", "train_s")
 COLUMNS += ("env_steps_per_s",)
 COLUMNS += ("ratio_vs_state",)
 
 
-def variant_args(variant: str, args, output_dir: Path, imagination: str | None = None) -> list[str]:
+def variant_args(
+    variant: str,
+    args,
+    output_dir: Path,
+    imagination: str | None = None,
+    checkpoint: str | None = None,
+) -> list[str]:
     """The ``rl`` argv of one benchmarked variant (``imagination``: ppo_dreamer's
-    ``env.imagination``, default the config's)."""
+    ``env.imagination``, ``checkpoint`` its subgoal model; default the config's)."""
     config_args = ["--config", str(CONFIGS / f"{variant}.yaml")]
-    if args.checkpoint is not None and variant == "ppo_dreamer":
-        config_args += ["--env.kwargs.checkpoint", args.checkpoint]
+    if checkpoint is not None and variant == "ppo_dreamer":
+        config_args += ["--env.kwargs.checkpoint", checkpoint]
     if imagination is not None:
         config_args += ["--env.imagination", imagination]
     if args.n_envs is not None:
@@ -79,7 +86,11 @@ def main(argv: list[str] | None = None) -> int:
         "--max_episode_steps", type=int | None, default=None, help="default: the configs' 280"
     )
     parser.add_argument(
-        "--checkpoint", type=str | None, default=None, help="ppo_dreamer's subgoal model"
+        "--checkpoint",
+        nargs="+",
+        type=str,
+        default=None,
+        help="ppo_dreamer's subgoal models, one ppo_dreamer row each (default: the config's)",
     )
     parser.add_argument(
         "--n_envs", type=int | None, default=None, help="envs per variant (default: configs')"
@@ -105,11 +116,15 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_train_") as scratch:
-        runs = [(variant, None) for variant in VARIANTS[:-1]]
-        runs += [("ppo_dreamer", mode) for mode in args.imagination or [None]]
-        for variant, imagination in runs:
-            run_dir = Path(scratch) / f"{variant}_{imagination}"
-            rl_argv = variant_args(variant, args, run_dir, imagination)
+        runs = [(variant, None, None) for variant in VARIANTS[:-1]]
+        runs += [
+            ("ppo_dreamer", mode, checkpoint)
+            for checkpoint in args.checkpoint or [None]
+            for mode in args.imagination or [None]
+        ]
+        for number, (variant, imagination, checkpoint) in enumerate(runs):
+            run_dir = Path(scratch) / f"{number}_{variant}"
+            rl_argv = variant_args(variant, args, run_dir, imagination, checkpoint)
             # SB3's per-rollout tables would bury the benchmark's own table.
             with contextlib.redirect_stdout(io.StringIO()):
                 code = rl_main(rl_argv)
@@ -124,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
                     "n_envs": config.env.n_envs,
                     "vec_env": config.env.vec_env,
                     "imagination": config.env.imagination if variant == "ppo_dreamer" else "",
+                    "checkpoint": checkpoint or "",
                     "env_steps": latest["step"],
                     "train_s": round(latest["elapsed_s"], 2),
                     "env_steps_per_s": round(latest["step"] / latest["elapsed_s"], 2),
@@ -132,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     state = rows[0]["env_steps_per_s"]
     for row in rows:
         row["ratio_vs_state"] = round(row["env_steps_per_s"] / state, 3)
-    # The first ppo_dreamer row: the config's layout, or the first --imagination.
+    # The first ppo_dreamer row: the config's layout and model, or the first given.
     dreamer = rows[VARIANTS.index("ppo_dreamer")]
     summary = {
         "rows": rows,

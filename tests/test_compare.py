@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import csv
+import shutil
+from pathlib import Path
 
 import pytest
 from torch.utils.tensorboard import SummaryWriter
 
+from src.cli import main as cli_main
 from src.rl.compare import RUN_CSV_COLUMNS, main
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV
 
@@ -54,8 +57,10 @@ def test_compare_at_the_common_budget_with_iqm_and_intervals(runs, tmp_path, cap
     assert main([str(runs), "--out", str(out), "--baseline", "slow", *FAST]) == 0
     last_line = capsys.readouterr().out.strip().splitlines()[-1]
     assert last_line.startswith(f"wrote {out / 'learning_curves.png'} {out / 'summary.md'}")
-    assert f"{out / 'per_run.md'} and" in last_line
-    assert last_line.endswith(f"and 6 per-run CSVs in {out / 'runs'}")
+    assert f"{out / 'per_run.md'}, 6 per-run CSVs" in last_line
+    assert last_line.endswith(
+        f", 6 per-run CSVs in {out / 'runs'} and their TensorBoard runs in {out / 'tensorboard'}"
+    )
     assert (out / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "| fast " in (out / "summary.md").read_text()
     # Every seed's own figures, the ones the summary aggregates.
@@ -64,10 +69,11 @@ def test_compare_at_the_common_budget_with_iqm_and_intervals(runs, tmp_path, cap
         tuple(cells[:2]): cells[2:]
         for cells in ([cell.strip() for cell in line.strip("|").split("|")] for line in table[2:8])
     }
-    # first ≥ 0.9, AUC, final success, max success, last step, wall-clock s.
-    assert per_run[("fast", "seed2")] == ["2000", "0.750", "0.90", "1.00", "4000", "40"]
-    assert per_run[("fast", "seed3")] == ["never", "0.000", "0.00", "0.50", "4000", "40"]
-    assert per_run[("slow", "seed1")] == ["never", "0.100", "0.20", "0.20", "3000", "60"]
+    # first ≥ 0.9, AUC, final success, max success, last step, wall-clock s, fingerprint
+    # (these runs record none).
+    assert per_run[("fast", "seed2")] == ["2000", "0.750", "0.90", "1.00", "4000", "40", "unknown"]
+    assert per_run[("fast", "seed3")] == ["never", "0.000", "0.00", "0.50", "4000", "40", "unknown"]
+    assert per_run[("slow", "seed1")] == ["never", "0.100", "0.20", "0.20", "3000", "60", "unknown"]
     assert len(per_run) == 6 and table[8] == ""
 
     rows = _rows(out / "summary.csv")
@@ -144,7 +150,7 @@ def test_training_rollout_success_is_a_second_metric_kept_in_the_run_csvs(tmp_pa
     (old / "seed0.csv").write_text(",".join(EVALUATION_COLUMNS) + "\n1000,0,0,280,10\n")
     capsys.readouterr()
     args = [str(old), "--out", str(tmp_path / "r"), "--metric", "rollout_success_rate", *FAST]
-    assert main(args) == 1
+    assert cli_main(["compare", *args]) == 2
     assert "no rollout_success_rate at every evaluation of v/seed0" in capsys.readouterr().err
 
 
@@ -173,13 +179,55 @@ def test_a_resumed_run_keeps_the_latest_value_of_a_repeated_step(tmp_path):
 def test_runs_without_common_steps_are_an_error(tmp_path, capsys):
     _write_run(tmp_path / "runs" / "early" / "seed0", [0.0, 0.1], steps=[1000, 2000])
     _write_run(tmp_path / "runs" / "late" / "seed0", [0.0, 0.1], steps=[3000, 4000])
-    assert main([str(tmp_path / "runs"), "--out", str(tmp_path / "results"), *FAST]) == 1
+    args = [str(tmp_path / "runs"), "--out", str(tmp_path / "results"), *FAST]
+    assert cli_main(["compare", *args]) == 2
     assert "share no evaluated steps" in capsys.readouterr().err
 
 
-def test_no_runs_is_an_error(tmp_path, capsys):
-    assert main([str(tmp_path), "--out", str(tmp_path / "results")]) == 1
-    assert "no runs" in capsys.readouterr().err
+HEADER = ",".join(EVALUATION_COLUMNS)
+A_DIRECTORY = "<a directory>"
+# What a user can get wrong, and what the error line says: each is status 2, as the
+# README promises for every error the project raises on purpose. (path given, what is
+# there: None for nothing, options.)
+USER_ERRORS = {
+    "no runs with evaluations under": ("empty", A_DIRECTORY, []),
+    "does not exist": ("missing", None, []),
+    "it has no step column": ("v/seed0.csv", "success_rate\n0.5\n", []),
+    "line 2: could not convert string to float: 'half'": (
+        "v/seed0.csv",
+        f"{HEADER}\n1000,half,0,280,10\n",
+        [],
+    ),
+    "line 3: the header names 5 columns": (
+        "v/seed0.csv",
+        f"{HEADER}\n1000,0.5,0,280,10\n2000,0.5\n",
+        [],
+    ),
+    "is not a CSV text file": ("v/seed0.csv", b"step\n\xff\xfe\x81\n", []),
+    "is a file, not a directory": ("v/seed0.csv", f"{HEADER}\n1000,0.5,0,280,10\n", ["--out"]),
+    "--threshold 1.5: a success rate": ("empty", A_DIRECTORY, ["--threshold", "1.5"]),
+    "--reps 0: at least 1": ("empty", A_DIRECTORY, ["--reps", "0"]),
+}
+
+
+@pytest.mark.parametrize("message", USER_ERRORS)
+def test_a_users_error_is_an_error_line_and_status_2(message, tmp_path, capsys):
+    path, content, options = USER_ERRORS[message]
+    target = tmp_path / path
+    if content == A_DIRECTORY:
+        target.mkdir()
+    elif content is not None:
+        target.parent.mkdir(parents=True)
+        write = target.write_bytes if isinstance(content, bytes) else target.write_text
+        write(content)
+    if options == ["--out"]:  # a file where the results would go
+        (tmp_path / "file").write_text("not a directory")
+        options = ["--out", str(tmp_path / "file")]
+    else:
+        options = ["--out", str(tmp_path / "results"), *options]
+    assert cli_main(["compare", str(target), *FAST, *options]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and "Traceback" not in err
 
 
 def test_intervals_do_not_depend_on_numpys_global_generator():
@@ -224,3 +272,118 @@ def test_the_figure_shows_every_seed_beside_the_iqm_and_the_baseline_first(runs)
         assert "baseline iqm" not in slow and list(slow["run seed1"].get_xdata()) == STEPS[:3]
     finally:
         plt.close(figure)
+
+
+# Per-run CSVs as compare commits them: variant → seed → rows of RUN_CSV_COLUMNS. The
+# first evaluation of fast seed 0 came before any training episode ended: no rollout
+# success there, so TensorBoard gets no point for it.
+NAN = float("nan")
+RUN_CSVS = {
+    "fast": {
+        0: [(1000, 0.0, 0.0, 280, 10.5, NAN), (2000, 0.5, 0.5, 200, 21.25, 0.2)],
+        1: [(1000, 0.1, 0.1, 270, 11.0, 0.1), (2000, 0.9, 0.9, 150, 22.0, 0.6)],
+    },
+    "slow": {0: [(1000, 0.0, 0.0, 280, 20.0, 0.0), (2000, 0.2, 0.2, 260, 40.0, 0.1)]},
+}
+
+
+def _write_run_csvs(root, runs=RUN_CSVS):
+    for variant, seeds in runs.items():
+        for seed, rows in seeds.items():
+            path = root / variant / f"seed{seed}.csv"
+            path.parent.mkdir(parents=True, exist_ok=True)
+            lines = [",".join(RUN_CSV_COLUMNS), *(",".join(map(str, row)) for row in rows)]
+            path.write_text("\n".join(lines) + "\n")
+
+
+def _tensorboard_runs(directory):
+    """What ``tensorboard --logdir directory`` lists: its runs, by their path."""
+    from tensorboard.backend.event_processing.event_multiplexer import EventMultiplexer
+
+    multiplexer = EventMultiplexer(size_guidance={"scalars": 0})  # 0: every point
+    multiplexer.AddRunsFromDirectory(str(directory))
+    multiplexer.Reload()
+    return multiplexer
+
+
+def _session_hparams(multiplexer, run):
+    from tensorboard.plugins.hparams import metadata
+
+    content = multiplexer.GetAccumulator(run).PluginTagToContent(metadata.PLUGIN_NAME)
+    start = metadata.parse_session_start_info_plugin_data(content[metadata.SESSION_START_INFO_TAG])
+    return {key: getattr(value, value.WhichOneof("kind")) for key, value in start.hparams.items()}
+
+
+def test_tensorboard_holds_every_runs_points_and_hparams(tmp_path):
+    _write_run_csvs(tmp_path / "csvs")
+    out = tmp_path / "results"
+    assert main([str(tmp_path / "csvs"), "--out", str(out), *FAST]) == 0
+
+    tensorboard = _tensorboard_runs(out / "tensorboard")
+    assert sorted(tensorboard.Runs()) == ["fast/seed0", "fast/seed1", "slow/seed0"]
+    tags = {"eval/success_rate": 1, "eval/episode_length": 3, "rollout/success_rate": 5}
+    for variant, seeds in RUN_CSVS.items():
+        for seed, rows in seeds.items():
+            run = f"{variant}/seed{seed}"
+            for tag, column in tags.items():
+                logged = [row for row in rows if row[column] == row[column]]  # not NaN
+                points = tensorboard.Scalars(run, tag)
+                assert [point.step for point in points] == [row[0] for row in logged]
+                assert [point.value for point in points] == pytest.approx(
+                    [row[column] for row in logged]
+                )
+                # Wall time is the run's training clock: the "relative" axis is training time.
+                assert [point.wall_time for point in points] == [row[4] for row in logged]
+            assert _session_hparams(tensorboard, run) == {"variant": variant, "seed": seed}
+    rollout = tensorboard.Scalars("fast/seed0", "rollout/success_rate")
+    assert [point.step for point in rollout] == [2000]
+
+    # The events are the runs: compared as training runs, they give the same summary.
+    again = tmp_path / "again"
+    assert main([str(out / "tensorboard"), "--out", str(again), *FAST]) == 0
+    assert (again / "summary.csv").read_text() == (out / "summary.csv").read_text()
+
+    # The same CSVs give the same bytes, and a new comparison replaces the whole export:
+    # slow left out, it is gone, and nothing half-written is left beside it.
+    def event_files(root):
+        return {
+            str(path.relative_to(root)): path.read_bytes()
+            for path in sorted(root.rglob("*.compare"))
+        }
+
+    before = event_files(out / "tensorboard")
+    assert main([str(tmp_path / "csvs"), "--out", str(out), *FAST]) == 0
+    assert event_files(out / "tensorboard") == before and len(before) == 3
+    shutil.rmtree(tmp_path / "csvs" / "slow")
+    assert main([str(tmp_path / "csvs"), "--out", str(out), *FAST]) == 0
+    assert sorted(event_files(out / "tensorboard")) == [
+        "fast/seed0/events.out.tfevents.0.compare",
+        "fast/seed1/events.out.tfevents.0.compare",
+    ]
+    assert sorted(path.name for path in out.iterdir()) == [
+        "learning_curves.png",
+        "per_run.md",
+        "runs",
+        "summary.csv",
+        "summary.md",
+        "tensorboard",
+    ]
+
+
+def test_the_figure4_study_is_in_tensorboard_as_its_committed_csvs_say(tmp_path):
+    """``tensorboard --logdir results/figure4/tensorboard`` lists all 26 runs, and the
+    committed event files are what compare writes from the committed CSVs today."""
+    from src.rl.compare import find_runs, load_run, tensorboard_run
+    from src.rl.tensorboard_export import write_tensorboard
+
+    study = Path(__file__).resolve().parents[1] / "results" / "figure4"
+    csvs = sorted((study / "runs").rglob("seed*.csv"))
+    names = sorted(f"{path.parent.name}/{path.stem}" for path in csvs)
+    assert len(names) == 26
+    assert sorted(_tensorboard_runs(study / "tensorboard").Runs()) == names
+    runs = [load_run(*found) for found in find_runs([study / "runs"])]
+    written = write_tensorboard([tensorboard_run(run) for run in runs], tmp_path / "tb")
+    assert len(written) == 26
+    for path in written:
+        committed = study / "tensorboard" / path.relative_to(tmp_path / "tb")
+        assert path.read_bytes() == committed.read_bytes(), committed

@@ -32,7 +32,10 @@ interval. Written to ``--out``:
 - ``summary.md`` and ``summary.csv``: one row per variant;
 - ``runs/<variant>/<run>.csv``: every evaluation of every run (step, success rate, sparse
   return, episode length, wall-clock, and the training-rollout success at that step),
-  small enough to commit and to compare again.
+  small enough to commit and to compare again;
+- ``tensorboard/<variant>/<run>/``: the same evaluations as TensorBoard event files, with
+  the variant and seed as hparams (:mod:`src.rl.tensorboard_export`), small enough to
+  commit: ``tensorboard --logdir DIR/tensorboard`` shows every run at once.
 
 Each run's fingerprint (what decided its learning, :mod:`src.rl.fingerprint`: its
 run directory's ``fingerprint.json``, or ``runs/<variant>/<run>.fingerprint.json``
@@ -53,7 +56,6 @@ from __future__ import annotations
 import csv
 import math
 import re
-import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,6 +73,7 @@ from src.rl.fingerprint import (
     read_fingerprints,
     write_fingerprints,
 )
+from src.rl.tensorboard_export import TENSORBOARD_DIR, RunScalars, write_tensorboard
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
@@ -592,6 +595,27 @@ def print_fingerprints(variants: dict[str, list[Run]]) -> None:
             print(f"  MIXED {variant}: {other} differs from {first} in {differing}")
 
 
+def tensorboard_run(run: Run) -> RunScalars:
+    """A run as :mod:`src.rl.tensorboard_export` writes it: ``<variant>/<run>``, every
+    column under the tag training logs it with, its variant and its seed (from its name
+    ``seed<k>``) as hparams. Values as its per-run CSV holds them, so the export is the
+    same whether compare read the run's directory or its CSV."""
+    hyperparameters: dict[str, str | int] = {"variant": run.variant}
+    if SEED_DIR.fullmatch(run.name):
+        hyperparameters["seed"] = int(run.name.removeprefix("seed"))
+    tags = {**TAGS, ROLLOUT_SUCCESS: ROLLOUT_SUCCESS_TAG}
+    return RunScalars(
+        name=f"{run.variant}/{run.name}",
+        hparams=hyperparameters,
+        steps=[int(step) for step in run.steps],
+        wall_clock_s=[_round(float(value)) for value in run.evaluations["wall_clock_s"]],
+        scalars={
+            tag: [_round(float(value)) for value in run.evaluations[column]]
+            for column, tag in tags.items()
+        },
+    )
+
+
 def run_csv_path(out: Path, variant: str, name: str) -> Path:
     """Where :func:`compare` writes a run's evaluations under ``out``: what a study
     commits, and what a later sweep reads back as a finished run."""
@@ -609,10 +633,17 @@ def compare(
     strict: bool = False,
 ) -> list[Path]:
     """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
-    there is nothing to compare, or a run lacks ``metric``. ``write_runs`` False leaves
-    the per-run CSVs out (a second comparison of runs whose CSVs are written already)."""
+    there is nothing to compare, a run lacks ``metric`` or a setting is out of range.
+    ``write_runs`` False leaves the per-run CSVs and their TensorBoard export out (a
+    second comparison of runs whose CSVs are written already)."""
     if metric not in SUCCESS_METRICS:
         raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
+    if not 0 < threshold <= 1:
+        raise ValueError(f"--threshold {threshold:g}: a success rate, in (0, 1]")
+    if reps < 1:
+        raise ValueError(f"--reps {reps}: at least 1 bootstrap resample")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a directory")
     variants: dict[str, list[Run]] = {}
     for variant, name, source in find_runs(paths):
         run = load_run(variant, name, source)
@@ -663,10 +694,13 @@ def compare(
     write_tables(rows, baseline if reference else None, written[1], written[2], metric)
     write_run_table(variants, threshold, budget, out / PER_RUN_TABLE)
     written.append(out / PER_RUN_TABLE)
-    for run in every_run if write_runs else []:
-        path = run_csv_path(out, run.variant, run.name)
-        write_run_csv(run, path)
-        written.append(path)
+    if write_runs:
+        for run in every_run:
+            path = run_csv_path(out, run.variant, run.name)
+            write_run_csv(run, path)
+            written.append(path)
+        tensorboard = [tensorboard_run(run) for run in every_run]
+        written += write_tensorboard(tensorboard, out / TENSORBOARD_DIR)
     print((out / "summary.md").read_text(), end="")
     print_fingerprints(variants)
     return written
@@ -703,23 +737,21 @@ def main(argv: list[str] | None = None) -> int:
         "every table",
     )
     args = parser.parse_args(argv)
-    try:
-        written = compare(
-            args.runs,
-            args.out,
-            args.threshold,
-            args.baseline,
-            args.reps,
-            args.metric,
-            strict=args.strict,
-        )
-    except (ValueError, FileNotFoundError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 1
-    runs = len(written) - 4
+    # A user's error (no runs, a bad value) goes up to src.cli: "error: ...", status 2.
+    written = compare(
+        args.runs,
+        args.out,
+        args.threshold,
+        args.baseline,
+        args.reps,
+        args.metric,
+        strict=args.strict,
+    )
+    runs = sum(path.parent.parent == args.out / "runs" for path in written)
     print(
         "wrote "
         + " ".join(map(str, written[:4]))
-        + f" and {runs} per-run CSVs in {args.out / 'runs'}"
+        + f", {runs} per-run CSVs in {args.out / 'runs'} and their TensorBoard runs in "
+        + str(args.out / TENSORBOARD_DIR)
     )
     return 0

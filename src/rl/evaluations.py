@@ -11,9 +11,30 @@ EVALUATION_COLUMNS = ("step", "success_rate", "sparse_return", "episode_length",
 
 
 def read_evaluations(path: Path) -> list[dict[str, float]]:
-    """The rows of an ``evaluations.csv``, as numbers, in file order."""
-    with Path(path).open(newline="") as handle:
-        rows = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(handle)]
-    for row in rows:
-        row["step"] = int(row["step"])
+    """The rows of an ``evaluations.csv`` (or of a per-run CSV, which adds columns), as
+    numbers, in file order. ``ValueError`` naming the file, and the line, when it is not
+    one: no ``step`` column, a row of another length, a cell that is not a number."""
+    path = Path(path)
+    rows = []
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            if "step" not in (reader.fieldnames or []):
+                raise ValueError(f"{path} is not an evaluations CSV: it has no step column")
+            for row in reader:
+                # DictReader files a long row's extra cells under None, a short row's
+                # missing ones as None.
+                if None in row or None in row.values():
+                    raise ValueError(
+                        f"{path}, line {reader.line_num}: the header names {len(reader.fieldnames)}"
+                        " columns and this row has another number of cells"
+                    )
+                try:
+                    numbers = {key: float(value) for key, value in row.items()}
+                    numbers["step"] = int(numbers["step"])
+                except (ValueError, OverflowError) as error:  # not a number; an infinite step
+                    raise ValueError(f"{path}, line {reader.line_num}: {error}") from error
+                rows.append(numbers)
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise ValueError(f"{path} is not a CSV text file ({error})") from error
     return rows

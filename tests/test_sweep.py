@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -272,6 +277,106 @@ def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
     assert _checkpoint_step(resumed) == 32
     assert [row["step"] for row in read_evaluations(resumed / EVALUATIONS_CSV)] == [16, 32]
     assert "resuming" in (resumed / sweep.TRIAL_LOG).read_text()
+
+
+# The sweep's driver in a process of its own (to kill), reporting on stderr every file it
+# opens or lists under output_root (argv[1]) once Ray has started: nothing, when the
+# trials' results reach it through Tune alone.
+DRIVER = """
+import os, sys
+from src.rl import sweep
+output_root, armed = os.path.abspath(sys.argv[1]), []
+def audit(event, args):
+    if armed and event in ("open", "os.listdir", "os.scandir") and args:
+        path = args[0]
+        if isinstance(path, (str, bytes, os.PathLike)):
+            path = os.path.abspath(os.fsdecode(path))
+            if path == output_root or path.startswith(output_root + os.sep):
+                print(f"driver read {path}", file=sys.stderr, flush=True)
+sys.addaudithook(audit)
+def run_on_ray(*args, run=sweep.run_on_ray):
+    armed.append(True)
+    return run(*args)
+sweep.run_on_ray = run_on_ray
+sys.exit(sweep.main(sys.argv[2:]))
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+# Ray takes 127.0.0.1 for "this host" and swaps in the host's network address, unless
+# told that it runs one node only: then the cluster and its drivers stay on loopback.
+LOOPBACK = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+
+
+def _driver(tmp_path: Path, log: str, args: list[str]) -> subprocess.Popen:
+    with (tmp_path / log).open("w") as handle:
+        return subprocess.Popen(
+            [sys.executable, "-c", DRIVER, str(tmp_path / "runs"), *args],
+            cwd=REPO, env=LOOPBACK, stdout=handle, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+
+
+# 122-137 s on this 2-core EPYC while another training job kept both cores busy: the
+# cluster's start and stop (9 s), and the two trials in turn (its one dreamer_test unit
+# holds one at a time), each driver 33-44 s.
+@pytest.mark.slow
+def test_a_sweep_on_a_real_ray_cluster_continues_after_its_driver_is_killed(tmp_path):
+    ray = Path(sys.executable).with_name("ray")
+    port = _free_port()
+    address = f"127.0.0.1:{port}"
+    start = [
+        str(ray), "start", "--head", "--port", str(port), "--node-ip-address", "127.0.0.1",
+        "--num-cpus", "2", "--resources", json.dumps({"dreamer_test": 1}),
+        "--ray-client-server-port", str(_free_port()),
+        "--dashboard-agent-listen-port", str(_free_port()),
+        "--include-dashboard", "false", "--disable-usage-stats",
+    ]  # fmt: skip
+    # Trials that the cluster alone can hold: the local Ray has no dreamer_test.
+    args = [*_sweep_args(tmp_path), "--address", address,
+            "--resources_per_trial", json.dumps({"dreamer_test": 1})]  # fmt: skip
+    results = tmp_path / "results" / "smoke"
+    first_csv = results / "runs" / "ppo_state" / "seed0.csv"
+    drivers = []
+    try:
+        subprocess.run(start, cwd=REPO, env=LOOPBACK, check=True, capture_output=True, timeout=300)
+        drivers.append(_driver(tmp_path, "first.log", args))
+        # Killed as soon as the first trial has handed its results back.
+        deadline = time.monotonic() + 300
+        while not first_csv.is_file():
+            assert drivers[0].poll() is None, (tmp_path / "first.log").read_text()
+            assert time.monotonic() < deadline, (tmp_path / "first.log").read_text()
+            time.sleep(0.2)
+        drivers[0].kill()
+        drivers[0].wait()
+        finished = tmp_path / "runs" / "ppo_state" / "seed0" / "checkpoints" / "latest.json"
+        before = finished.stat().st_mtime_ns
+
+        drivers.append(_driver(tmp_path, "second.log", args))
+        assert drivers[1].wait(timeout=300) == 0, (tmp_path / "second.log").read_text()
+    finally:
+        for driver in drivers:
+            driver.kill()
+        subprocess.run([str(ray), "stop"], env=LOOPBACK, capture_output=True, timeout=120)
+    logs = [(tmp_path / name).read_text() for name in ("first.log", "second.log")]
+    for log in logs:  # each joined the cluster, on loopback, and read no run directory
+        assert f"Connecting to existing Ray cluster at address: {address}" in log
+        assert "driver read" not in log
+    assert "| ppo_state | 0    | finished |" in logs[1]  # skipped, not trained again
+    assert finished.stat().st_mtime_ns == before
+    with (results / "summary.csv").open() as handle:
+        (row,) = csv.DictReader(handle)
+    assert (row["variant"], row["seeds"]) == ("ppo_state", "2")
+    for seed in (0, 1):
+        rows = read_evaluations(results / "runs" / "ppo_state" / f"seed{seed}.csv")
+        assert [r["step"] for r in rows] == [16, 32]
+        assert (results / "runs" / "ppo_state" / f"seed{seed}.fingerprint.json").is_file()
+    lines = (results / "commit.txt").read_text().splitlines()
+    assert [line.split()[0] for line in lines] == ["ppo_state/seed0", "ppo_state/seed1"]
 
 
 def test_a_trial_with_another_fingerprint_than_its_variants_finished_runs_is_refused(

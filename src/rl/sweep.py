@@ -16,9 +16,27 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
 - **Where it runs.** By default the command starts a local Ray with one CPU per core and
   runs as many trials at once as ``cpus_per_trial`` allows. ``--address`` joins an
   existing cluster instead: ``ray start --head`` on one host, ``ray start --address
-  HOST:6379`` on the others, then ``sweep --address HOST:6379`` on any of them. Every
-  host needs this checkout at the same path with the same venv, and ``output_root`` on a
-  filesystem they share (or copy the run directories together before ``compare``).
+  HOST:6379`` on the others, then ``sweep --address HOST:6379`` on any of them;
+  ``resources_per_trial`` keeps trials to the nodes started with that custom resource
+  (``ray start --resources '{"kitchen": 1}'``). Every host needs this checkout at the
+  same path with the same venv, and the files the variant configs name (subgoal
+  models). No filesystem needs to be shared: a trial trains into ``output_root`` on
+  the disk of the host that runs it and hands its results back in its Tune result
+  (:func:`run_results`: the per-run CSV, the rollout success from its TensorBoard
+  events included, its fingerprints and its commit line); the driver writes
+  ``<results_dir>/<study>/`` from those alone. Shared storage still serves two things:
+  ``ray_storage`` (Tune's ``storage_path``: its experiment state and every trial's logs
+  in one place, not scattered over the nodes), as ``s3://bucket/prefix`` (credentials
+  on every host) or a directory on an NFS mount at the same path on every host; and
+  resuming: the driver plans from the checkpoints it sees, so a run interrupted on
+  another host's disk counts as ``new`` (it starts over where it lands, and fails with
+  "already holds a run" on that host); ``output_root`` on NFS resumes it.
+- **What the driver needs locally.** The checkout and its venv (it parses every trial's
+  config and computes the fingerprints it checks), the subgoal models of the trials to
+  start (their hashes are part of a fingerprint), the study's earlier results in
+  ``results_dir`` (a finished run is known by its per-run CSV) and a network route to
+  the cluster. It reads ``output_root`` only while planning, for the checkpoints it can
+  see, never after Ray starts.
 - **What it leaves.** Each trial's output goes to ``rl.log`` in its run directory; Ray
   Tune's own experiment state to ``ray_storage`` (default ``~/ray_results/<study>``),
   out of the repository; Ray's session files to ``/tmp/ray``. The small results go to
@@ -27,8 +45,9 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   ``summary.csv``, ``per_run.md``, ``runs/<variant>/seed<k>.csv``), the sweep config
   that ran, overrides included (``sweep.yaml``), and the commits each run was trained
   from (``commit.txt``).
-  A run whose committed ``runs/<variant>/seed<k>.csv`` reached the budget counts as
-  finished even without its run directory, so a fresh clone does not train it again.
+  A run whose ``runs/<variant>/seed<k>.csv`` there reached the budget counts as
+  finished, with or without its run directory, so neither a fresh clone nor a driver
+  on another host trains it again.
 - **One code per variant.** Before Ray starts, each trial to start or resume is checked
   against the fingerprints (:mod:`src.rl.fingerprint`) of its variant's finished runs
   and of its own earlier starts: its config, subgoal model, library versions and

@@ -116,6 +116,21 @@ def test_a_bad_key_fails_before_ray_starts(extra, message, tmp_path, capsys, mon
     assert not (tmp_path / "runs").exists()
 
 
+def test_a_cluster_without_the_resources_a_trial_needs_is_refused(tmp_path, monkeypatch, capsys):
+    import ray
+
+    monkeypatch.setattr(ray, "init", lambda **_: None)
+    monkeypatch.setattr(ray, "shutdown", lambda: None)
+    monkeypatch.setattr(ray, "cluster_resources", lambda: {"CPU": 4.0, "dreamer_test": 1.0})
+    args = _sweep_args(tmp_path, "--address", "127.0.0.1:1")
+    assert sweep.main([*args, "--resources_per_trial", '{"dreamer_test": 2, "gpu_host": 1}']) == 2
+    error = capsys.readouterr().err
+    assert "lacks: dreamer_test 2 (it has 1), gpu_host 1 (it has 0)" in error
+    assert sweep.main([*args, "--cpus_per_trial", "8"]) == 2
+    assert "lacks: CPU 8 (it has 4)" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+
+
 def test_status_prints_where_each_trial_stands_and_runs_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
     directory = tmp_path / "runs" / "ppo_state" / "seed0" / "checkpoints"

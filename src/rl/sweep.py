@@ -499,7 +499,7 @@ def run_on_ray(
         callbacks.append(TrialDone())
     try:
         tuner = tune.Tuner(
-            tune.with_resources(run_trial, {"cpu": config.cpus_per_trial, **needed}),
+            tune.with_resources(run_trial, needed),
             param_space={"trial": tune.grid_search(params)},
             tune_config=tune.TuneConfig(
                 trial_name_creator=_trial_name,

@@ -338,10 +338,12 @@ def test_tensorboard_holds_every_runs_points_and_hparams(tmp_path):
     rollout = tensorboard.Scalars("fast/seed0", "rollout/success_rate")
     assert [point.step for point in rollout] == [2000]
 
-    # The events are the runs: compared as training runs, they give the same summary.
-    again = tmp_path / "again"
-    assert main([str(out / "tensorboard"), "--out", str(again), *FAST]) == 0
-    assert (again / "summary.csv").read_text() == (out / "summary.csv").read_text()
+    # The events are the runs: compared as training runs, they give the same summary;
+    # the study's folder, the export beside its CSVs, compares as its CSVs.
+    for given in (out / "tensorboard", out):
+        again = tmp_path / "again" / given.name
+        assert main([str(given), "--out", str(again), *FAST]) == 0
+        assert (again / "summary.csv").read_text() == (out / "summary.csv").read_text()
 
     # The same CSVs give the same bytes, and a new comparison replaces the whole export:
     # slow left out, it is gone, and nothing half-written is left beside it.

@@ -73,7 +73,7 @@ from src.rl.fingerprint import (
     read_fingerprints,
     write_fingerprints,
 )
-from src.rl.tensorboard_export import TENSORBOARD_DIR, RunScalars, write_tensorboard
+from src.rl.tensorboard_export import EVENT_FILE, TENSORBOARD_DIR, RunScalars, write_tensorboard
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
@@ -151,8 +151,12 @@ class Run:
 
 def find_runs(paths: list[Path]) -> list[tuple[str, str, Path]]:
     """(variant, run name, source) of every run under ``paths``: run directories with an
-    ``evaluations.csv`` or TensorBoard events, and per-run CSVs ``<variant>/seed<k>.csv``."""
+    ``evaluations.csv`` or TensorBoard events, and per-run CSVs ``<variant>/seed<k>.csv``.
+    compare's own TensorBoard export of a run holds the evaluations of its per-run CSV:
+    it is read only where that CSV is not among the runs (the export given alone), so a
+    study's folder (``runs/`` beside ``tensorboard/``) compares as its CSVs."""
     sources: dict[Path, Path] = {}  # run directory or CSV → the file to read
+    exports: dict[Path, Path] = {}
     for path in paths:
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist")
@@ -161,24 +165,32 @@ def find_runs(paths: list[Path]) -> list[tuple[str, str, Path]]:
                 continue
             if candidate.name == EVALUATIONS_CSV:
                 sources[candidate.parent] = candidate
+            elif candidate.name == EVENT_FILE:
+                exports[candidate.parent] = candidate.parent
             elif candidate.name.startswith("events.out.tfevents"):
                 sources.setdefault(candidate.parent, candidate.parent)
             elif RUN_CSV.fullmatch(candidate.name):
                 sources[candidate] = candidate
     runs = {}
     for key, source in sorted(sources.items()):
-        if key.is_file():  # results/<study>/runs/<variant>/seed<k>.csv
-            variant, name = key.parent.name, key.stem
-        elif SEED_DIR.fullmatch(key.name):  # runs/<variant>/seed<k>/
-            variant, name = key.parent.name, key.name
-        else:
-            variant, name = key.name, key.name
+        variant, name = _run_name(key)
         if (variant, name) in runs:
             raise ValueError(
                 f"run {variant}/{name} given twice: {runs[variant, name]} and {source}"
             )
         runs[variant, name] = source
+    for key, source in sorted(exports.items()):
+        runs.setdefault(_run_name(key), source)
     return [(variant, name, source) for (variant, name), source in runs.items()]
+
+
+def _run_name(key: Path) -> tuple[str, str]:
+    """(variant, run name) of a run's CSV or directory."""
+    if key.is_file():  # results/<study>/runs/<variant>/seed<k>.csv
+        return key.parent.name, key.stem
+    if SEED_DIR.fullmatch(key.name):  # runs/<variant>/seed<k>/
+        return key.parent.name, key.name
+    return key.name, key.name
 
 
 def _scalars(accumulator: EventAccumulator, tag: str) -> dict[int, float]:

@@ -81,3 +81,20 @@ def test_expert_solves_the_multitask_sequence():
     for seed in range(3):
         result = run_episode(env, expert, seed)
         assert set(result.completions) == set(tasks), result.completions
+
+
+def test_bench_expert_plays_a_sequence_as_one_episode(capsys):
+    import json
+
+    from src.kitchen.bench_expert import main
+
+    tasks = ["microwave", "kettle"]
+    argv = ["--tasks", *tasks, "--sequence", "--seeds", "2", "--max_steps", "300"]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    sequence = report["sequence"]
+    assert sequence["tasks"] == tasks and sequence["success"] == 1.0
+    steps = {task: report["tasks"][task]["mean_steps"] for task in tasks}
+    # In the order given: the kettle after the microwave, the sequence ending with it.
+    assert steps["microwave"] < steps["kettle"] == sequence["mean_steps"]
+    assert sequence["mean_steps"] <= sequence["max_steps"] <= 300

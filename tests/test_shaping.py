@@ -240,3 +240,52 @@ def test_her_refuses_the_shaped_reward_in_the_config(tiny_models):
                 str(tiny_models[32]),
             ]
         )
+
+
+def test_reward_alignment_scores_the_same_episodes_by_either_reward(
+    tiny_models, tmp_path, monkeypatch, capsys
+):
+    import importlib.util
+    import json
+    import sys
+
+    from src.rl.config import parse_config
+
+    script = CONFIGS.parents[1] / "scripts" / "analysis" / "reward_alignment.py"
+    spec = importlib.util.spec_from_file_location("reward_alignment", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    _, dumped = parse_config(
+        [
+            "--config",
+            str(CONFIGS / "ppo_dreamer.yaml"),
+            "--env.kwargs.checkpoint",
+            str(tiny_models[32]),
+            "--env.kwargs.sampler_steps",
+            "1",
+            "--env.max_episode_steps",
+            "8",
+        ]
+    )
+    config = tmp_path / "config.yaml"
+    config.write_text(dumped)
+    reports = {}
+    for reward in ("pixel", "shaped"):
+        out = tmp_path / f"{reward}.json"
+        argv = ["--config", str(config), "--reward_type", reward, "--episodes", "2"]
+        monkeypatch.setattr(sys, "argv", [str(script), *argv, "--seed", "3", "--out", str(out)])
+        module.main()
+        printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert json.loads(out.read_text()) == printed
+        assert printed["reward_type"] == reward
+        reports[reward] = {row["behaviour"]: row for row in printed["rows"]}
+    assert list(reports["shaped"]) == ["expert", "still", "random"]
+    for name, shaped in reports["shaped"].items():
+        pixel = reports["pixel"][name]
+        # The reward changes nothing an actor sees: the same episodes, other returns.
+        for key in ("length", "success", "sparse_return"):
+            assert shaped[key] == pixel[key]
+        assert shaped["return"] != pixel["return"]
+        # The pixel reward holds no sparse term: all of it is the dense part.
+        assert pixel["dense_return"] == pytest.approx(pixel["return"])
+        assert pixel["return"] < 0 and shaped["dense_abs_per_step"] > 0

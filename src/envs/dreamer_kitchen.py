@@ -39,11 +39,19 @@ from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_prese
 from src.kitchen.state import OBS_DIM
 from src.kitchen.tasks import validate_tasks
 from src.utils.panels import gray_to_rgb, side_by_side
+from src.utils.shipped import shipped_file
 
 GOAL_SOURCES = ("diffusion", "current", "none")
 REWARD_TYPES = ("sparse", "pixel", "pixel+sparse", "shaped")
-# λ of reward_type "shaped". Measured on the scripted expert's kettle episodes (see
-# SHAPING_SCALE_MEASUREMENT below).
+# λ of reward_type "shaped": 1, the paper's pixel units, because then the shaping moves
+# the return along a demonstration by less than the task does. On the scripted expert's
+# kettle episodes (10, λ = 1, γ = 0.99, the shipped model) the mean |γΦ' − Φ| per step is
+# 0.0148, 0.72 summed over its 48.5-step episodes, against the sparse reward of 1 for the
+# task; the discounted shaping telescopes to 0.152 for it, 0.143-0.149 for the still arm,
+# random actions and the shipped agent. `python scripts/analysis/reward_alignment.py
+# --reward_type shaped --episodes 10 --seed 20000 --policies
+# checkpoints/ppo_dreamer_kettle.zip` (AMD EPYC, AVX2, 2 cores shared; its JSON:
+# results/reward_alignment/shaped_seed20000.json).
 DEFAULT_SHAPING_SCALE = 1.0
 DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINT
 # A new subgoal every k = 5 steps: the model imagines I_{t+5}, so the agent gets the
@@ -444,6 +452,19 @@ def check_model_fit(model: Any, kwargs: dict[str, Any]) -> None:
         )
 
 
+def subgoal_checkpoint_path(checkpoint: str | None = None) -> Path:
+    """The file the env's ``checkpoint`` names: None is the shipped default model; a bare
+    file name that is no file here but is one of the shipped models (``checkpoints/``, e.g.
+    ``subgoal_cpu.safetensors``, the previous default) is that shipped file, so a config can
+    pin a shipped model wherever the project is installed; anything else is a path."""
+    if checkpoint is None:
+        return DEFAULT_CHECKPOINT
+    path = Path(checkpoint)
+    if path.name == checkpoint and not path.exists() and shipped_file(checkpoint).is_file():
+        return shipped_file(checkpoint)
+    return path
+
+
 def load_subgoal_predictor(
     checkpoint: str | None = None,
     device: str = "cpu",
@@ -452,11 +473,11 @@ def load_subgoal_predictor(
     precision: str = DEFAULT_PRECISION,
     guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
 ):
-    """The subgoal model at ``checkpoint`` (default: the shipped one), with a clear error
-    when it is not there."""
+    """The subgoal model at ``checkpoint`` (default: the shipped one; see
+    :func:`subgoal_checkpoint_path`), with a clear error when it is not there."""
     from src.diffusion.predictor import SubgoalPredictor
 
-    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    path = subgoal_checkpoint_path(checkpoint)
     if not path.is_file():
         hint = (
             "the shipped default model is missing from checkpoints/; reinstall from a clone "

@@ -1,9 +1,11 @@
-"""Does the pixel reward pay for the task? The reward of a variant's env (by default
-``ppo_dreamer``'s: the pixel distance to the imagined subgoal) earned by the scripted
-expert, which solves the task, against behaviours that do not:
+"""Does a dream reward pay for the task? The reward of a variant's env (by default
+``ppo_dreamer``'s: the pixel distance to the imagined subgoal; ``--reward_type`` another
+of DreamerKitchen-v0's, e.g. ``shaped``) earned by the scripted expert, which solves the
+task, against behaviours that do not:
 
-    python scripts/reward_alignment.py [--config configs/rl/ppo_dreamer.yaml]
-        [--episodes 10] [--seed 20000] [--policies RUN_OR_ZIP ...] [--deterministic false]
+    python scripts/analysis/reward_alignment.py [--config configs/rl/ppo_dreamer.yaml]
+        [--reward_type shaped] [--episodes 10] [--seed 20000] [--policies RUN_OR_ZIP ...]
+        [--deterministic false] [--out results/reward_alignment/NAME.json]
 
 Every behaviour plays the same seeded episodes of the config's evaluation env (the env
 ``evaluate`` scores a policy in, so a policy's row here is its ``evaluate`` figures):
@@ -16,28 +18,39 @@ Every behaviour plays the same seeded episodes of the config's evaluation env (t
   the config's reward whatever reward it trained on (``ppo_dreamer_input``'s sparse, say):
   the reward changes nothing a policy sees, so it acts as in its own env.
 
+Every behaviour plays the same seeded episodes whatever the reward: a rerun with another
+``--reward_type`` scores the same trajectories.
+
 Prints one row per behaviour: success rate, the env reward summed per episode
 (``return``), that reward per step over all steps (episodes that succeed end early, so
 returns over different lengths do not compare) with its lowest and highest episode, the
 reward per step over every episode's first steps as many as the expert's shortest
 episode (``per_step_first``: the same stretch of each episode, from the same initial
-states), and the mean episode length; then one JSON line. If the expert's reward per
-step is not above what the failing policies reach, the reward does not point at the
-task.
+states), and the mean episode length; the return discounted by the config's γ
+(``discounted_return``: what the agent maximises), and the reward's dense part, the
+reward minus the sparse task term (``sparse_reward_scale`` × the kitchen's sparse
+reward): summed per episode, discounted (``dense_discounted``: for ``shaped`` it
+telescopes to λ(γ^T Φ(s_T) − Φ(s_0))) and its size per step (``dense_abs_per_step``, the
+mean |dense term| over all steps); then one JSON line, also written atomically to
+``--out``. If the expert's reward per step is not above what the failing policies
+reach, the reward does not point at the task.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from src.kitchen.expert import KitchenExpert
 from src.rl.config import parse_config
 from src.rl.evaluate import load_policy, policy_files
 from src.rl.playback import Episodes, play_episodes
-from src.rl.train import make_env
+from src.rl.train import make_env, reward_type_of
+from src.utils.io import atomic_path
 from src.utils.report import emit_report
 
 
@@ -68,14 +81,40 @@ class _Scripted:
         return np.clip(self.draws.normal(size=(1, *self.shape)), -1, 1), state
 
 
-def _play(model, env, episodes: int, seed: int, deterministic: bool = False) -> Episodes:
-    played = play_episodes(model, env, episodes, seed, deterministic)
-    env.close()
-    return played
+class _SparseSteps(VecEnvWrapper):
+    """Keeps the first env's sparse task reward of every step, which ``Episodes`` holds
+    only summed per episode: the dense part of a step's reward is the rest."""
+
+    def __init__(self, venv):
+        super().__init__(venv)
+        self.sparse: list[float] = []
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        observations, rewards, dones, infos = self.venv.step_wait()
+        self.sparse.append(float(infos[0].get("sparse_reward", 0.0)))
+        return observations, rewards, dones, infos
 
 
-def _row(name: str, played: Episodes, first: int) -> dict:
+def _play(model, env, episodes: int, seed: int, deterministic: bool = False):
+    """The episodes played, and per episode the sparse task reward of each step."""
+    recorder = _SparseSteps(env)
+    played = play_episodes(model, recorder, episodes, seed, deterministic)
+    recorder.close()
+    ends = np.cumsum(played.lengths)[:-1]
+    return played, np.split(np.asarray(recorder.sparse), ends)
+
+
+def _row(name: str, played: Episodes, sparse: list[np.ndarray], scales: dict) -> dict:
     per_step = np.asarray(played.returns) / np.asarray(played.lengths)
+    dense = [
+        np.asarray(rewards) - scales["sparse"] * steps
+        for rewards, steps in zip(played.rewards, sparse, strict=True)
+    ]
+    discounts = [scales["gamma"] ** np.arange(len(rewards)) for rewards in played.rewards]
+    first = scales["first"]
     return {
         "behaviour": name,
         "episodes": len(played.successes),
@@ -89,12 +128,25 @@ def _row(name: str, played: Episodes, first: int) -> dict:
         # steps the expert needs at least (all of an episode that ended sooner).
         "per_step_first": float(np.mean([np.mean(episode[:first]) for episode in played.rewards])),
         "length": float(np.mean(played.lengths)),
+        "sparse_return": float(np.mean(played.sparse_returns)),
+        "discounted_return": float(
+            np.mean([np.dot(d, r) for d, r in zip(discounts, played.rewards, strict=True)])
+        ),
+        "dense_return": float(np.mean([episode.sum() for episode in dense])),
+        "dense_discounted": float(
+            np.mean([np.dot(d, e) for d, e in zip(discounts, dense, strict=True)])
+        ),
+        "dense_abs_per_step": float(np.mean(np.abs(np.concatenate(dense)))),
     }
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="configs/rl/ppo_dreamer.yaml")
+    parser.add_argument(
+        "--reward_type",
+        help="score every behaviour by this DreamerKitchen-v0 reward (default: the config's)",
+    )
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=20000)
     parser.add_argument("--policies", nargs="*", default=[])
@@ -104,20 +156,25 @@ def main() -> None:
         default="false",
         help="the policies act with their mean action (true) or sample (false)",
     )
+    parser.add_argument("--out", type=Path, help="also write the JSON line here, atomically")
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error(f"--episodes must be ≥ 1, got {args.episodes}")
-    config, _ = parse_config(["--config", args.config])
+    overrides = ["--env.kwargs.reward_type", args.reward_type] if args.reward_type else []
+    try:
+        config, _ = parse_config(["--config", args.config, *overrides])
+    except ValueError as error:
+        raise SystemExit(f"error: {error}") from None
     for policy in args.policies:  # before minutes of baselines, not after
         try:
             policy_files(Path(policy))
         except ValueError as error:
             raise SystemExit(f"error: {error}") from None
-    played = {}
+    played, sparse = {}, {}
     for kind in ("expert", "still", "random"):
         env = make_env(config, 1, args.seed, evaluation=True)
         actor = _Scripted(env, kind, args.seed, config.env.tasks)
-        played[kind] = _play(actor, env, args.episodes, args.seed)
+        played[kind], sparse[kind] = _play(actor, env, args.episodes, args.seed)
         print(f"{kind}: done", flush=True)
     reward_type = config.env.kwargs.get("reward_type")
     for policy in args.policies:
@@ -136,11 +193,29 @@ def main() -> None:
                 "pass --config of its variant"
             )
         deterministic = args.deterministic == "true"
-        played[policy] = _play(model, env, args.episodes, args.seed, deterministic)
+        played[policy], sparse[policy] = _play(
+            model, env, args.episodes, args.seed, deterministic
+        )
         print(f"{policy}: done", flush=True)
     first = min(played["expert"].lengths)
-    rows = [_row(name, episodes, first) for name, episodes in played.items()]
-    summary = {"config": args.config, "seed": args.seed, "first_steps": first, "rows": rows}
+    scales = {
+        "first": first,
+        "gamma": config.algo_config.gamma,
+        # The pixel reward alone holds no sparse term.
+        "sparse": 0.0
+        if reward_type_of(config) == "pixel"
+        else config.env.kwargs.get("sparse_reward_scale", 1.0),
+    }
+    rows = [_row(name, played[name], sparse[name], scales) for name in played]
+    summary = {
+        "config": args.config,
+        "reward_type": reward_type_of(config),
+        "env_kwargs": config.env.kwargs,
+        "gamma": scales["gamma"],
+        "seed": args.seed,
+        "first_steps": first,
+        "rows": rows,
+    }
     columns = [
         "behaviour",
         "episodes",
@@ -151,8 +226,14 @@ def main() -> None:
         "per_step_max",
         "per_step_first",
         "length",
+        "discounted_return",
+        "dense_discounted",
+        "dense_abs_per_step",
     ]
     emit_report(summary, rows, columns)
+    if args.out:
+        with atomic_path(args.out, suffix=".json") as tmp:
+            tmp.write_text(json.dumps(summary, indent=4) + "\n")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,41 @@
+# The paper's four-task kitchen (issue 26): does dreaming, as input or as potential-based
+# shaping, make PPO complete more of microwave → kettle → bottom burner → light switch?
+# The pre-registered plan, hypotheses and criterion: results/four_tasks/PLAN.md.
+#
+#   python -m src.cli sweep --config configs/sweeps/four_tasks.yaml [--address HOST:6379]
+#
+# - ppo_state (the baseline), ppo_dreamer_input and ppo_dreamer_shaped on the four tasks
+#   (configs/rl/*_four_tasks.yaml: 600-step episodes, from the scripted expert's 360.5
+#   mean and 407 largest steps on the sequence; evaluation on 10 episodes every 32,768
+#   steps). 3 seeds each first (stage 0), then seeds 3 and 4 where time allows (stage 1).
+# - total_timesteps is PROVISIONAL: 300,000 is issue 26's floor ("≥ 300k env steps if the
+#   loop allows"). The budget rule is the largest common budget a single run of the
+#   slowest variant finishes in ≤ 2.5 h; its number is fixed by a timing on the study's
+#   machine before the first run and written here and into PLAN.md then.
+# - Every run comes from one commit, into its own output_root (runs/four_tasks/).
+# - Each PPO trial steps 2 envs in 2 worker processes, so on a 2-core machine one trial
+#   runs at a time. Rerun the command to continue after an interruption.
+# - Results: results/four_tasks/; full runs and checkpoints stay in runs/four_tasks/.
+study: four_tasks
+total_timesteps: 300000
+variants:
+  - config: configs/rl/ppo_state_four_tasks.yaml
+    seeds: [0, 1, 2]
+  - config: configs/rl/ppo_dreamer_input_four_tasks.yaml
+    seeds: [0, 1, 2]
+  - config: configs/rl/ppo_dreamer_shaped_four_tasks.yaml
+    seeds: [0, 1, 2]
+  - config: configs/rl/ppo_state_four_tasks.yaml
+    seeds: [3, 4]
+    stage: 1
+  - config: configs/rl/ppo_dreamer_input_four_tasks.yaml
+    seeds: [3, 4]
+    stage: 1
+  - config: configs/rl/ppo_dreamer_shaped_four_tasks.yaml
+    seeds: [3, 4]
+    stage: 1
+cpus_per_trial: 2
+output_root: runs/four_tasks
+results_dir: results
+threshold: 0.9
+baseline: ppo_state_four_tasks

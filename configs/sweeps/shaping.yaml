@@ -1,0 +1,40 @@
+# Does potential-based dream shaping make dreaming help on kettle (issue 26)? The
+# pre-registered plan, hypotheses and criterion: results/shaping/PLAN.md.
+#
+#   python -m src.cli sweep --config configs/sweeps/shaping.yaml [--address HOST:6379]
+#
+# - The main comparison, 5 seeds each: ppo_state (the baseline), ppo_dreamer_input (the
+#   dream as input, sparse reward: 3/3 seeds learned kettle in Figure 4) and
+#   ppo_dreamer_shaped (the dream as input, sparse reward + the shaping term).
+# - ppo_state_shaped, 3 seeds: the shaping without the dream in the input, which isolates
+#   the reward.
+# - Every run comes from one commit: the controls are rerun here, not borrowed from
+#   results/figure4/, and land in their own output_root (runs/shaping/), so no run of
+#   another study is taken for a finished one.
+# - Figure 4's protocol: kettle, 280-step episodes, the paper's PPO hyperparameters,
+#   subgoals from the shipped default model, evaluation on 10 episodes every 16,384
+#   steps (all from the configs), 150k env steps (PPO runs finish their last
+#   2,048-step rollout: 151,552).
+# - Each PPO trial steps 2 envs in 2 worker processes, so on this 2-core machine one trial
+#   runs at a time. Rerun the command to continue after an interruption: finished runs
+#   are skipped, interrupted ones resume from their last checkpoint.
+# - Results: results/shaping/; full runs and checkpoints stay in runs/shaping/, out of git.
+study: shaping
+total_timesteps: 150000
+variants:
+  # Stage 0 seed by seed (a seed of each of the three, then the next seed), so an
+  # interrupted study holds whole seeds of the main comparison.
+  - config: configs/rl/ppo_state.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_dreamer_input.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_dreamer_shaped.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_state_shaped.yaml
+    seeds: [0, 1, 2]
+    stage: 1
+cpus_per_trial: 2
+output_root: runs/shaping
+results_dir: results
+threshold: 0.9
+baseline: ppo_state

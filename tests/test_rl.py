@@ -848,7 +848,7 @@ def test_reward_alignment_pays_every_policy_the_configs_reward(
         path.write_text(yaml.safe_dump(changed))
         return str(path)
 
-    script = CONFIGS.parents[1] / "scripts" / "reward_alignment.py"
+    script = CONFIGS.parents[1] / "scripts" / "analysis" / "reward_alignment.py"
     spec = importlib.util.spec_from_file_location("reward_alignment", script)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -336,9 +336,9 @@ def _driver(tmp_path: Path, log: str, args: list[str]) -> subprocess.Popen:
         )  # fmt: skip
 
 
-# 122-137 s on this 2-core EPYC while another training job kept both cores busy: the
-# cluster's start and stop (9 s), and the two trials in turn (its one dreamer_test unit
-# holds one at a time), each driver 33-44 s.
+# 76 s (pytest --durations) on this 2-core EPYC while another training job kept both
+# cores busy: the cluster's start and stop (9 s), and the two trials in turn (its one
+# dreamer_test unit holds one at a time), each driver 33-44 s.
 @pytest.mark.slow
 def test_a_sweep_on_a_real_ray_cluster_continues_after_its_driver_is_killed(tmp_path):
     ray = Path(sys.executable).with_name("ray")

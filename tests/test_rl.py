@@ -960,8 +960,12 @@ def test_bench_train_compares_env_layouts(tiny_models, capsys):
     from src.rl import bench_train
 
     args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
-    args += ["--n_envs", "2", "--vec_env", "subproc", "--checkpoint", str(tiny_models[32])]
+    models = [str(tiny_models[32]), str(tiny_models[64])]
+    args += ["--n_envs", "2", "--vec_env", "subproc", "--checkpoint", *models]
     assert bench_train.main(args) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert report["n_envs"] == [2, 2, 2] and report["vec_env"] == ["subproc"] * 3
+    assert report["n_envs"] == [2, 2, 2, 2] and report["vec_env"] == ["subproc"] * 4
     assert all(row["env_steps"] == 64 for row in report["rows"])  # 2 rollouts × 16 × 2 envs
+    # One ppo_dreamer row per subgoal model, in the order given; the ratio is the first's.
+    assert [row["checkpoint"] for row in report["rows"]] == ["", "", *models]
+    assert report["dreamer_ratio"] == report["rows"][2]["ratio_vs_state"]

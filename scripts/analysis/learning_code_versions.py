@@ -45,7 +45,7 @@ from typing import Any
 import yaml
 
 from src.rl.config import BASE_KEY, merge_configs
-from src.rl.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_source
+from src.rl.fingerprint import CONFIG_NOT_LEARNING, digest, flatten, is_learning_source
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
@@ -324,15 +324,6 @@ def _changed_files(old: dict[str, dict[str, str]], new: dict[str, dict[str, str]
     return changes
 
 
-def _flat(value: Any, prefix: str = "") -> dict[str, Any]:
-    if isinstance(value, dict) and value:
-        flat = {}
-        for key, item in value.items():
-            flat.update(_flat(item, f"{prefix}.{key}" if prefix else str(key)))
-        return flat
-    return {prefix: value}
-
-
 def analyse(results: Path, repo: Path) -> dict[str, Any]:
     """The study's runs by code version, and what each label stands for."""
     git = Git(repo)
@@ -456,7 +447,7 @@ def _config_lines(configs: dict[str, dict[str, dict]]) -> list[str]:
         if len(labels) == 1:
             lines.append(f"- {variant}: one config ({labels[0]}) at every commit it ran from")
         for before, after in zip(labels, labels[1:], strict=False):
-            old, new = _flat(by_label[before]), _flat(by_label[after])
+            old, new = flatten(by_label[before]), flatten(by_label[after])
             diff = [
                 f"`{key}` {old.get(key)!r} → {new.get(key)!r}"
                 for key in sorted(set(old) | set(new))

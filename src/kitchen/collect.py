@@ -44,6 +44,7 @@ from src.kitchen.expert import (
     validate_solvable,
 )
 from src.kitchen.tasks import TASKS, tasks_in_progress
+from src.utils.io import replace_directory
 
 DEFAULT_DESCRIPTION = (
     "Scripted-expert episodes of FrankaKitchen-v1 (src.kitchen.expert): Cartesian "
@@ -167,19 +168,7 @@ def _install(staged: Path, staging_root: Path, root: Path, dataset_id: str) -> N
             shutil.copy2(source, target)
     final = root / dataset_id
     final.parent.mkdir(parents=True, exist_ok=True)
-    old = None
-    if final.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".old", dir=final.parent))
-        os.replace(final, old / final.name)
-    try:
-        os.replace(staged, final)
-    except BaseException:
-        if old is not None:
-            os.replace(old / final.name, final)
-        raise
-    finally:
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+    replace_directory(staged, final)
 
 
 def _process_alive(pid: int) -> bool:

@@ -18,7 +18,7 @@ Every ``rl`` run writes ``fingerprint.json`` into its run directory when trainin
   every evaluation or GIF episode samples its actions from torch's global generator,
   the one training samples from.
 - ``model``: the SHA-256 of the subgoal model the env loads (``env.kwargs.checkpoint``,
-  default the shipped ``checkpoints/subgoal_cpu.safetensors``) and of the JSON config
+  resolved as the env resolves it: default the shipped model) and of the JSON config
   beside a ``.safetensors`` export; null for variants that imagine nothing.
 - ``source``: the SHA-256 of each of the project's modules (``src/``) loaded when training
   starts, less those that only launch, report or record (:data:`NOT_LEARNING`), so
@@ -170,9 +170,9 @@ def model_files(config: ExperimentConfig) -> list[Path]:
     kwargs = config.env.kwargs
     if config.env.id != DREAMER_KITCHEN_ID or _env_kwargs(config)["goal_source"] != "diffusion":
         return []
-    from src.envs.dreamer_kitchen import DEFAULT_CHECKPOINT
+    from src.envs.dreamer_kitchen import subgoal_checkpoint_path
 
-    path = Path(kwargs["checkpoint"]) if kwargs.get("checkpoint") else DEFAULT_CHECKPOINT
+    path = subgoal_checkpoint_path(kwargs.get("checkpoint") or None)
     return [path, path.with_suffix(".json")] if path.suffix == ".safetensors" else [path]
 
 
@@ -220,11 +220,12 @@ def fingerprint_parts(
     }
 
 
-def _flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested mapping as {dotted key: leaf}, to name what differs between two."""
     if isinstance(value, Mapping) and value:
         flat = {}
         for key, item in value.items():
-            flat.update(_flatten(item, f"{prefix}.{key}" if prefix else str(key)))
+            flat.update(flatten(item, f"{prefix}.{key}" if prefix else str(key)))
         return flat
     return {prefix: value}
 
@@ -251,7 +252,7 @@ def differing_parts(recorded: Mapping[str, Any], current: Mapping[str, Any]) -> 
                 if old.get(path) != new.get(path)
             ]
         else:
-            old_flat, new_flat = _flatten(old), _flatten(new)
+            old_flat, new_flat = flatten(old), flatten(new)
             changes = [
                 f"{key or part} {old_flat.get(key)!r} → {new_flat.get(key)!r}"
                 for key in sorted(set(old_flat) | set(new_flat))

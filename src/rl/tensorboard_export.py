@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import shutil
 import tempfile
 from collections.abc import Iterator, Mapping, Sequence
@@ -30,6 +29,8 @@ from tensorboard.plugins.hparams.plugin_data_pb2 import HParamsPluginData
 from tensorboard.summary.writer import event_file_writer
 from torch.utils.tensorboard import SummaryWriter
 from torch.utils.tensorboard.summary import hparams
+
+from src.utils.io import replace_directory
 
 TENSORBOARD_DIR = "tensorboard"
 # TensorBoard reads any file with "tfevents" in its name; the writer's own name carries
@@ -63,7 +64,7 @@ def write_tensorboard(runs: Sequence[RunScalars], directory: Path) -> list[Path]
         domains = _hparam_domains(runs)
         for run in runs:
             _write_run(run, staged / run.name, domains)
-        _replace_directory(staged, directory)
+        replace_directory(staged, directory)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return [directory / run.name / EVENT_FILE for run in runs]
@@ -130,21 +131,3 @@ def _writer_clock(wall_time: float) -> Iterator[None]:
     name ``time`` is replaced, not the ``time`` module."""
     with mock.patch.object(event_file_writer, "time", SimpleNamespace(time=lambda: wall_time)):
         yield
-
-
-def _replace_directory(new: Path, final: Path) -> None:
-    """Put ``new`` at ``final``: the old directory is moved aside first and removed once
-    the new one is in place, or moved back if that fails."""
-    old = None
-    if final.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".old", dir=final.parent))
-        os.replace(final, old / final.name)
-    try:
-        os.replace(new, final)
-    except BaseException:
-        if old is not None:
-            os.replace(old / final.name, final)
-        raise
-    finally:
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)

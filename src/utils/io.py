@@ -1,9 +1,10 @@
-"""Atomic file writes: a reader never sees a half-written cache, preview or checkpoint."""
+"""Atomic writes: a reader never sees a half-written cache, preview, checkpoint or directory."""
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -38,3 +39,22 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def replace_directory(new: Path, final: Path) -> None:
+    """Put the finished directory ``new`` at ``final`` (same filesystem): the old one is
+    moved aside first and removed once the new one is in place, or moved back if that
+    fails, so ``final`` is never half old and half new."""
+    old = None
+    if final.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".old", dir=final.parent))
+        os.replace(final, old / final.name)
+    try:
+        os.replace(new, final)
+    except BaseException:
+        if old is not None:
+            os.replace(old / final.name, final)
+        raise
+    finally:
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)

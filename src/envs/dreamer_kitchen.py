@@ -60,7 +60,7 @@ DEFAULT_GOAL_INTERVAL = 5
 DEFAULT_IMAGE_SIZE = 64
 DEFAULT_TASKS = ("kettle",)  # the paper's headline task
 # How subgoals are imagined unless the caller says otherwise: the shipped model's
-# inference defaults (chosen with bench sampler and bench env; see the README).
+# inference defaults (chosen with bench sampler and bench env; docs/env.md).
 DEFAULT_SAMPLER = INFERENCE_DEFAULTS["sampler"]
 DEFAULT_SAMPLER_STEPS = INFERENCE_DEFAULTS["steps"]
 DEFAULT_PRECISION = INFERENCE_DEFAULTS["precision"]
@@ -324,12 +324,13 @@ class DreamerKitchenEnv(gym.Env):
             info["pixel_distance"] = float(pixel_distance(self._frame, previous_goal))
         if self.reward_type == "shaped":
             reward = self._shaped_reward(float(sparse_reward), bool(terminated))
-        elif previous_goal is not None:
-            # One code path for the reward: what HER recomputes is what the agent got.
-            reward = float(self.compute_reward(self._frame, previous_goal, info))
-            self._refresh_goal()
         else:
-            reward = self.sparse_reward_scale * float(sparse_reward) * (self.reward_type != "pixel")
+            if previous_goal is not None:
+                # One code path for the reward: what HER recomputes is what the agent got.
+                reward = float(self.compute_reward(self._frame, previous_goal, info))
+            else:
+                sparse_term = self.reward_type != "pixel"
+                reward = self.sparse_reward_scale * float(sparse_reward) * sparse_term
             self._refresh_goal()
         return self._observation(kitchen_obs), reward, bool(terminated), bool(truncated), info
 

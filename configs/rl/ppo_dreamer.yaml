@@ -5,7 +5,7 @@
 # - Subgoals from the shipped default model (checkpoints/subgoal_cpu.safetensors, 64 px);
 #   another one with --env.kwargs.checkpoint PATH. A new subgoal every 5 steps, the
 #   horizon the model was trained to imagine (pairs k = 5), toward the task in progress,
-#   imagined with the env's defaults (sampler, steps, precision: README, bench sampler).
+#   imagined with the env's defaults (sampler, steps, precision: docs/env.md, bench sampler).
 # - Trained on the pixel reward only, evaluated like every variant on the kitchen's
 #   sparse success (eval/success_rate).
 # - PPO settings: base/ppo.yaml; VecNormalize on the state only, the subgoal frame enters

@@ -20,32 +20,12 @@
 # - A checkpoint's replay rows: 17.4 kB per transition (the 17.3 kB above, actions,
 #   reward, done, timeout, HER's episode start and length), 2.6 GB at 150k steps; the
 #   latest and previous checkpoints are kept, so a run holds up to twice that.
-# - torch_threads 2 (base/sac.yaml): 196 → 114 ms per update, 0.58 of the time, on an
-#   idle machine: scripts/time_sac_update.py --config configs/rl/sac_her_dreamer.yaml
-#   --setting "--torch_threads 1 --policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
-#   --setting "--torch_threads 2 --policy.first_layer_dtype float32 --policy.optimizer_kwargs {}".
-# - first_layer_dtype auto (bfloat16 where the CPU or GPU has bfloat16 units, else
-#   float32; rl.log says which) and fused Adam: the first layer of each of the five MLPs
-#   (actor, two critics, two targets) reads the 8,251 flat inputs and does nearly all of
-#   an update's multiply-adds; in bfloat16 it runs on the CPU's AMX units, its weights,
-#   gradients and Adam state staying float32. On an Intel CPU with AMX, updates took 0.46
-#   of the float32 time (75.0 against 164.6 ms, bfloat16 alone 0.55; 5 × 10 updates
-#   each, alternating, beside a running trial: scripts/time_sac_update.py --repeats 5
-#   --steps 10 --setting "--policy.first_layer_dtype float32 --policy.optimizer_kwargs {}"
-#   --setting "--policy.first_layer_dtype bfloat16 --policy.optimizer_kwargs {}"
-#   --setting "--policy.first_layer_dtype bfloat16"; this and the thread timing above
-#   predate policy.lean_actor_update, README), so a seed fits in fewer sessions. On 256
-#   real observations with the same weights, the Q-values differ from float32's by
-#   0.29 % of their largest magnitude, the critic's
-#   and actor's gradients by 0.58 % and 0.45 % of their norms, the mean actions by
-#   ≤ 4.5e-4 (scripts/bfloat16_drift.py; tests/test_rl.py checks the Q-values and the
-#   critic's gradient on a tiny model).
-#   On a CPU without bfloat16 units (AMX or AVX512-BF16) torch emulates bfloat16: an
-#   AMD EPYC with AVX2 took 7.3x as long for the first layer's product in bfloat16
-#   (scripts/time_bfloat16.py), so "auto" chooses float32 there.
-# - policy.lean_actor_update (true, the default of every SAC config): the actor's update
-#   skips the critic's weight gradients and all but the actions' columns of its input
-#   gradient; SB3's updates, 0.74 of the time in float32 on that EPYC (README).
+# - torch_threads 2 (base/sac.yaml), first_layer_dtype auto (bfloat16 first layers where
+#   the CPU or GPU has bfloat16 units, float32 where torch would only emulate them;
+#   rl.log says which), fused Adam and policy.lean_actor_update (the default of every SAC
+#   config): each makes an update cheaper; the figures, their commands
+#   (`python -m src.cli bench sac_update`, `bench precision`) and machines are in
+#   docs/performance.md, "SAC updates".
 base: base/sac.yaml
 variant: sac_her_dreamer
 env:

@@ -28,7 +28,7 @@ variants:
   # ablations (stage 1) and the off-policy pair (stages 2, 3) follow. A sac_her_dreamer seed
   # costs ≈ 3.9 h here (10.8 steps/s with its bfloat16 first layers; ≈ 7 h in float32),
   # about 2 rounds of stage 0 (one round, a seed of each of the three, took ≈ 1 h 40 min
-  # on the free 2-core machine; README, "Does dreaming help?").
+  # on the free 2-core machine; results/figure4/README.md).
   - config: configs/rl/ppo_state.yaml
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer.yaml

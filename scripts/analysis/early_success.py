@@ -1,4 +1,4 @@
-"""Do a run's first training episodes foretell whether it learns the task? The README's
+"""Do a run's first training episodes foretell whether it learns the task? results/figure4/README.md's
 early-success check, from the committed per-run CSVs of a study:
 
     python scripts/analysis/early_success.py [--results results/figure4] [--learned 0.1]
@@ -7,7 +7,7 @@ Each run's training-rollout success (SB3's ``rollout/success_rate``: the last 10
 training episodes, sampled actions) at its first evaluation (16,384 steps in
 Figure 4), its highest, and at its last evaluation; "learned" is a last figure of at
 least ``--learned`` (the default 0.1 falls in the gap between the Figure 4 runs that
-learned kettle and those that did not: README, "Does dreaming help?"). Prints one row
+learned kettle and those that did not: results/figure4/README.md). Prints one row
 per variant (runs that learned, of how many), then one row per run sorted by the early
 figure, so the table shows where the runs that learned and those that did not part,
 then one JSON line.

@@ -153,18 +153,12 @@ def test_diffusion_preset_prints_its_recorded_settings(preset, capsys):
     assert {key: printed.get(key, "<missing>") for key in expected} == expected
 
 
-def test_code_versions_read_a_variant_over_its_bases(tmp_path, monkeypatch):
-    """scripts/analysis/learning_code_versions.py compares a variant's learning settings
-    between commits: a change in its base is a change of the variant."""
-    import importlib.util
+def test_code_versions_read_a_variant_over_its_bases(tmp_path):
+    """src/rl/code_versions.py compares a variant's learning settings between commits: a
+    change in its base is a change of the variant."""
     import subprocess
-    import sys
 
-    script = REPO / "scripts" / "analysis" / "learning_code_versions.py"
-    spec = importlib.util.spec_from_file_location("learning_code_versions", script)
-    module = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, spec.name, module)  # its dataclasses resolve through it
-    spec.loader.exec_module(module)
+    from src.rl import code_versions as module
 
     def commit(files: dict[str, str]) -> str:
         for name, text in files.items():

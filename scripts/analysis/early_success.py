@@ -1,5 +1,5 @@
-"""Do a run's first training episodes foretell whether it learns the task? results/figure4/README.md's
-early-success check, from the committed per-run CSVs of a study:
+"""Do a run's first training episodes foretell whether it learns the task? The
+early-success check of results/figure4/README.md, from a study's committed per-run CSVs:
 
     python scripts/analysis/early_success.py [--results results/figure4] [--learned 0.1]
 

@@ -1,6 +1,6 @@
-"""How often exploration alone solves the task in each variant's training env: the
-results/figure4/README.md's check that the ``ppo_state`` env (FrankaKitchen-v1) and the ``ppo_image`` env
-(DreamerKitchen-v0) are equally easy for an untrained agent.
+"""How often exploration alone solves the task in each variant's training env: the check
+of results/figure4/README.md that the ``ppo_state`` env (FrankaKitchen-v1) and the
+``ppo_image`` env (DreamerKitchen-v0) are equally easy for an untrained agent.
 
     python scripts/analysis/exploration_success.py [--episodes 20] [--variants ppo_state ppo_image]
 

@@ -86,6 +86,8 @@ NOT_LEARNING = (
     "src/rl/compare.py",
     "src/rl/evaluate.py",
     "src/rl/export_policy.py",
+    "src/rl/replicate.py",
+    "src/rl/code_versions.py",
     "src/diffusion/export.py",
     "src/diffusion/gallery.py",
     "src/data/preview.py",

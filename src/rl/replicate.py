@@ -21,7 +21,7 @@ whether its evaluations come back row for row.
   (``seed<k>.fingerprint.json`` beside its CSV) is checked part by part against the
   rerun's own (:mod:`src.rl.fingerprint`: config, subgoal model, source bytes, library
   versions, precisions). A run from before fingerprints (Figure 4's) is checked from
-  git with ``scripts/analysis/learning_code_versions.py``: the learning files, the
+  git with ``src/rl/code_versions.py``: the learning files, the
   variant's config and the subgoal model at each commit it trained from (``commit.txt``)
   against HEAD, and the files the rerun read with uncommitted changes; its library
   versions and precisions were not recorded. A start with uncommitted changes ran code
@@ -36,7 +36,6 @@ run's evaluations); 1 when ``rl`` itself fails (its log is named).
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import re
 import shutil
@@ -46,7 +45,6 @@ import time
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 from jsonargparse import ArgumentError, ArgumentParser
@@ -67,7 +65,6 @@ from src.utils.provenance import git_commit
 from src.utils.report import emit_report
 
 REPO = SOURCE_ROOT.parent
-CODE_VERSIONS_SCRIPT = REPO / "scripts" / "analysis" / "learning_code_versions.py"
 COMPARED = ("success_rate", "sparse_return", "episode_length", ROLLOUT_SUCCESS)
 REPLICATE_DIR = "replicate"
 RERUN_CSV = "rerun.csv"
@@ -196,17 +193,6 @@ def first_difference(
     return None
 
 
-def _code_versions() -> ModuleType:
-    name = "learning_code_versions"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, CODE_VERSIONS_SCRIPT)
-        module = importlib.util.module_from_spec(spec)
-        # Its dataclasses resolve their annotations through sys.modules.
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
 def code_by_fingerprint(recorded, rerun_parts: dict, steps: int) -> dict[str, Any]:
     """The run's fingerprints (those of its starts before ``steps``) against the rerun's."""
     starts = [start for start in recorded.starts if start["step"] < steps]
@@ -229,7 +215,8 @@ def code_by_fingerprint(recorded, rerun_parts: dict, steps: int) -> dict[str, An
 def code_by_git(run: CommittedRun, uncommitted: list[str] | None, steps: int) -> dict[str, Any]:
     """The run's commits (``commit.txt``, the starts before ``steps``) against HEAD, and
     the files the rerun read that HEAD does not hold (``uncommitted``)."""
-    versions = _code_versions()
+    from src.rl import code_versions as versions
+
     line = f"{run.variant}/seed{run.seed}"
     commits_file = run.csv.parents[2] / COMMITS
     text = commits_file.read_text() if commits_file.is_file() else ""
@@ -260,7 +247,7 @@ def code_by_git(run: CommittedRun, uncommitted: list[str] | None, steps: int) ->
             if segment.dirty:
                 result["unknown"].append(f"{commit} had uncommitted changes: git lacks its code")
                 continue
-            changed = versions._changed_files(versions.learning_source(git, segment.commit), head)
+            changed = versions.changed_files(versions.learning_source(git, segment.commit), head)
             if changed:
                 result["differences"].append(f"{commit} → HEAD: {'; '.join(changed)}")
             if config_path is None:

@@ -8,16 +8,17 @@
 # Only what differs from cpu.yaml:
 # - the network's patch_size and block types;
 # - one step: trained only at t = T − 1, the one time DDIM-1 (the env's sampler) calls the
-#   network, and validated with DDIM-1. The cpu preset's uniform times over the same
-#   network scored 23.65 dB val PSNR after epoch 1 (DDIM-5), below copy-current and the
-#   cpu model's 24.79 at that point: at a quarter of the compute, capacity spent on the
-#   denoising steps DDIM-1 never takes was missed. Multi-step samplers are not trained.
+#   network, and validated with DDIM-1; multi-step samplers are not trained. After
+#   epoch 1 it scored 23.89 dB val PSNR, the same network with the cpu preset's uniform
+#   times 23.65 (DDIM-5), both below the cpu model's 24.79 at that point.
+# - 3,714 optimizer steps at batch 16 (6 epochs): twice the cpu model's 1,857, at a
+#   quarter of the FLOPs a sample, so half its training compute. Val PSNR after each
+#   epoch: 23.89, 24.44, 25.78, 26.76, 27.50, 28.03 dB (the cpu model: 26.90 after 3).
 # - float32: it was trained on an AMD EPYC with AVX2 only, where torch emulates bfloat16;
-# - the budget of the model it replaces (1,857 optimizer steps at batch 16, 3 epochs);
 # - its own run directory.
 trainer:
   precision: 32-true
-  max_steps: 1857
+  max_steps: 3714
   logger:
     class_path: lightning.pytorch.loggers.TensorBoardLogger
     init_args:

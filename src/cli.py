@@ -19,9 +19,10 @@ import traceback
 from pathlib import Path
 
 import yaml
-from jsonargparse import get_loader, set_loader
+from jsonargparse import set_loader
 
 from src.kitchen.gl import GLUnavailableError
+from src.utils.yaml_files import load_yaml_naming_the_file
 
 LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
 
@@ -59,7 +60,6 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
 USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, GLUnavailableError)
 PACKAGE_DIR = Path(__file__).resolve().parent
 DEBUG_ENV = "DREAMER_DEBUG"
-_JSONARGPARSE_YAML_LOAD = get_loader("yaml")
 
 
 def _usage() -> str:
@@ -81,21 +81,6 @@ def _run(target: tuple[str, str, str], argv: list[str]) -> int:
     return int(result or 0)
 
 
-def _load_yaml_naming_the_file(stream: str, path: str = "") -> object:
-    """jsonargparse's YAML loader, with ``path`` (the config file being read) in place of
-    PyYAML's ``<unicode string>`` in syntax errors."""
-    try:
-        return _JSONARGPARSE_YAML_LOAD(stream)
-    except yaml.MarkedYAMLError as error:
-        if path:  # libyaml's marks are read-only: replace them with named copies
-            for attribute in ("context_mark", "problem_mark"):
-                mark = getattr(error, attribute)
-                if mark is not None:
-                    named = yaml.Mark(str(path), mark.index, mark.line, mark.column, None, None)
-                    setattr(error, attribute, named)
-        raise
-
-
 def _raised_by_project(error: BaseException) -> bool:
     frames = traceback.extract_tb(error.__traceback__)
     return bool(frames) and Path(frames[-1].filename).resolve().is_relative_to(PACKAGE_DIR)
@@ -107,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["--debug"]:
         debug, argv = True, argv[1:]
     # Every command reads its --config through jsonargparse.
-    set_loader("yaml", _load_yaml_naming_the_file, exceptions=(yaml.YAMLError,))
+    set_loader("yaml", load_yaml_naming_the_file, exceptions=(yaml.YAMLError,))
     try:
         return _dispatch(argv)
     except USER_ERRORS as error:

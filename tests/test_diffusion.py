@@ -126,7 +126,7 @@ def test_default_network_is_the_papers():
 
 
 def test_network_rejects_a_size_it_cannot_halve():
-    with pytest.raises(ValueError, match="divisible by 2\\*\\*2"):
+    with pytest.raises(ValueError, match="divisible by patch_size × 2\\*\\*2 = 4"):
         ConditionalUNet(sample_size=30)
 
 
@@ -451,7 +451,7 @@ def test_bench_sampler_defaults_and_no_ddpm(tiny_run, capsys):
     from src.diffusion.bench_sampler import _parser
     from src.diffusion.predictor import SHIPPED_CHECKPOINT
 
-    assert _parser().parse_args([]).checkpoint == str(SHIPPED_CHECKPOINT)
+    assert _parser().parse_args([]).checkpoint == [str(SHIPPED_CHECKPOINT)]
     checkpoint = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
     args = ["--checkpoint", str(checkpoint), "--datamodule", DATA, "--pairs", "4"]
     args += ["--ddpm_pairs", "0", "--steps", "1", "--default_steps", "1", "--timing_repeats", "1"]

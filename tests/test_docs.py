@@ -123,9 +123,9 @@ def test_broken_links_finds_a_missing_file_and_a_path_outside_the_repository(tmp
     page = repo / "README.md"
     page.write_text(
         "[ok](docs/here.md#here) [anchor](#top) [web](https://example.org)\n"
-        "[missing](docs/gone.md) [outside](../shared/NOTES.md) [root](/docs/here.md)\n"
+        "[missing](docs/gone.md) [outside](../elsewhere/NOTES.md) [root](/docs/here.md)\n"
     )
-    assert broken_links(page, repo) == ["docs/gone.md", "../shared/NOTES.md"]
+    assert broken_links(page, repo) == ["docs/gone.md", "../elsewhere/NOTES.md"]
 
 
 def test_missing_paths_finds_a_moved_script_and_skips_outputs_and_placeholders(tmp_path):

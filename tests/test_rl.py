@@ -415,8 +415,8 @@ def test_bad_config_fails_before_training_naming_the_key(args, key, tmp_path, ca
 
 def test_unknown_key_in_yaml_fails_naming_it(tmp_path, capsys):
     config = tmp_path / "bad.yaml"
-    text = (CONFIGS / "ppo_state.yaml").read_text().replace("ppo:\n", "ppo:\n  n_step: 16\n")
-    config.write_text(text)
+    # A variant of ppo_state with one misspelt key (the real one is n_steps).
+    config.write_text(f"base: {CONFIGS / 'ppo_state.yaml'}\nvariant: bad\nppo:\n  n_step: 16\n")
     assert main(["--config", str(config), "--output_dir", str(tmp_path / "run")]) == 2
     assert "n_step" in capsys.readouterr().err
 

@@ -21,9 +21,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from jsonargparse import ActionConfigFile, ArgumentParser, get_loader
+from jsonargparse import ActionConfigFile, ArgumentParser
 
 from src.kitchen.tasks import validate_tasks
+from src.utils.yaml_files import load_yaml_naming_the_file
 
 DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
 BASE_KEY = "base"
@@ -210,7 +211,7 @@ def load_composed_config(
         cycle = " -> ".join(str(file) for file in (*_chain, resolved))
         raise ValueError(f"{_chain[-1]}: its base {path} makes a cycle of bases: {cycle}")
     try:
-        values = get_loader(parser.parser_mode)(path.read_text())
+        values = load_yaml_naming_the_file(path.read_text(), path.name)
     except OSError as error:
         referrer = f"{_chain[-1]}: its base " if _chain else ""
         raise ValueError(f"{referrer}{path}: cannot read the config ({error.strerror})") from error

@@ -32,7 +32,7 @@ from src.rl.code_versions import (
     parse_commits,
     variant_config,
 )
-from src.rl.fingerprint import digest, flatten
+from src.rl.fingerprint import digest, flat_differences
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
@@ -167,11 +167,9 @@ def _config_lines(configs: dict[str, dict[str, dict]]) -> list[str]:
         if len(labels) == 1:
             lines.append(f"- {variant}: one config ({labels[0]}) at every commit it ran from")
         for before, after in zip(labels, labels[1:], strict=False):
-            old, new = flatten(by_label[before]), flatten(by_label[after])
             diff = [
-                f"`{key}` {old.get(key)!r} → {new.get(key)!r}"
-                for key in sorted(set(old) | set(new))
-                if old.get(key) != new.get(key)
+                f"`{key}` {old!r} → {new!r}"
+                for key, old, new in flat_differences(by_label[before], by_label[after])
             ]
             lines.append(f"- {variant} {after} differs from {before}: {'; '.join(diff)}")
     return lines

@@ -232,6 +232,17 @@ def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix: value}
 
 
+def flat_differences(old: Any, new: Any) -> list[tuple[str, Any, Any]]:
+    """(dotted key, old leaf, new leaf) for every leaf of two nested mappings that
+    differs, keys sorted; a leaf one side lacks is None there."""
+    old_flat, new_flat = flatten(old), flatten(new)
+    return [
+        (key, old_flat.get(key), new_flat.get(key))
+        for key in sorted(set(old_flat) | set(new_flat))
+        if old_flat.get(key) != new_flat.get(key)
+    ]
+
+
 def _change(old: Mapping[str, Any], new: Mapping[str, Any], path: str) -> str:
     if old.get(path) is None:
         return "added"
@@ -254,11 +265,9 @@ def differing_parts(recorded: Mapping[str, Any], current: Mapping[str, Any]) -> 
                 if old.get(path) != new.get(path)
             ]
         else:
-            old_flat, new_flat = flatten(old), flatten(new)
             changes = [
-                f"{key or part} {old_flat.get(key)!r} → {new_flat.get(key)!r}"
-                for key in sorted(set(old_flat) | set(new_flat))
-                if old_flat.get(key) != new_flat.get(key)
+                f"{key or part} {before!r} → {after!r}"
+                for key, before, after in flat_differences(old, new)
             ]
         phrases.append(f"{part} ({'; '.join(changes)})")
     return phrases

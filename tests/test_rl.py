@@ -134,6 +134,8 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
         "normalization_000000048.npz",
         "normalization_000000064.npz",
         "previous.json",
+        "run_state_000000048.npz",
+        "run_state_000000064.npz",
     ]
     # The code of each start, from the step it started at; the refused start left none.
     from src.rl.run_provenance import (
@@ -245,12 +247,12 @@ def test_her_replay_buffer_round_trips_its_episodes_and_infos(tiny_models, tmp_p
             restored.next_observations[key][:20], saved.next_observations[key][:20]
         )
     np.testing.assert_array_equal(restored.ep_start[:20], saved.ep_start[:20])
-    # The two whole episodes as they were; the cut one closed as a truncation, so it
-    # can be relabelled and the resumed run's next episode starts apart from it.
+    # The two whole episodes as they were; the one in progress still open (no length
+    # yet, so HER does not sample it), for the resumed env's episode to go on filling.
     np.testing.assert_array_equal(restored.ep_length[:16, 0], [8] * 16)
-    np.testing.assert_array_equal(restored.ep_length[16:20, 0], [4] * 4)
-    assert restored.dones[19, 0] and restored.timeouts[19, 0]
-    assert restored._current_ep_start[0] == 20
+    np.testing.assert_array_equal(restored.ep_length[16:20, 0], [0] * 4)
+    assert not restored.dones[19, 0] and not restored.timeouts[19, 0]
+    assert restored._current_ep_start[0] == 16
     if saved.copy_info_dict:  # pixel+sparse: relabelled rewards read the sparse term
         for row in range(20):
             assert restored.infos[row, 0]["sparse_reward"] == saved.infos[row, 0]["sparse_reward"]
@@ -281,9 +283,9 @@ def test_a_replay_buffer_of_another_config_or_damaged_is_refused(tiny_models, tm
     assert "Traceback" not in err
 
 
-def test_sac_checkpoint_without_a_replay_buffer_refills_it(tiny_models, tmp_path, capsys):
-    """Checkpoints of the version before the buffer was kept still resume, refilling
-    learning_starts steps first."""
+def test_sac_checkpoint_without_a_replay_buffer_is_not_resumed(tiny_models, tmp_path, capsys):
+    """A checkpoint of the version before the buffer was kept would go on learning from
+    an empty buffer, which the run never did: not called a resume, refused."""
     run_dir = tmp_path / "run"
     args = [*_overrides("sac_state", tiny_models), "--output_dir", str(run_dir)]
     assert main(args) == 0
@@ -291,8 +293,11 @@ def test_sac_checkpoint_without_a_replay_buffer_refills_it(tiny_models, tmp_path
     entry = json.loads(pointer.read_text())
     (run_dir / "checkpoints" / entry.pop("replay_buffer")).unlink()
     pointer.write_text(json.dumps(entry))
-    assert main([*args, "--total_timesteps", "48", "--resume", "true"]) == 0
-    assert "refilling 8 steps" in capsys.readouterr().out
+    capsys.readouterr()
+    assert main([*args, "--total_timesteps", "48", "--resume", "true"]) == 2
+    err = capsys.readouterr().err
+    assert "did not save the replay buffer" in err and "start a new run" in err
+    assert "Traceback" not in err
 
 
 def test_run_commits_leave_out_starts_that_a_later_start_replaced(tmp_path):

@@ -9,12 +9,15 @@ any n_envs and survives a resume.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HParam, Image
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
@@ -29,6 +32,20 @@ from src.utils.panels import side_by_side, write_gif
 
 # Text and images go to TensorBoard only; the stdout table is for scalars.
 TENSORBOARD_ONLY = ("stdout", "log", "json", "csv")
+
+
+@contextlib.contextmanager
+def own_random_stream(model: BaseAlgorithm, seed: int):
+    """Run the body on torch's generator seeded with ``seed``, and give training its own
+    back afterwards: an evaluation that samples its actions (``eval.deterministic``
+    false) then draws the same actions from the same weights whenever it runs, and draws
+    nothing from the stream training samples its actions from, so how often and how long
+    a run evaluates leaves its learning alone, and a resumed run need not know what its
+    evaluations drew."""
+    devices = [model.device.index or 0] if model.device.type == "cuda" else []
+    with torch.random.fork_rng(devices=devices):
+        torch.manual_seed(seed)
+        yield
 
 
 class EveryEnvSteps(BaseCallback):
@@ -70,9 +87,10 @@ class SuccessEvalCallback(EveryEnvSteps):
     small enough to commit: rewritten atomically each time, and on a resume cut back to
     the steps the checkpoint had reached, so a step evaluated twice keeps its latest row.
 
-    The eval env is reseeded with ``seed`` each time, so every evaluation sees the same
-    initial states and differs only by the policy; its normalisation statistics are
-    copied from the training env first.
+    The eval env is reseeded with ``seed`` each time, and torch's generator with it
+    (:func:`own_random_stream`), so every evaluation sees the same initial states and
+    differs only by the policy; its normalisation statistics are copied from the
+    training env first.
     """
 
     def __init__(
@@ -117,9 +135,15 @@ class SuccessEvalCallback(EveryEnvSteps):
 
     def evaluate(self) -> dict[str, float]:
         sync_envs_normalization(self.training_env, self.eval_env)
-        played = play_episodes(
-            self.model, self.eval_env, self.episodes, self.seed, self.deterministic, self._record
-        )
+        with own_random_stream(self.model, self.seed):
+            played = play_episodes(
+                self.model,
+                self.eval_env,
+                self.episodes,
+                self.seed,
+                self.deterministic,
+                self._record,
+            )
         self.last_result = {
             "eval/success_rate": float(np.mean(played.successes)),
             "eval/sparse_return": float(np.mean(played.sparse_returns)),
@@ -176,9 +200,10 @@ class RolloutGifCallback(EveryEnvSteps):
 
     def _on_due(self) -> None:
         sync_envs_normalization(self.training_env, self.eval_env)
-        played = play_episodes(
-            self.model, self.eval_env, 1, self.seed, self.deterministic, lambda *_: True
-        )
+        with own_random_stream(self.model, self.seed):
+            played = play_episodes(
+                self.model, self.eval_env, 1, self.seed, self.deterministic, lambda *_: True
+            )
         path = self.directory / f"step_{self.num_timesteps:09d}.gif"
         write_gif(played.frames, path)
         self.written.append(path)

@@ -1,6 +1,7 @@
 """A run's checkpoints (``checkpoints/``: model, VecNormalize statistics, replay buffer,
-episode window, and ``latest.json``/``previous.json`` pointing at them) and a shipped
-policy's zip: written atomically, read without unpickling anything."""
+the run's state for an exact resume (:mod:`src.rl.resume_state`), episode window, and
+``latest.json``/``previous.json`` pointing at them) and a shipped policy's zip: written
+atomically, read without unpickling anything."""
 
 from __future__ import annotations
 
@@ -25,7 +26,9 @@ from stable_baselines3.common.save_util import (
 from stable_baselines3.common.vec_env import VecNormalize
 
 from src.rl.replay_buffer import save_replay_buffer
+from src.rl.resume_state import run_state
 from src.utils.io import atomic_path
+from src.utils.state_file import save_state
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST_CHECKPOINT = "latest.json"
@@ -111,7 +114,7 @@ def damaged_checkpoint_error(path: Path, error: BaseException | str) -> ValueErr
 
 
 # The files of a checkpoint besides its model, by their key in latest.json.
-CHECKPOINT_EXTRAS = ("normalization", "replay_buffer")
+CHECKPOINT_EXTRAS = ("normalization", "replay_buffer", "run_state")
 
 
 def _files(entry: Mapping[str, Any]) -> set[str]:
@@ -161,8 +164,9 @@ def restore_episode_window(model: BaseAlgorithm, window: Any, pointer: Path) -> 
 
 
 def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Path:
-    """Model, VecNormalize statistics and an off-policy model's replay buffer
-    (:mod:`src.rl.replay_buffer`) at the current step, then ``latest.json``
+    """Model, VecNormalize statistics, an off-policy model's replay buffer
+    (:mod:`src.rl.replay_buffer`) and the run's state (:func:`run_state`: envs, random
+    generators, next observation) at the current step, then ``latest.json``
     pointing at them and holding :func:`episode_window`: every file is written atomically
     and the pointer last, so a run killed at any moment leaves a complete previous
     checkpoint to resume from. The checkpoint before it stays too, ``previous.json``
@@ -183,6 +187,9 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Pa
         buffer_path = directory / f"replay_buffer_{step:09d}.npz"
         save_replay_buffer(model.replay_buffer, buffer_path)
         entry["replay_buffer"] = buffer_path.name
+    state_path = directory / f"run_state_{step:09d}.npz"
+    save_state(run_state(model), state_path)
+    entry["run_state"] = state_path.name
     window = episode_window(model)
     if window is not None:
         entry["episodes"] = window

@@ -14,9 +14,8 @@ Every ``rl`` run writes ``fingerprint.json`` into its run directory when trainin
   goes and how it is shown (``output_dir``, ``resume``, ``progress_bar``), the path of
   the subgoal model (its bytes are the ``model`` part) and the other algorithm's
   settings (``sac`` in a PPO run, ``ppo`` in a SAC run). The evaluation settings stay in,
-  GIFs' included: they decide what is measured, and with ``eval.deterministic`` false
-  every evaluation or GIF episode samples its actions from torch's global generator,
-  the one training samples from.
+  GIFs' included: they decide what is measured (evaluations draw from a generator of
+  their own, so they no longer change what training draws).
 - ``model``: the SHA-256 of the subgoal model the env loads (``env.kwargs.checkpoint``,
   resolved as the env resolves it: default the shipped model) and of the JSON config
   beside a ``.safetensors`` export; null for variants that imagine nothing.

@@ -12,7 +12,6 @@ mostly untouched), so the file grows with the run: 2.6 GB at 150k steps of
 from __future__ import annotations
 
 import json
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -74,9 +73,10 @@ def load_replay_buffer(buffer: ReplayBuffer, path: Path) -> None:
     ``buffer_size``) is a :class:`ReplayBufferMismatch` naming what differs; reading
     errors propagate, for the caller to report as a damaged checkpoint.
 
-    A HerReplayBuffer's last episode was cut by the interruption: it is closed as a
-    truncation, as SB3's own ``load_replay_buffer`` does, so the resumed run's new
-    episode does not join it and its transitions can be relabelled."""
+    A HerReplayBuffer's episode in progress stays open, as the env's episode does (the
+    run's state file restores it, :mod:`src.rl.resume_state`): the resumed run goes on
+    filling it, and HER samples it once it ends, as the uninterrupted run would.
+    (SB3's own loader closes it as a truncation, for a run whose env starts afresh.)"""
     with np.load(path, allow_pickle=False) as saved:
         files = set(saved.files)
         expected = _arrays(buffer)
@@ -119,9 +119,3 @@ def load_replay_buffer(buffer: ReplayBuffer, path: Path) -> None:
                 infos = json.loads(saved["infos_json"].tobytes())
                 for row, row_infos in enumerate(infos):
                     buffer.infos[row] = row_infos
-    if isinstance(buffer, HerReplayBuffer):
-        with warnings.catch_warnings():
-            # Its advice (truncate_last_trajectory=False to continue the same episode)
-            # does not apply: a resumed run resets its env.
-            warnings.filterwarnings("ignore", "The last trajectory in the replay buffer")
-            buffer.truncate_last_trajectory()

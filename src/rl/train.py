@@ -35,6 +35,7 @@ from stable_baselines3.common.vec_env import (
 )
 
 from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL, DreamerKitchenEnv
+from src.envs.env_state import ResumableEnv
 from src.envs.wrappers import (
     VecFlattenGoalObservation,
     make_dreamer_vec_env,
@@ -62,16 +63,15 @@ from src.rl.evaluations import EVALUATIONS_CSV
 from src.rl.fingerprint import record_run_fingerprint
 from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16, lean_actor_update
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
+from src.rl.resume_state import restore_run_state
 from src.rl.run_provenance import RunClock, record_run_commit
 from src.utils.precision import bfloat16_is_native
+from src.utils.state_file import load_state
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 # Evaluation episodes start from states the training envs never reset to.
 EVAL_SEED_OFFSET = 10_000
-# Hyperparameters that resuming sets itself: SAC from a checkpoint without its replay
-# buffer refills it from the resumed step.
-SET_ON_RESUME = {"learning_starts"}
 
 
 def make_env(
@@ -90,9 +90,11 @@ def make_env(
     of change in a near-constant pixel into ±10. ``normalization_path`` restores saved
     statistics (:func:`load_normalization`). The evaluation env renders frames (for its
     image and GIFs), is never a subprocess env, and leaves its statistics to the
-    training env's."""
+    training env's. Training envs are wrapped last in :class:`ResumableEnv`, through which
+    a checkpoint reads their exact state (:mod:`src.rl.resume_state`)."""
     env = config.env
     vec_env_cls = SubprocVecEnv if env.vec_env == "subproc" and not evaluation else DummyVecEnv
+    wrapper_class = None if evaluation else ResumableEnv
     flat_keys = None
     if env.id == FRANKA_KITCHEN_ID:
         venv = make_vec_env(
@@ -105,6 +107,7 @@ def make_env(
                 **env.kwargs,
             },
             vec_env_cls=vec_env_cls,
+            wrapper_class=wrapper_class,
         )
     else:
         kwargs = {"tasks_to_complete": env.tasks, **env.kwargs}
@@ -121,6 +124,7 @@ def make_env(
             max_episode_steps=env.max_episode_steps,
             imagination="batched" if evaluation else env.imagination,
             torch_threads=config.torch_threads,
+            wrapper_class=wrapper_class,
         )
         if env.observation == "flat":
             flat_keys = config.flat_observation_keys
@@ -216,14 +220,33 @@ def resume_model(
     unpickled), with the window of last episodes that its rollout statistics average,
     an off-policy model with its replay buffer. The algorithm's
     hyperparameters must be the checkpoint's: a run trained half with one setting and
-    half with another is no run of either."""
+    half with another is no run of either. The envs, the next observation and the random
+    generators are put back last, by :func:`restore_run_state` just before ``learn``.
+
+    A checkpoint of a version that kept less (no run state; SAC without its replay
+    buffer) is refused: resumed from it, the run would go on as some other run, and its
+    curve would not be the curve of one run."""
     path = checkpoint["model"]
+    missing = [
+        what
+        for key, what in (
+            ("run_state", "the envs' and random generators' state"),
+            ("replay_buffer", "the replay buffer"),
+        )
+        if key not in checkpoint and (key != "replay_buffer" or config.algo == "sac")
+    ]
+    if missing:
+        raise ValueError(
+            f"{path.parent / LATEST_CHECKPOINT} is from an older version that did not save "
+            f"{' or '.join(missing)}, so the run cannot go on exactly as it would have: it "
+            "cannot be resumed; start a new run (another --output_dir)"
+        )
     model = build_model(config, venv)
     saved = load_model_checkpoint(model, path)
     changed = [
         f"{config.algo}.{key} {saved[key]!r} in the checkpoint, {value!r} in the config"
         for key, value in dataclasses.asdict(config.algo_config).items()
-        if key in saved and key not in SET_ON_RESUME and saved[key] != value
+        if key in saved and saved[key] != value
     ]
     # Absent from checkpoints of versions without the setting: they ran float32.
     saved_dtype = saved.get("first_layer_dtype", "float32")
@@ -243,22 +266,27 @@ def resume_model(
     if "episodes" in checkpoint:  # absent from checkpoints of older versions
         restore_episode_window(model, checkpoint["episodes"], path.parent / LATEST_CHECKPOINT)
     if config.algo == "sac":
-        if "replay_buffer" in checkpoint:
-            try:
-                load_replay_buffer(model.replay_buffer, checkpoint["replay_buffer"])
-            except ReplayBufferMismatch:
-                raise  # read, but of another config: not damage
-            except UNREADABLE_FILE_ERRORS as error:
-                raise damaged_checkpoint_error(checkpoint["replay_buffer"], error) from error
-        else:
-            # A checkpoint from before the buffer was kept: refill learning_starts fresh
-            # steps before updating again.
-            print(
-                f"{path.parent} holds no replay buffer (a checkpoint of an older version): "
-                f"refilling {config.sac.learning_starts} steps before updating again"
-            )
-            model.learning_starts = model.num_timesteps + config.sac.learning_starts
+        try:
+            load_replay_buffer(model.replay_buffer, checkpoint["replay_buffer"])
+        except ReplayBufferMismatch:
+            raise  # read, but of another config: not damage
+        except UNREADABLE_FILE_ERRORS as error:
+            raise damaged_checkpoint_error(checkpoint["replay_buffer"], error) from error
     return model
+
+
+def resume_run_state(model: BaseAlgorithm, checkpoint: Mapping[str, Any]) -> None:
+    """:func:`restore_run_state` from the checkpoint's run state file; ``ValueError`` for
+    a damaged one or one of another config."""
+    path = checkpoint["run_state"]
+    try:
+        state = load_state(path)
+    except UNREADABLE_FILE_ERRORS as error:
+        raise damaged_checkpoint_error(path, error) from error
+    try:
+        restore_run_state(model, state)
+    except (KeyError, TypeError) as error:
+        raise damaged_checkpoint_error(path, f"{type(error).__name__}: {error}") from error
 
 
 def configure_torch(threads: int) -> None:
@@ -388,6 +416,15 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     remaining = config.total_timesteps - model.num_timesteps
+    if checkpoint is not None:
+        # Last before learn: the random generators must not be drawn from in between.
+        try:
+            resume_run_state(model, checkpoint)
+        except ValueError as error:
+            train_env.close()
+            eval_env.close()
+            print(f"error: {error}", file=sys.stderr)
+            return 2
     if remaining > 0:
         model.learn(
             remaining,

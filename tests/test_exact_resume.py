@@ -1,0 +1,225 @@
+"""Exact resume: a run killed at a checkpoint and resumed is the run that was never
+stopped, bit for bit: its evaluations, its rollout statistics, its weights and
+optimizer state, its normalisation statistics."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.save_util import load_from_zip_file
+
+from src.rl.checkpoints import load_latest_checkpoint
+from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
+from src.rl.train import main
+from src.utils.state_file import load_state, save_state
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "configs" / "rl"
+# Episodes end inside rollouts and between checkpoints: a resume lands mid-episode.
+COMMON = [
+    "--eval.gif_freq", "0",
+    "--checkpoint_freq", "256",
+    "--progress_bar", "false",
+    "--ppo.batch_size", "64",
+    "--ppo.n_epochs", "2",
+]  # fmt: skip
+
+
+def _ppo_state(run_dir: Path) -> list[str]:
+    return [
+        "--config", str(CONFIGS / "ppo_state.yaml"), *COMMON,
+        "--env.n_envs", "1", "--env.vec_env", "dummy",
+        "--env.max_episode_steps", "50",
+        "--total_timesteps", "1536", "--ppo.n_steps", "128",
+        "--eval.freq", "512", "--eval.episodes", "2",
+        "--output_dir", str(run_dir),
+    ]  # fmt: skip
+
+
+def _ppo_dreamer(run_dir: Path, model: Path) -> list[str]:
+    # The shipped layout: 2 envs in 2 worker processes, each dreaming with its own copy
+    # of the model; evaluations sample their actions, as the shipped agent's config does.
+    return [
+        "--config", str(CONFIGS / "ppo_dreamer.yaml"), *COMMON,
+        "--env.n_envs", "2", "--env.vec_env", "subproc",
+        "--env.kwargs.checkpoint", str(model), "--env.kwargs.sampler_steps", "1",
+        "--env.max_episode_steps", "40",
+        "--total_timesteps", "1024", "--ppo.n_steps", "64",
+        "--eval.freq", "256", "--eval.episodes", "1", "--eval.deterministic", "false",
+        "--output_dir", str(run_dir),
+    ]  # fmt: skip
+
+
+def _kill_after_checkpoint(args: list[str], run_dir: Path, step: int) -> int:
+    """Run ``args`` in a process of its own and SIGKILL it once it has saved a checkpoint
+    at ``step`` or later; the step of the checkpoint it left."""
+    pointer = run_dir / "checkpoints" / "latest.json"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "src.cli", "rl", *args],
+        cwd=ROOT,
+        env={**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        while process.poll() is None:
+            try:
+                if json.loads(pointer.read_text())["step"] >= step:
+                    process.kill()
+                    break
+            except (FileNotFoundError, json.JSONDecodeError):
+                pass  # not written yet (the pointer is replaced atomically)
+            time.sleep(0.02)
+        _, stderr = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == -9, stderr.decode()[-2000:]  # killed, not finished
+    return load_latest_checkpoint(run_dir)["step"]
+
+
+def _tensors_equal(a, b, where: str) -> None:
+    if isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), where
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys(), where
+        for key in a:
+            _tensors_equal(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, list | tuple):
+        assert len(a) == len(b), where
+        for index, (x, y) in enumerate(zip(a, b, strict=True)):
+            _tensors_equal(x, y, f"{where}[{index}]")
+    else:
+        assert a == b, where
+
+
+def _assert_same_run(straight: Path, resumed: Path) -> None:
+    def rows(run_dir):  # less the wall-clock, which no two runs share
+        return [
+            {key: value for key, value in row.items() if key != "wall_clock_s"}
+            for row in read_evaluations(run_dir / EVALUATIONS_CSV)
+        ]
+
+    assert rows(resumed) == rows(straight)
+    a, b = load_latest_checkpoint(straight), load_latest_checkpoint(resumed)
+    assert a["step"] == b["step"]
+    # Rollout statistics: the window of last episodes they average (less their times).
+    for entry in (a, b):
+        for info in entry["episodes"]["infos"]:
+            info.pop("t")
+    assert a["episodes"] == b["episodes"]
+    _, params_a, _ = load_from_zip_file(a["model"], load_data=False)
+    _, params_b, _ = load_from_zip_file(b["model"], load_data=False)
+    _tensors_equal(params_a, params_b, "params")  # policy and optimizer state dicts
+    assert ("normalization" in a) == ("normalization" in b)
+    if "normalization" in a:
+        with np.load(a["normalization"]) as x, np.load(b["normalization"]) as y:
+            assert x.files == y.files
+            for name in x.files:
+                np.testing.assert_array_equal(x[name], y[name], err_msg=name)
+
+
+@pytest.mark.slow
+def test_ppo_state_killed_and_resumed_is_the_uninterrupted_run(tmp_path):
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    assert main(_ppo_state(straight)) == 0
+    killed_at = _kill_after_checkpoint(_ppo_state(resumed), resumed, 640)
+    assert 640 <= killed_at < 1536
+    assert main([*_ppo_state(resumed), "--resume", "true"]) == 0
+    _assert_same_run(straight, resumed)
+
+
+@pytest.mark.slow
+def test_ppo_dreamer_killed_and_resumed_is_the_uninterrupted_run(tiny_models, tmp_path):
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    assert main(_ppo_dreamer(straight, tiny_models[32])) == 0
+    killed_at = _kill_after_checkpoint(_ppo_dreamer(resumed, tiny_models[32]), resumed, 384)
+    assert 384 <= killed_at < 1024
+    assert main([*_ppo_dreamer(resumed, tiny_models[32]), "--resume", "true"]) == 0
+    _assert_same_run(straight, resumed)
+
+
+@pytest.mark.parametrize("variant", ["sac_state", "sac_her_dreamer"])
+def test_sac_split_at_a_checkpoint_is_the_uninterrupted_run(variant, tiny_models, tmp_path):
+    """SAC resumes exactly with its replay buffer (HER's with the episode in progress
+    open, the dreams' batched generator with it): run to 96 steps and on to 160 from
+    that checkpoint, against 160 straight."""
+    model = []
+    if variant == "sac_her_dreamer":
+        model = ["--env.kwargs.checkpoint", str(tiny_models[32]), "--env.kwargs.sampler_steps", "1"]
+
+    def args(run_dir: Path, steps: int) -> list[str]:
+        return [
+            "--config", str(CONFIGS / f"{variant}.yaml"), *model,
+            "--env.n_envs", "1", "--env.vec_env", "dummy",
+            "--env.max_episode_steps", "20",
+            "--total_timesteps", str(steps),
+            "--eval.freq", "32", "--eval.episodes", "1", "--eval.gif_freq", "0",
+            "--checkpoint_freq", "32", "--progress_bar", "false",
+            "--sac.learning_starts", "24", "--sac.buffer_size", "400", "--sac.batch_size", "16",
+            "--output_dir", str(run_dir),
+        ]  # fmt: skip
+
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    assert main(args(straight, 160)) == 0
+    assert main(args(resumed, 96)) == 0
+    assert main([*args(resumed, 160), "--resume", "true"]) == 0
+    _assert_same_run(straight, resumed)
+
+
+def test_a_checkpoint_without_the_run_state_is_not_resumed(tiny_models, tmp_path, capsys):
+    """A checkpoint of a version that kept only the weights (no envs, no generators)
+    would go on as some other run: refused, with what to do instead."""
+    run_dir = tmp_path / "run"
+    args = _ppo_state(run_dir)
+    args[args.index("--total_timesteps") + 1] = "128"
+    assert main(args) == 0
+    pointer = run_dir / "checkpoints" / "latest.json"
+    entry = json.loads(pointer.read_text())
+    del entry["run_state"]
+    pointer.write_text(json.dumps(entry))
+    capsys.readouterr()
+    assert main([*args, "--total_timesteps", "256", "--resume", "true"]) == 2
+    err = capsys.readouterr().err
+    assert "did not save the envs' and random generators' state" in err
+    assert "start a new run" in err and "Traceback" not in err
+
+
+def test_a_run_state_of_another_layout_is_refused(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    args = _ppo_state(run_dir)
+    args[args.index("--total_timesteps") + 1] = "128"
+    assert main(args) == 0
+    state_path = load_latest_checkpoint(run_dir)["run_state"]
+    state = load_state(state_path)
+    state["vec_env"][-1]["state"]["envs"].append(state["vec_env"][-1]["state"]["envs"][0])
+    save_state(state, state_path)
+    capsys.readouterr()
+    assert main([*args, "--total_timesteps", "256", "--resume", "true"]) == 2
+    assert "saved with another env.n_envs" in capsys.readouterr().err
+
+
+def test_state_files_round_trip_without_pickle(tmp_path):
+    state = {
+        "big": 2**100,
+        "none": None,
+        "nested": [{"a": np.arange(3, dtype=np.uint32)}, (1.5, "x", True)],
+        "scalar": np.float32(0.25),
+    }
+    path = tmp_path / "state.npz"
+    save_state(state, path)
+    loaded = load_state(path)
+    assert loaded["big"] == 2**100 and loaded["none"] is None and loaded["scalar"] == 0.25
+    np.testing.assert_array_equal(loaded["nested"][0]["a"], np.arange(3, dtype=np.uint32))
+    assert loaded["nested"][1] == [1.5, "x", True]
+    with np.load(path, allow_pickle=False) as raw:  # plain arrays only
+        assert all(raw[name].dtype != object for name in raw.files)
+    with pytest.raises(TypeError, match="cannot store a set"):
+        save_state({"tasks": {"kettle"}}, tmp_path / "bad.npz")

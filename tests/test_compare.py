@@ -206,6 +206,23 @@ USER_ERRORS = {
     "is not a CSV text file": ("v/seed0.csv", b"step\n\xff\xfe\x81\n", []),
     "is a file, not a directory": ("v/seed0.csv", f"{HEADER}\n1000,0.5,0,280,10\n", ["--out"]),
     "--threshold 1.5: a success rate": ("empty", A_DIRECTORY, ["--threshold", "1.5"]),
+    # A number of tasks is a threshold for the sparse return only, which it names.
+    "--threshold 4: a success rate, in (0, 1], for --metric success_rate (a number of tasks "
+    "completed, such as 4, is a threshold for --metric sparse_return)": (
+        "empty",
+        A_DIRECTORY,
+        ["--threshold", "4"],
+    ),
+    "--threshold 4: a success rate, in (0, 1], for --metric rollout_success_rate": (
+        "empty",
+        A_DIRECTORY,
+        ["--threshold", "4", "--metric", "rollout_success_rate"],
+    ),
+    "--threshold 0: tasks completed per episode, above 0": (
+        "empty",
+        A_DIRECTORY,
+        ["--threshold", "0", "--metric", "sparse_return"],
+    ),
     "--reps 0: at least 1": ("empty", A_DIRECTORY, ["--reps", "0"]),
 }
 
@@ -389,3 +406,102 @@ def test_the_figure4_study_is_in_tensorboard_as_its_committed_csvs_say(tmp_path)
     for path in written:
         committed = study / "tensorboard" / path.relative_to(tmp_path / "tb")
         assert path.read_bytes() == committed.read_bytes(), committed
+
+
+# Four-task runs as per-run CSVs: variant → seed → tasks completed per evaluation episode
+# (the sparse return, 0–4) at env steps 1000–4000; their success rates (all four done)
+# stay low, so a figure taken over success would differ from every one below.
+FOUR_TASKS = {
+    "ppo_state_four_tasks": {0: [0.0, 1.0, 2.0, 2.5], 1: [0.0, 0.5, 1.5, 2.0]},
+    "shaped": {
+        0: [0.0, 2.0, 4.0, 4.0],
+        1: [1.0, 4.0, 3.5, 4.0],
+        2: [0.0, 1.0, 2.0, 4.0],
+        3: [0.0, 0.0, 0.0, 1.0],
+    },
+}
+
+
+def test_tasks_completed_is_a_metric_with_a_threshold_above_1(tmp_path, capsys):
+    import matplotlib.pyplot as plt
+
+    from src.rl.compare import find_runs, learning_curves_figure, load_run
+
+    csvs = {
+        variant: {
+            seed: [
+                (step, 1.0 if tasks == 4 else 0.0, tasks, 600, step / 100, 0.0)
+                for step, tasks in zip(STEPS, values, strict=True)
+            ]
+            for seed, values in seeds.items()
+        }
+        for variant, seeds in FOUR_TASKS.items()
+    }
+    _write_run_csvs(tmp_path / "csvs", csvs)
+    out = tmp_path / "results"
+    args = [str(tmp_path / "csvs"), "--out", str(out), "--baseline", "ppo_state_four_tasks"]
+    assert main([*args, "--metric", "sparse_return", "--threshold", "4", *FAST]) == 0
+    rows = _rows(out / "summary.csv")
+    shaped, baseline = rows["shaped"], rows["ppo_state_four_tasks"]
+    assert float(shaped["budget_start_steps"]) == 1000 and float(shaped["budget_steps"]) == 4000
+    # AUC, mean tasks completed over 1000–4000 (trapezoids ÷ 3000): seed 0 (1 + 3 + 4) / 3,
+    # seed 1 (2.5 + 3.75 + 3.75) / 3, seed 2 (0.5 + 1.5 + 3) / 3, seed 3 0.5 / 3.
+    # summary.csv holds 6 significant digits.
+    aucs = [8 / 3, 10 / 3, 5 / 3, 1 / 6]
+    assert float(shaped["auc_iqm"]) == pytest.approx((5 / 3 + 8 / 3) / 2, rel=1e-5)  # middle two
+    assert float(shaped["auc_mean"]) == pytest.approx(sum(aucs) / 4, rel=1e-5)
+    assert float(shaped["auc_low"]) <= float(shaped["auc_iqm"]) <= float(shaped["auc_high"])
+    assert float(baseline["auc_mean"]) == pytest.approx((4.25 / 3 + 1.0) / 2, rel=1e-5)
+    # First step with all four done: 3000, 2000, 4000, never (censored at 4000).
+    assert (shaped["threshold"], shaped["reached"], baseline["reached"]) == ("4.0", "3/4", "0/2")
+    assert float(shaped["steps_to_threshold_iqm"]) == 3500
+    assert float(shaped["steps_to_threshold_mean"]) == 3250
+    assert float(shaped["final_success_iqm"]) == 4 and float(shaped["final_success_mean"]) == 3.25
+    # AUCs 8/3, 10/3, 5/3, 1/6 against 1.42, 1.0: 6 of 8 pairs.
+    assert float(shaped["p_improvement_vs_ppo_state_four_tasks"]) == pytest.approx(6 / 8)
+
+    def cells(line):
+        return [cell.strip() for cell in line.strip("|").split("|")]
+
+    summary = (out / "summary.md").read_text()
+    header = cells(summary.splitlines()[0])
+    assert header[2:4] == ["reached 4", "steps to 4, IQM [95% CI]"]
+    assert "final sparse return, IQM [95% CI]" in header and "success" not in summary
+    assert "Sparse return: tasks completed per evaluation episode (sparse return)." in summary
+    assert "AUC (mean sparse return) and final sparse return are taken over it" in summary
+    per_run = (out / "per_run.md").read_text().splitlines()
+    assert cells(per_run[0])[2:6] == [
+        "first ≥ 4",
+        "AUC",
+        "final sparse return",
+        "max sparse return",
+    ]
+    assert ["shaped", "seed1", "2000", "3.333", "4.00", "4.00"] in [
+        cells(line)[:6] for line in per_run[2:8]
+    ]
+
+    # The axis holds the 4 tasks; a success rate's stays [0, 1].
+    variants: dict = {}
+    for variant, name, source in find_runs([tmp_path / "csvs"]):
+        variants.setdefault(variant, []).append(load_run(variant, name, source))
+    for metric, threshold, (low, high) in [
+        ("sparse_return", 4, (-0.12, 4.12)),
+        ("success_rate", 0.9, (-0.03, 1.03)),
+    ]:
+        for run in (run for runs in variants.values() for run in runs):
+            run.metric = metric
+        figure = learning_curves_figure(variants, threshold, 4000, 20, metric)
+        try:
+            axis = figure.axes[0]
+            assert axis.get_ylim() == pytest.approx((low, high))
+            label = "tasks completed per evaluation episode (sparse return)"
+            assert (axis.get_ylabel() == label) == (metric == "sparse_return")
+        finally:
+            plt.close(figure)
+
+    # The same runs by success (all four done): the threshold 4 is refused, named.
+    capsys.readouterr()
+    assert cli_main(["compare", *args, "--threshold", "4", *FAST]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --threshold 4: a success rate") and "Traceback" not in err
+    assert "--metric sparse_return" in err

@@ -11,15 +11,22 @@ for it. Per run:
 - ``auc``: mean success over the budget (trapezoids between evaluations ÷ its length);
 - ``final_success``: success at the end of the budget;
 - ``steps_to_threshold``: the first evaluated step within the budget with success ≥ the
-  threshold (0.9). A run that never gets there is **censored at the budget**: it counts
-  as the budget itself, so a variant's figure is then a lower bound, and ``reached`` says
-  how many of its runs did get there.
+  threshold (``--threshold``, 0.9 unless given). A run that never gets there is
+  **censored at the budget**: it counts as the budget itself, so a variant's figure is
+  then a lower bound, and ``reached`` says how many of its runs did get there.
 
 Success is the evaluations' (``--metric success_rate``, the default: the kitchen's
 success test on the evaluation episodes, with the config's ``eval.deterministic``
 actions), or the training rollouts' (``--metric rollout_success_rate``: SB3's
 ``rollout/success_rate``, the same test over the last 100 training episodes, with the
 sampled actions the agent trains with; lagging, since 100 episodes span up to 28k steps).
+Both are rates, in [0, 1], and so is the threshold. ``--metric sparse_return`` takes the
+figures over the evaluations' mean sparse return instead: the kitchen's sparse reward pays
+1 for each task when it is done, so it is the tasks completed per evaluation episode, 0 to
+the number of tasks (0–4 in the four-task study: ``--threshold 4``, all four done); the
+figures are then in tasks (the AUC the mean tasks completed over the budget), and so are
+the figure's axis and the tables' words, though ``summary.csv`` keeps its column names
+(``final_success_iqm`` is then the final sparse return).
 
 Per variant each figure is given as the interquartile mean (IQM) with a 95 %
 stratified-bootstrap interval, beside the plain mean, and the probability of improvement
@@ -91,15 +98,26 @@ TAGS = {
 ROLLOUT_SUCCESS = "rollout_success_rate"
 ROLLOUT_SUCCESS_TAG = "rollout/success_rate"
 RUN_CSV_COLUMNS = (*EVALUATION_COLUMNS, ROLLOUT_SUCCESS)
+SPARSE_RETURN = "sparse_return"
+# Each metric compare can take its figures over (``--metric``, a per-run CSV column) → its
+# label. The first two are success rates, in [0, 1] (RATE_METRICS); the sparse return is
+# the tasks completed per evaluation episode, 0 to the number of tasks.
 SUCCESS_METRICS = {
     "success_rate": "eval success rate (sparse)",
     ROLLOUT_SUCCESS: "training-rollout success (last 100 episodes)",
+    SPARSE_RETURN: "tasks completed per evaluation episode (sparse return)",
 }
+RATE_METRICS = ("success_rate", ROLLOUT_SUCCESS)
 FLOAT32_TOLERANCE = 1e-6
 SEED_DIR = re.compile(r"seed\d+")
 RUN_CSV = re.compile(r"seed\d+\.csv")
 METRICS = ("steps_to_threshold", "auc", "final_success")
 PER_RUN_TABLE = "per_run.md"
+
+
+def metric_noun(metric: str) -> str:
+    """What the tables call the metric's values: "success" for a success rate."""
+    return "success" if metric in RATE_METRICS else metric.replace("_", " ")
 
 
 @dataclass
@@ -127,7 +145,7 @@ class Run:
         return np.interp(steps, self.steps, self.success)
 
     def auc(self, start: float, end: float) -> float:
-        """Mean success over [start, end] (trapezoids ÷ length), in [0, 1]."""
+        """Mean success over [start, end] (trapezoids ÷ length), in the metric's unit."""
         if end == start:
             return float(self.success_at(start))
         inside = self.steps[(self.steps > start) & (self.steps < end)]
@@ -409,6 +427,11 @@ def learning_curves_figure(
         squeeze=False,
     )
     colours = plt.get_cmap("tab10")
+    # A rate's axis is [0, 1]; tasks completed go up to the most any run or the threshold has.
+    top = 1.0
+    if metric not in RATE_METRICS:
+        highest = max(float(np.nanmax(run.success)) for runs in variants.values() for run in runs)
+        top = max(1.0, float(math.ceil(max(highest, threshold))))
     # The baseline's panel first, the others in their (sorted) order, colours kept.
     order = sorted(variants, key=lambda variant: variant != baseline)
     curves = {variant: iqm_curve(variants[variant], reps) for variant in order}
@@ -444,7 +467,7 @@ def learning_curves_figure(
         axis.set_title(f"{variant}\n{seeds}, {reached} reached {threshold:g}", fontsize=9)
         axis.axhline(threshold, color="grey", linestyle=":", linewidth=1)
         axis.axvline(budget, color="grey", linestyle="--", linewidth=0.8)
-        axis.set_ylim(-0.03, 1.03)
+        axis.set_ylim(-0.03 * top, 1.03 * top)
         axis.grid(alpha=0.3)
         axis.tick_params(labelsize=8)
         axis.xaxis.set_major_formatter(FuncFormatter(lambda step, _: f"{step / 1000:g}k"))
@@ -507,6 +530,7 @@ def write_tables(
         writer.writerows({key: _round(value) for key, value in row.items()} for row in rows)
 
     threshold, budget = rows[0]["threshold"], rows[0]["budget_steps"]
+    noun = metric_noun(metric)
     readable = []
     for row in rows:
         cells = {
@@ -519,7 +543,7 @@ def write_tables(
             "mean": f"{row['steps_to_threshold_mean']:.0f}",
             "AUC, IQM [95% CI]": _with_interval(row, "auc", ".3f"),
             "AUC mean": f"{row['auc_mean']:.3f}",
-            "final success, IQM [95% CI]": _with_interval(row, "final_success", ".2f"),
+            f"final {noun}, IQM [95% CI]": _with_interval(row, "final_success", ".2f"),
             "final mean": f"{row['final_success_mean']:.2f}",
             "s per 100k": row["wall_clock_s_per_100k"],
             "fingerprint": row["fingerprint"],
@@ -529,9 +553,9 @@ def write_tables(
             cells[f"P(AUC > {baseline}) [95% CI]"] = _with_interval(row, key, ".2f", point="")
         readable.append(cells)
     notes = (
-        f"Success: {SUCCESS_METRICS[metric]}. "
+        f"{noun.capitalize()}: {SUCCESS_METRICS[metric]}. "
         f"Common budget: env steps {rows[0]['budget_start_steps']:.0f}–{budget:.0f}, the steps "
-        "every run reached; AUC (mean success) and final success are taken over it. A run that "
+        f"every run reached; AUC (mean {noun}) and final {noun} are taken over it. A run that "
         f"never reaches {threshold:g} within it counts as {budget:.0f} steps (censored: the "
         "figure is then a lower bound). IQM: interquartile mean over seeds; intervals: 95 % "
         "stratified bootstrap (rliable)."
@@ -545,6 +569,7 @@ def write_run_table(
 ) -> None:
     """``per_run.md``: every run's own figures over the common budget, the numbers the
     summary aggregates, so no seed hides inside an IQM."""
+    noun = metric_noun(next(iter(variants.values()))[0].metric)
     rows = []
     for variant, runs in variants.items():
         scores = run_scores(runs, threshold, budget)
@@ -556,8 +581,8 @@ def write_run_table(
                     "run": run.name,
                     f"first ≥ {threshold:g}": "never" if math.isnan(reached) else f"{reached:.0f}",
                     "AUC": f"{scores['auc'][index]:.3f}",
-                    "final success": f"{scores['final_success'][index]:.2f}",
-                    "max success": f"{np.nanmax(run.success):.2f}",
+                    f"final {noun}": f"{scores['final_success'][index]:.2f}",
+                    f"max {noun}": f"{np.nanmax(run.success):.2f}",
                     "last step": f"{run.steps[-1]}",
                     "wall-clock s": f"{run.evaluations['wall_clock_s'][-1]:.0f}",
                     "fingerprint": run.fingerprints.describe() if run.fingerprints else "unknown",
@@ -565,7 +590,7 @@ def write_run_table(
             )
     notes = (
         f"Over the common budget, env steps {budget[0]:.0f}–{budget[1]:.0f}, as in "
-        "summary.md; max success over every evaluation, past the budget too; wall-clock "
+        f"summary.md; max {noun} over every evaluation, past the budget too; wall-clock "
         "at the last evaluation."
     )
     with atomic_path(path) as tmp:
@@ -650,8 +675,13 @@ def compare(
     second comparison of runs whose CSVs are written already)."""
     if metric not in SUCCESS_METRICS:
         raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
-    if not 0 < threshold <= 1:
-        raise ValueError(f"--threshold {threshold:g}: a success rate, in (0, 1]")
+    if metric in RATE_METRICS and not 0 < threshold <= 1:
+        raise ValueError(
+            f"--threshold {threshold:g}: a success rate, in (0, 1], for --metric {metric} "
+            f"(a number of tasks completed, such as 4, is a threshold for --metric {SPARSE_RETURN})"
+        )
+    if metric not in RATE_METRICS and not 0 < threshold < math.inf:
+        raise ValueError(f"--threshold {threshold:g}: tasks completed per episode, above 0")
     if reps < 1:
         raise ValueError(f"--reps {reps}: at least 1 bootstrap resample")
     if out.exists() and not out.is_dir():
@@ -668,9 +698,10 @@ def compare(
     every_run = [run for runs in variants.values() for run in runs]
     lacking = [f"{run.variant}/{run.name}" for run in every_run if np.isnan(run.success).any()]
     if lacking:
+        tag = {**TAGS, ROLLOUT_SUCCESS: ROLLOUT_SUCCESS_TAG}[metric]
         raise ValueError(
             f"no {metric} at every evaluation of {', '.join(lacking)}: a per-run CSV from "
-            f"before the column, or a run whose events lack {ROLLOUT_SUCCESS_TAG}; compare "
+            f"before the column, or a run whose events lack {tag}; compare "
             "their run directories, or leave them out"
         )
     if strict:  # before anything is written
@@ -727,7 +758,13 @@ def main(argv: list[str] | None = None) -> int:
         "runs", nargs="+", type=Path, help="run directories, per-run CSVs, or folders above them"
     )
     parser.add_argument("--out", type=Path, default=Path("results"))
-    parser.add_argument("--threshold", type=float, default=0.9)
+    parser.add_argument(
+        "--threshold",
+        type=float,
+        default=0.9,
+        help="for steps to threshold: a success rate in (0, 1], or with --metric "
+        "sparse_return a number of tasks completed (4: all four of the four-task study)",
+    )
     parser.add_argument(
         "--baseline", type=str, default="ppo_state", help="variant for P(improvement)"
     )
@@ -737,7 +774,8 @@ def main(argv: list[str] | None = None) -> int:
         type=str,
         default="success_rate",
         choices=list(SUCCESS_METRICS),
-        help="success_rate: the evaluations; rollout_success_rate: the training rollouts",
+        help="success_rate: the evaluations; rollout_success_rate: the training rollouts; "
+        "sparse_return: tasks completed per evaluation episode",
     )
     parser.add_argument(
         "--strict",

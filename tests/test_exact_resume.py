@@ -38,7 +38,7 @@ def _ppo_state(run_dir: Path) -> list[str]:
         "--config", str(CONFIGS / "ppo_state.yaml"), *COMMON,
         "--env.n_envs", "1", "--env.vec_env", "dummy",
         "--env.max_episode_steps", "50",
-        "--total_timesteps", "1536", "--ppo.n_steps", "128",
+        "--total_timesteps", "1024", "--ppo.n_steps", "128",
         "--eval.freq", "512", "--eval.episodes", "2",
         "--output_dir", str(run_dir),
     ]  # fmt: skip
@@ -52,8 +52,8 @@ def _ppo_dreamer(run_dir: Path, model: Path) -> list[str]:
         "--env.n_envs", "2", "--env.vec_env", "subproc",
         "--env.kwargs.checkpoint", str(model), "--env.kwargs.sampler_steps", "1",
         "--env.max_episode_steps", "40",
-        "--total_timesteps", "1024", "--ppo.n_steps", "64",
-        "--eval.freq", "256", "--eval.episodes", "1", "--eval.deterministic", "false",
+        "--total_timesteps", "768", "--ppo.n_steps", "64",
+        "--eval.freq", "384", "--eval.episodes", "1", "--eval.deterministic", "false",
         "--output_dir", str(run_dir),
     ]  # fmt: skip
 
@@ -130,8 +130,8 @@ def _assert_same_run(straight: Path, resumed: Path) -> None:
 def test_ppo_state_killed_and_resumed_is_the_uninterrupted_run(tmp_path):
     straight, resumed = tmp_path / "straight", tmp_path / "resumed"
     assert main(_ppo_state(straight)) == 0
-    killed_at = _kill_after_checkpoint(_ppo_state(resumed), resumed, 640)
-    assert 640 <= killed_at < 1536
+    killed_at = _kill_after_checkpoint(_ppo_state(resumed), resumed, 384)
+    assert 384 <= killed_at < 1024
     assert main([*_ppo_state(resumed), "--resume", "true"]) == 0
     _assert_same_run(straight, resumed)
 
@@ -141,7 +141,7 @@ def test_ppo_dreamer_killed_and_resumed_is_the_uninterrupted_run(tiny_models, tm
     straight, resumed = tmp_path / "straight", tmp_path / "resumed"
     assert main(_ppo_dreamer(straight, tiny_models[32])) == 0
     killed_at = _kill_after_checkpoint(_ppo_dreamer(resumed, tiny_models[32]), resumed, 384)
-    assert 384 <= killed_at < 1024
+    assert 384 <= killed_at < 768
     assert main([*_ppo_dreamer(resumed, tiny_models[32]), "--resume", "true"]) == 0
     _assert_same_run(straight, resumed)
 

@@ -103,6 +103,7 @@ def test_plan_runs_stage_by_stage_and_every_variants_first_seed_before_any_secon
         (["--cpus_per_trail", "2"], "cpus_per_trail"),
         (["--cpus_per_trial", "1000"], "cpus_per_trial must be in"),
         (["--resources_per_trial", '{"dreamer_test": 1}'], "resources_per_trial needs --address"),
+        (["--metric", "success"], "metric 'success': expected one of"),
         (
             ["--resources_per_trial", '{"CPU": 1}', "--address", "127.0.0.1:1"],
             "custom resources only",
@@ -219,6 +220,25 @@ def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(
     # A committed run that stopped short is trained again from the start.
     short = _config(tmp_path, "--total_timesteps", "48")
     assert [t.status for t in sweep.plan(short)] == ["new", "new"]
+
+
+def test_a_sparse_return_headline_compares_the_success_rates_beside_it(
+    tmp_path, monkeypatch, capsys
+):
+    # The four-task study's setting: tasks completed per episode in results/<study>/, its
+    # threshold a number of tasks; both success rates in folders of their own, at 0.9.
+    for seed in (0, 1):
+        assert rl_main(_smoke_rl_args(tmp_path, seed, 32)) == 0
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    extra = ("--metric", "sparse_return", "--threshold", "4")
+    assert sweep.main(_sweep_args(tmp_path, *extra)) == 0
+    results = tmp_path / "results" / "smoke"
+    assert "sparse return" in (results / "summary.md").read_text()
+    for metric in ("success_rate", "rollout_success_rate"):
+        with (results / metric / "summary.csv").open() as handle:
+            (row,) = csv.DictReader(handle)
+        assert row["seeds"] == "2", metric
+        assert "success" in (results / metric / "summary.md").read_text()
 
 
 def test_results_are_what_the_trials_hand_back_not_what_output_root_holds(

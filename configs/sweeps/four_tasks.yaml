@@ -37,5 +37,9 @@ variants:
 cpus_per_trial: 2
 output_root: runs/four_tasks
 results_dir: results
-threshold: 0.9
+# The headline: tasks completed per evaluation episode (0-4), steps to 4 = every
+# evaluation episode doing all four; both success rates (all four done) beside it, in
+# results/four_tasks/success_rate/ and rollout_success_rate/.
+metric: sparse_return
+threshold: 4
 baseline: ppo_state_four_tasks

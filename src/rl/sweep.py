@@ -93,6 +93,8 @@ from src.utils.io import atomic_path
 from src.utils.report import format_table
 
 TRIAL_LOG = "rl.log"
+# The threshold of the success-rate comparisons when the headline metric is not a rate.
+SUCCESS_RATE_THRESHOLD = 0.9
 # In <results_dir>/<study>/: "<variant>/seed<k> <commit>" for every finished run.
 COMMITS = "commit.txt"
 # rl options that the sweep sets for each trial.
@@ -129,7 +131,12 @@ class SweepConfig:
     resources_per_trial: dict[str, float] = field(default_factory=dict)
     output_root: str = "runs"
     results_dir: str = "results"
-    # compare's options.
+    # compare's options. ``metric``: the headline one (compare's --metric), whose
+    # comparison lands in <results_dir>/<study>/; sparse_return for the four tasks (tasks
+    # completed per evaluation episode), whose threshold is then a number of tasks. The
+    # success rates are compared too, each in a folder of its own, at threshold 0.9 when
+    # the headline's threshold is not a rate.
+    metric: str = "success_rate"
     threshold: float = 0.9
     baseline: str = "ppo_state"
     bootstrap_reps: int = 2000
@@ -393,7 +400,7 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
     keeps its line). A run that finished in this host's ``output_root`` before the sweep
     looked is first stored as its trial would hand it back. Raises ValueError when no
     trial has finished."""
-    from src.rl.compare import ROLLOUT_SUCCESS, compare
+    from src.rl.compare import RATE_METRICS, compare
 
     finished = [trial for trial in trials if trial.step >= config.total_timesteps]
     if not finished:
@@ -406,17 +413,34 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
         if trial.source != committed_run_csv(config, trial.variant, trial.seed):
             store_run_results(config, trial, run_results(trial.run_dir))
     sources = [trial.source for trial in finished]
-    settings = (config.threshold, config.baseline, config.bootstrap_reps)
+    rate_threshold = config.threshold if config.metric in RATE_METRICS else SUCCESS_RATE_THRESHOLD
     with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
-        written = compare(sources, out, *settings)
-        # The same runs by their training-rollout success (sampled actions), in a folder
-        # of its own; the per-run CSVs above carry that column already.
-        try:
-            written += compare(
-                sources, out / ROLLOUT_SUCCESS, *settings, metric=ROLLOUT_SUCCESS, write_runs=False
-            )
-        except ValueError as error:
-            print(f"note: no {ROLLOUT_SUCCESS} comparison: {error}", file=sys.stderr)
+        written = compare(
+            sources,
+            out,
+            config.threshold,
+            config.baseline,
+            config.bootstrap_reps,
+            metric=config.metric,
+        )
+        # The same runs by the other measures (the training rollouts' success, sampled
+        # actions; the evaluations' success under a headline sparse return), each in a
+        # folder of its own; the per-run CSVs above carry their columns already.
+        for metric in RATE_METRICS:
+            if metric == config.metric:
+                continue
+            try:
+                written += compare(
+                    sources,
+                    out / metric,
+                    rate_threshold,
+                    config.baseline,
+                    config.bootstrap_reps,
+                    metric=metric,
+                    write_runs=False,
+                )
+            except ValueError as error:
+                print(f"note: no {metric} comparison: {error}", file=sys.stderr)
     return [*written, out / "sweep.yaml", out / COMMITS]
 
 
@@ -567,6 +591,12 @@ def main(argv: list[str] | None = None) -> int:
                     f"resources_per_trial: {key}: {amount:g}: custom resources only (CPUs "
                     "are cpus_per_trial), each a positive amount"
                 )
+        from src.rl.compare import SUCCESS_METRICS
+
+        if config.metric not in SUCCESS_METRICS:
+            raise ValueError(
+                f"metric {config.metric!r}: expected one of {', '.join(SUCCESS_METRICS)}"
+            )
         if config.resources_per_trial and address is None:
             raise ValueError(
                 "resources_per_trial needs --address: the local Ray that the sweep starts "

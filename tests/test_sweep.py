@@ -285,20 +285,7 @@ def test_results_are_what_the_trials_hand_back_not_what_output_root_holds(
     assert "| ppo_state | 1    | finished |" in capsys.readouterr().out
 
 
-# These two start a local Ray cluster on every core: ≈ 25 s each with both cores busy.
-@pytest.mark.slow
-def test_two_trial_sweep_on_ray(tmp_path):
-    assert sweep.main(_sweep_args(tmp_path)) == 0
-    for seed in (0, 1):
-        run_dir = tmp_path / "runs" / "ppo_state" / f"seed{seed}"
-        assert _checkpoint_step(run_dir) == 32
-        assert (run_dir / sweep.TRIAL_LOG).is_file()
-    assert (tmp_path / "results" / "smoke" / "learning_curves.png").is_file()
-    # Ray Tune's own files stay in ray_storage, none among the runs.
-    assert (tmp_path / "ray" / "smoke").is_dir()
-    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["ppo_state"]
-
-
+# This one starts a local Ray cluster on every core: ≈ 25 s with both cores busy.
 @pytest.mark.slow
 def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
     assert rl_main(_smoke_rl_args(tmp_path, 0, 32)) == 0
@@ -312,6 +299,10 @@ def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
     assert _checkpoint_step(resumed) == 32
     assert [row["step"] for row in read_evaluations(resumed / EVALUATIONS_CSV)] == [16, 32]
     assert "resuming" in (resumed / sweep.TRIAL_LOG).read_text()
+    assert (tmp_path / "results" / "smoke" / "learning_curves.png").is_file()
+    # Ray Tune's own files stay in ray_storage, none among the runs.
+    assert (tmp_path / "ray" / "smoke").is_dir()
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["ppo_state"]
 
 
 # The sweep's driver in a process of its own (to kill), reporting on stderr every file it

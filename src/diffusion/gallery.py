@@ -4,11 +4,22 @@ chained on its own output a few times.
 
 The reset state is the first frame of a held-out episode of the model's own data (its
 test split by default), so the picture shows states the model never trained on.
+
+``--sequence TASK [TASK ...]`` draws instead the scripted expert's episode through those
+tasks, in order, from ``--seed`` (FrankaKitchen-v1 asked for all of them, as
+``bench expert --sequence`` plays it), its frames rendered as the env renders them. At
+``--columns`` evenly spaced steps t (multiples of the model's horizon k) it shows the
+real frame I_t, the dream from I_t toward the task in progress at t (the first task of
+the sequence not yet completed, as DreamerKitchen-v0 conditions it), the true I_{t+k},
+and the dream chained from I_0 alone, one dream per k steps, each toward the task in
+progress at its step, up to t + k. It prints per task, over that task's columns, the
+PSNR of the dream and of the chain against I_{t+k} beside copy-current's (I_t).
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -24,6 +35,18 @@ from src.diffusion.predictor import (  # noqa: E402
     SubgoalPredictor,
 )
 from src.utils.io import atomic_path  # noqa: E402
+
+DEFAULT_OUT = "outputs/dreams_per_task.png"
+DEFAULT_SEQUENCE_OUT = "outputs/dreams_four_tasks.png"
+DEFAULT_COLUMNS = 12
+# The four-task study's episode limit (configs/rl/*_four_tasks.yaml).
+DEFAULT_SEQUENCE_MAX_STEPS = 600
+SEQUENCE_ROWS = ("$I_t$", "dream from $I_t$", "$I_{t+k}$ (true)", "chained from $I_0$")
+# The sequence gallery's figure: inches per panel and around them, at SEQUENCE_DPI.
+PANEL_INCHES = 1.25
+LABEL_INCHES = 0.35
+TITLE_INCHES = 0.6
+SEQUENCE_DPI = 80
 
 
 def held_out_reset_frame(predictor: SubgoalPredictor, split: str, episode: int, cache_dir: str):
@@ -99,10 +122,249 @@ def save_gallery(
     return path
 
 
+@dataclass
+class ExpertRollout:
+    """The scripted expert's episode through ``tasks``: ``frames[t]`` is the rendered
+    frame after t env steps (uint8 (T + 1, H, W)), ``completions`` the step at which each
+    task was first completed."""
+
+    tasks: list[str]
+    seed: int
+    frames: np.ndarray
+    completions: dict[str, int]
+
+    def task_in_progress(self, t: int) -> str | None:
+        """The first task of the sequence not completed after t steps (None: all done),
+        what DreamerKitchen-v0 conditions the dream of frame t on."""
+        return next((task for task in self.tasks if self.completions.get(task, t + 1) > t), None)
+
+
+def record_expert_rollout(
+    tasks: list[str], seed: int, image_size: int, render_preset: str, max_steps: int
+) -> ExpertRollout:
+    """Play the scripted expert through ``tasks`` in order from ``seed`` (as ``bench
+    expert --sequence`` does) and render the true sim state after reset and every step."""
+    import gymnasium as gym
+
+    from src.kitchen.env import make_franka_kitchen
+    from src.kitchen.expert import KitchenExpert, run_episode
+    from src.kitchen.render import KitchenRenderer
+
+    class Recorder(gym.Wrapper):
+        def __init__(self, env: gym.Env, renderer: KitchenRenderer):
+            super().__init__(env)
+            self.renderer = renderer
+            self.frames: list[np.ndarray] = []
+
+        def reset(self, **kwargs):
+            result = self.env.reset(**kwargs)
+            self.frames = [self.renderer.render_env(self.env)]
+            return result
+
+        def step(self, action):
+            result = self.env.step(action)
+            self.frames.append(self.renderer.render_env(self.env))
+            return result
+
+    with KitchenRenderer(image_size, render_preset) as renderer:
+        env = Recorder(make_franka_kitchen(tasks, max_steps), renderer)
+        try:
+            result = run_episode(env, KitchenExpert(env, tasks), seed, order=tasks)
+        finally:
+            env.close()
+    return ExpertRollout(list(tasks), seed, np.stack(env.frames), dict(result.completions))
+
+
+@dataclass
+class SequenceGallery:
+    """The panels of the sequence gallery, one per column (step t): uint8 (C, H, W)."""
+
+    times: list[int]
+    tasks: list[str | None]
+    current: np.ndarray
+    dreams: np.ndarray
+    futures: np.ndarray
+    chained: np.ndarray | None
+
+
+def column_times(steps: int, k: int, columns: int) -> list[int]:
+    """Up to ``columns`` steps t, multiples of k, evenly spread over [0, steps − k]."""
+    if steps < k:
+        raise ValueError(f"the expert's episode has {steps} steps, fewer than k = {k}")
+    links = (steps - k) // k
+    return [k * int(i) for i in np.unique(np.rint(np.linspace(0, links, columns)))]
+
+
+def sequence_dreams(
+    predictor: SubgoalPredictor,
+    rollout: ExpertRollout,
+    columns: int,
+    seed: int,
+    chain: bool = True,
+) -> SequenceGallery:
+    """Dreams along the expert's episode at ``columns`` steps, one generator seeded with
+    ``seed`` for all of them (the columns' dreams first, then the chain)."""
+    k = int(predictor.data_config.get("k", 5))
+    times = column_times(len(rollout.frames) - 1, k, columns)
+    tasks = [rollout.task_in_progress(t) for t in times]
+    conditioned = predictor.task_vocabulary is not None
+    generator = torch.Generator().manual_seed(seed)
+
+    def dream(frame: np.ndarray, task: str | None) -> np.ndarray:
+        return predictor.predict(frame[None], generator, tasks=[task] if conditioned else None)[0]
+
+    frames = rollout.frames
+    dreams = np.stack([dream(frames[t], task) for t, task in zip(times, tasks, strict=True)])
+    chained = None
+    if chain:
+        # Link i imagines the frame at (i + 1)·k from the link before (I_0 first).
+        links, imagined = [], frames[0]
+        for step in range(0, times[-1] + 1, k):
+            imagined = dream(imagined, rollout.task_in_progress(step))
+            links.append(imagined)
+        chained = np.stack([links[t // k] for t in times])
+    return SequenceGallery(
+        times, tasks, frames[times], dreams, frames[[t + k for t in times]], chained
+    )
+
+
+def sequence_scores(gallery: SequenceGallery, sequence: list[str]) -> list[dict]:
+    """Per task of ``sequence``, over its columns: the mean PSNR (dB) against I_{t+k} of
+    the dream, of copy-current (I_t) and of the chain, as ``bench sampler`` scores them."""
+    from src.diffusion.bench_sampler import per_pair_scores
+    from src.utils.frames import frames_to_unit_range
+
+    def unit(frames: np.ndarray) -> torch.Tensor:
+        return frames_to_unit_range(torch.from_numpy(np.ascontiguousarray(frames)))
+
+    current, future = unit(gallery.current), unit(gallery.futures)
+
+    def psnr(frames: np.ndarray) -> np.ndarray:
+        # PSNR does not depend on the moving threshold (only psnr_moving does).
+        return per_pair_scores(unit(frames), current, future, moving_threshold=0.1)["psnr"].numpy()
+
+    dream, copy = psnr(gallery.dreams), psnr(gallery.current)
+    chained = psnr(gallery.chained) if gallery.chained is not None else None
+    rows = []
+    for task in [*sequence, None]:
+        mask = np.array([t == task for t in gallery.tasks])
+        if task is None and not mask.any():
+            continue
+        row = {
+            "task": task if task is not None else "(all done)",
+            "columns": int(mask.sum()),
+            "steps": " ".join(str(t) for t, m in zip(gallery.times, mask, strict=True) if m),
+        }
+
+        def mean(values: np.ndarray, mask: np.ndarray = mask) -> float:
+            return float(values[mask].mean()) if mask.any() else float("nan")
+
+        row.update(dream_psnr=mean(dream), copy_psnr=mean(copy))
+        row["dream_minus_copy"] = row["dream_psnr"] - row["copy_psnr"]
+        if chained is not None:
+            row["chained_psnr"] = mean(chained)
+        rows.append(row)
+    return rows
+
+
+def sequence_figure_inches(columns: int, rows: int) -> tuple[float, float]:
+    """(width, height) of the sequence gallery's figure; × SEQUENCE_DPI gives pixels."""
+    return LABEL_INCHES + PANEL_INCHES * columns, TITLE_INCHES + PANEL_INCHES * rows
+
+
+def save_sequence_gallery(gallery: SequenceGallery, path: str | Path, title: str, k: int) -> Path:
+    """Rows I_t, dream, I_{t+k} (and the chain when there is one), a column per step t."""
+    panels = [gallery.current, gallery.dreams, gallery.futures]
+    if gallery.chained is not None:
+        panels.append(gallery.chained)
+    rows, columns = len(panels), len(gallery.times)
+    width, height = sequence_figure_inches(columns, rows)
+    fig, axes = plt.subplots(rows, columns, figsize=(width, height), squeeze=False)
+    for row, frames in enumerate(panels):
+        for column in range(columns):
+            ax = axes[row, column]
+            ax.imshow(frames[column], cmap="gray", vmin=0, vmax=255, interpolation="nearest")
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if row == 0:
+                task = gallery.tasks[column] or "all done"
+                ax.set_title(f"t={gallery.times[column]}\n{task}", fontsize=7)
+        label = SEQUENCE_ROWS[row].replace("k}", f"{k}}}")
+        axes[row, 0].set_ylabel(label, fontsize=7)
+    fig.suptitle(title, fontsize=8)
+    fig.subplots_adjust(
+        left=LABEL_INCHES / width,
+        right=1 - 0.02 / width,
+        bottom=0.05 / height,
+        top=1 - TITLE_INCHES / height,
+        wspace=0.04,
+        hspace=0.04,
+    )
+    path = Path(path)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=SEQUENCE_DPI, format="png")
+    plt.close(fig)
+    return path
+
+
+def sequence_main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from src.kitchen.expert import validate_solvable
+    from src.kitchen.render import DEFAULT_RENDER_PRESET
+    from src.utils.report import format_table
+
+    try:
+        tasks = validate_solvable(args.sequence)
+    except ValueError as error:
+        parser.error(str(error))
+    if len(set(tasks)) != len(tasks):
+        parser.error(f"--sequence needs distinct tasks, got {tasks}")
+    if args.columns < 1:
+        parser.error("--columns must be ≥ 1")
+    predictor = SubgoalPredictor.from_checkpoint(
+        args.checkpoint,
+        device="cpu",
+        sampler=args.sampler,
+        steps=args.steps,
+        precision=args.precision or INFERENCE_DEFAULTS["precision"],
+        guidance_scale=args.guidance_scale,
+    )
+    vocabulary = predictor.task_vocabulary
+    if vocabulary is not None and (unknown := [t for t in tasks if t not in vocabulary]):
+        parser.error(f"the subgoal model was not trained on {unknown} (it knows {vocabulary})")
+    preset = predictor.data_config.get("render_preset") or DEFAULT_RENDER_PRESET
+    rollout = record_expert_rollout(tasks, args.seed, predictor.image_size, preset, args.max_steps)
+    k = int(predictor.data_config.get("k", 5))
+    gallery = sequence_dreams(predictor, rollout, args.columns, args.seed, chain=not args.no_chain)
+    done = ", ".join(
+        f"{task} @{rollout.completions[task]}" for task in tasks if task in rollout.completions
+    )
+    missed = [task for task in tasks if task not in rollout.completions]
+    title = (
+        f"{Path(args.checkpoint).name}, {args.sampler}-{args.steps} ({predictor.precision}): "
+        f"the scripted expert's episode (seed {args.seed}, {len(rollout.frames) - 1} steps; "
+        f"completed {done or 'nothing'}{'; missed ' + ', '.join(missed) if missed else ''}), "
+        f"k={k}"
+    )
+    path = save_sequence_gallery(gallery, args.out or DEFAULT_SEQUENCE_OUT, title, k)
+    rows = sequence_scores(gallery, tasks)
+    columns = ["task", "columns", "steps", "dream_psnr", "copy_psnr", "dream_minus_copy"]
+    if gallery.chained is not None:
+        columns.append("chained_psnr")
+    print(
+        f"expert seed {args.seed}: {len(rollout.frames) - 1} steps, completions "
+        f"{rollout.completions}; PSNR (dB) against I_(t+{k}) per task in progress"
+    )
+    print(format_table(rows, columns))
+    print(f"dreams → {path}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m src.cli dreams", description=__doc__)
     parser.add_argument("--checkpoint", default=str(SHIPPED_CHECKPOINT))
-    parser.add_argument("--out", default="outputs/dreams_per_task.png")
+    parser.add_argument(
+        "--out", default=None, help=f"default {DEFAULT_OUT}; with --sequence {DEFAULT_SEQUENCE_OUT}"
+    )
     parser.add_argument("--split", choices=["val", "test"], default="test")
     parser.add_argument("--episode", type=int, default=0, help="which held-out episode")
     parser.add_argument("--chain", type=int, default=3, help="dreams chained per task")
@@ -110,8 +372,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=INFERENCE_DEFAULTS["steps"])
     parser.add_argument("--guidance_scale", "--guidance-scale", type=float, default=1.0)
     parser.add_argument("--cache_dir", "--cache-dir", default=".cache/frame_pairs")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="dream noise (and expert episode)")
+    sequence = parser.add_argument_group("--sequence: dreams along the scripted expert's episode")
+    sequence.add_argument(
+        "--sequence", nargs="+", metavar="TASK", help="tasks the expert plays in this order"
+    )
+    sequence.add_argument("--columns", type=int, default=DEFAULT_COLUMNS, help="steps shown")
+    sequence.add_argument(
+        "--max_steps", "--max-steps", type=int, default=DEFAULT_SEQUENCE_MAX_STEPS
+    )
+    sequence.add_argument(
+        "--precision",
+        default=None,
+        choices=["auto", "32", "bf16"],
+        help=f"default {INFERENCE_DEFAULTS['precision']!r} with --sequence, else '32'",
+    )
+    sequence.add_argument("--no_chain", "--no-chain", action="store_true", help="no chained row")
     args = parser.parse_args(argv)
+    if args.sequence:
+        return sequence_main(args, parser)
     if args.chain < 1:
         parser.error("--chain must be ≥ 1")
     predictor = SubgoalPredictor.from_checkpoint(
@@ -120,6 +399,7 @@ def main(argv: list[str] | None = None) -> int:
         sampler=args.sampler,
         steps=args.steps,
         guidance_scale=args.guidance_scale,
+        precision=args.precision or "32",
     )
     try:
         frame, episode_id = held_out_reset_frame(
@@ -134,6 +414,6 @@ def main(argv: list[str] | None = None) -> int:
         f"{Path(args.checkpoint).name}: dreams from the reset state of held-out episode "
         f"{episode_id} ({args.split}), {args.sampler}-{args.steps}"
     )
-    path = save_gallery(frame, chains, tasks, args.out, title, k)
+    path = save_gallery(frame, chains, tasks, args.out or DEFAULT_OUT, title, k)
     print(f"dreams → {path}")
     return 0

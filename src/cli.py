@@ -32,7 +32,11 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "collect": ("src.kitchen.collect", "main", "record scripted-expert episodes to Minari"),
     "pairs": ("src.data.cli", "main", "build the frame-pair cache and a preview PNG"),
     "export": ("src.diffusion.export", "main", "EMA weights of a checkpoint as .safetensors"),
-    "dreams": ("src.diffusion.gallery", "main", "PNG: dreams toward each task, held-out state"),
+    "dreams": (
+        "src.diffusion.gallery",
+        "main",
+        "PNG: dreams toward each task from a held-out state, or along a task sequence",
+    ),
     "rl": ("src.rl.train", "main", "train an SB3 agent from configs/rl/<variant>.yaml"),
     "compare": ("src.rl.compare", "main", "IQM learning curves and a table at a common budget"),
     "sweep": ("src.rl.sweep", "main", "(variant × seed) rl runs on Ray Tune, then compare"),

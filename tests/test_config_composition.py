@@ -22,6 +22,16 @@ RESOLVED_BEFORE = REPO / "tests" / "data" / "rl_configs_resolved.json"
 # The only RL settings changed on purpose since then, key -> (before, now): the configs'
 # budget is the study's (configs/sweeps/figure4.yaml runs 150k steps).
 DELIBERATE_CHANGES = {"total_timesteps": (100_000, 150_000)}
+# Settings added on purpose since then, to the variants that dream with the shipped model
+# (configs/rl/ppo_dreamer.yaml and those built on it): float32 dreams on every CPU.
+DELIBERATE_ADDITIONS = {"env.kwargs.sampler_precision": 32}
+DREAMING_FROM_PPO_DREAMER = (
+    "ppo_dreamer",
+    "ppo_dreamer_cnn",
+    "ppo_dreamer_input",
+    "ppo_dreamer_reward",
+    "ppo_dreamer_sparse",
+)
 # Per diffusion preset (its --config files, in order): every value its files set, as
 # ``fit --print_config`` resolved it before the presets lost their copies. Keys the files
 # never set are library defaults, left out so that a new parameter with a default in
@@ -67,6 +77,9 @@ def test_variant_resolves_to_its_recorded_settings(variant):
     parser = build_parser()
     defaults = flatten(yaml.safe_load(parser.dump(parser.get_defaults(), skip_none=False)))
     added = {key: value for key, value in now.items() if key not in flatten(expected)}
+    if variant in DREAMING_FROM_PPO_DREAMER:
+        for key, value in DELIBERATE_ADDITIONS.items():
+            assert added.pop(key, "<missing>") == value, f"{variant}: {key}"
     assert added == {key: defaults[key] for key in added}
 
 
@@ -84,6 +97,7 @@ def test_command_line_overrides_the_composed_file():
         "goal_source": "diffusion",
         "goal_interval": 3,
         "reward_type": "pixel+sparse",
+        "sampler_precision": 32,
     }
 
 

@@ -424,3 +424,17 @@ def test_env_frames_and_training_frames_come_from_the_same_preset(tiny_predictor
         training_frame = renderer.render_env(env.unwrapped.kitchen)
     np.testing.assert_array_equal(observation["achieved_goal"][0], training_frame)
     env.close()
+
+
+def test_a_configs_precision_32_read_as_a_number_is_the_precision_32(tiny_models):
+    """YAML and the command line read ``sampler_precision: 32`` as the number 32: the rl
+    config accepts it, and the env's model then dreams in float32."""
+    from src.envs.dreamer_kitchen import load_subgoal_predictor
+    from src.rl.config import parse_config
+
+    config, _ = parse_config(
+        ["--config", "configs/rl/ppo_dreamer_input.yaml", "--env.kwargs.sampler_precision", "32"]
+    )
+    assert config.env.kwargs["sampler_precision"] == 32
+    predictor = load_subgoal_predictor(str(tiny_models[32]), precision=32)
+    assert predictor.precision == "32"

@@ -5,7 +5,8 @@
 # - Subgoals from the shipped default model (checkpoints/subgoal_cpu.safetensors, 64 px);
 #   another one with --env.kwargs.checkpoint PATH. A new subgoal every 5 steps, the
 #   horizon the model was trained to imagine (pairs k = 5), toward the task in progress,
-#   imagined with the env's defaults (sampler, steps, precision: docs/env.md, bench sampler).
+#   imagined with the env's default sampler and steps (docs/env.md, bench sampler), in
+#   float32 (below).
 # - Trained on the pixel reward only, evaluated like every variant on the kitchen's
 #   sparse success (eval/success_rate).
 # - PPO settings: base/ppo.yaml; VecNormalize on the state only, the subgoal frame enters
@@ -29,6 +30,11 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: pixel
+    # float32 dreams on every CPU, not the env's "auto" (bfloat16 where the CPU has the
+    # units): a study's runs then dream the same way on the AMD machines without them
+    # and on the Intel ones with them (bf16 dreams changed the shipped agent's selection
+    # score from 18/20 to 13/20: checkpoints/README.md).
+    sampler_precision: 32
   observation: flat
   observation_keys: [observation, desired_goal]
   # Both cores: 2 envs in 2 worker processes, each imagining its own subgoals with its

@@ -108,7 +108,8 @@ class DreamerKitchenEnv(gym.Env):
         checkpoint: str | None = None,
         sampler: str = DEFAULT_SAMPLER,
         sampler_steps: int = DEFAULT_SAMPLER_STEPS,
-        sampler_precision: str = DEFAULT_PRECISION,
+        # "auto", "32" or "bf16"; 32 as a number too: YAML and the command line read it so.
+        sampler_precision: str | int = DEFAULT_PRECISION,
         subgoal_condition: str = "auto",
         guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
         device: str = "cpu",
@@ -471,7 +472,7 @@ def load_subgoal_predictor(
     device: str = "cpu",
     sampler: str = DEFAULT_SAMPLER,
     steps: int = DEFAULT_SAMPLER_STEPS,
-    precision: str = DEFAULT_PRECISION,
+    precision: str | int = DEFAULT_PRECISION,
     guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
 ):
     """The subgoal model at ``checkpoint`` (default: the shipped one; see
@@ -492,6 +493,6 @@ def load_subgoal_predictor(
         device=device,
         sampler=sampler,
         steps=steps,
-        precision=precision,
+        precision=str(precision),  # a config's 32 is the precision "32"
         guidance_scale=guidance_scale,
     )

@@ -188,7 +188,7 @@ def imagination_precision(config: ExperimentConfig) -> str | None:
     precision = kwargs["sampler_precision"]
     if precision == "auto":
         precision = "bf16" if bfloat16_is_native(resolve_device(kwargs["device"])) else "32"
-    return precision
+    return str(precision)  # a config's 32 is the precision "32"
 
 
 def versions() -> dict[str, str | None]:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -180,7 +183,6 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
     assert all(len(line.split()[1]) == 40 for line in lines)
 
     # A sweep killed while compare writes (a session's end) has named the commits first.
-    import shutil
 
     import src.rl.compare
 
@@ -203,7 +205,6 @@ def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(
         assert rl_main(_smoke_rl_args(tmp_path, seed, 32)) == 0
     monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
     assert sweep.main(_sweep_args(tmp_path)) == 0
-    import shutil
 
     shutil.rmtree(tmp_path / "runs")
     results = tmp_path / "results" / "smoke"
@@ -347,6 +348,26 @@ def _driver(tmp_path: Path, log: str, args: list[str]) -> subprocess.Popen:
         )  # fmt: skip
 
 
+def _stop_cluster(temp_dir: Path) -> None:
+    """Stop the Ray cluster whose processes run under ``temp_dir``, and only it: ``ray
+    stop`` stops every Ray on the host, a study's sweep running beside the tests too."""
+    import psutil
+
+    mine = [
+        process
+        for process in psutil.process_iter(["cmdline"])
+        if any(str(temp_dir) in part for part in process.info["cmdline"] or [])
+    ]
+    for process in mine:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            process.terminate()
+    _, alive = psutil.wait_procs(mine, timeout=20)
+    for process in alive:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            process.kill()
+    shutil.rmtree(temp_dir, ignore_errors=True)
+
+
 # 76 s (pytest --durations) on this 2-core EPYC while another training job kept both
 # cores busy: the cluster's start and stop (9 s), and the two trials in turn (its one
 # dreamer_test unit holds one at a time), each driver 33-44 s.
@@ -355,8 +376,12 @@ def test_a_sweep_on_a_real_ray_cluster_continues_after_its_driver_is_killed(tmp_
     ray = Path(sys.executable).with_name("ray")
     port = _free_port()
     address = f"127.0.0.1:{port}"
+    # Its own temp dir, short (Ray's sockets live under it), by which _stop_cluster finds
+    # this cluster's processes and no other's.
+    temp_dir = Path(tempfile.mkdtemp(prefix="rt", dir="/tmp"))
     start = [
         str(ray), "start", "--head", "--port", str(port), "--node-ip-address", "127.0.0.1",
+        "--temp-dir", str(temp_dir),
         "--num-cpus", "2", "--resources", json.dumps({"dreamer_test": 1}),
         "--ray-client-server-port", str(_free_port()),
         "--dashboard-agent-listen-port", str(_free_port()),
@@ -387,7 +412,7 @@ def test_a_sweep_on_a_real_ray_cluster_continues_after_its_driver_is_killed(tmp_
     finally:
         for driver in drivers:
             driver.kill()
-        subprocess.run([str(ray), "stop"], env=LOOPBACK, capture_output=True, timeout=120)
+        _stop_cluster(temp_dir)
     logs = [(tmp_path / name).read_text() for name in ("first.log", "second.log")]
     for log in logs:  # each joined the cluster, on loopback, and read no run directory
         assert f"Connecting to existing Ray cluster at address: {address}" in log

@@ -307,6 +307,19 @@ def save_sequence_gallery(gallery: SequenceGallery, path: str | Path, title: str
     return path
 
 
+def _load_predictor(args: argparse.Namespace, default_precision: str) -> SubgoalPredictor:
+    """The model of ``--checkpoint`` with the command's sampling options; ``--precision``
+    when given, else ``default_precision``."""
+    return SubgoalPredictor.from_checkpoint(
+        args.checkpoint,
+        device="cpu",
+        sampler=args.sampler,
+        steps=args.steps,
+        guidance_scale=args.guidance_scale,
+        precision=args.precision or default_precision,
+    )
+
+
 def sequence_main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from src.kitchen.expert import validate_solvable
     from src.kitchen.render import DEFAULT_RENDER_PRESET
@@ -320,14 +333,7 @@ def sequence_main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         parser.error(f"--sequence needs distinct tasks, got {tasks}")
     if args.columns < 1:
         parser.error("--columns must be ≥ 1")
-    predictor = SubgoalPredictor.from_checkpoint(
-        args.checkpoint,
-        device="cpu",
-        sampler=args.sampler,
-        steps=args.steps,
-        precision=args.precision or INFERENCE_DEFAULTS["precision"],
-        guidance_scale=args.guidance_scale,
-    )
+    predictor = _load_predictor(args, default_precision=INFERENCE_DEFAULTS["precision"])
     vocabulary = predictor.task_vocabulary
     if vocabulary is not None and (unknown := [t for t in tasks if t not in vocabulary]):
         parser.error(f"the subgoal model was not trained on {unknown} (it knows {vocabulary})")
@@ -393,14 +399,7 @@ def main(argv: list[str] | None = None) -> int:
         return sequence_main(args, parser)
     if args.chain < 1:
         parser.error("--chain must be ≥ 1")
-    predictor = SubgoalPredictor.from_checkpoint(
-        args.checkpoint,
-        device="cpu",
-        sampler=args.sampler,
-        steps=args.steps,
-        guidance_scale=args.guidance_scale,
-        precision=args.precision or "32",
-    )
+    predictor = _load_predictor(args, default_precision="32")
     try:
         frame, episode_id = held_out_reset_frame(
             predictor, args.split, args.episode, args.cache_dir

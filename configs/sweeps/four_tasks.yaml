@@ -8,16 +8,16 @@
 #   (configs/rl/*_four_tasks.yaml: 600-step episodes, from the scripted expert's 360.5
 #   mean and 407 largest steps on the sequence; evaluation on 10 episodes every 32,768
 #   steps). 3 seeds each first (stage 0), then seeds 3 and 4 where time allows (stage 1).
-# - total_timesteps is PROVISIONAL: 300,000 is issue 26's floor ("≥ 300k env steps if the
-#   loop allows"). The budget rule is the largest common budget a single run of the
-#   slowest variant finishes in ≤ 2.5 h; its number is fixed by a timing on the study's
-#   machine before the first run and written here and into PLAN.md then.
+# - total_timesteps 491,520 (15 x 32,768) is the budget rule's answer: the largest common
+#   budget a run of the slowest variant (ppo_dreamer_shaped_four_tasks) finishes in <= 2.5 h,
+#   from its 32,768-step timing on the study's machine (55.4 env steps/s on the AMD EPYC,
+#   alone); the timing and its command are in results/four_tasks/PLAN.md.
 # - Every run comes from one commit, into its own output_root (runs/four_tasks/).
 # - Each PPO trial steps 2 envs in 2 worker processes, so on a 2-core machine one trial
 #   runs at a time. Rerun the command to continue after an interruption.
 # - Results: results/four_tasks/; full runs and checkpoints stay in runs/four_tasks/.
 study: four_tasks
-total_timesteps: 300000
+total_timesteps: 491520
 variants:
   - config: configs/rl/ppo_state_four_tasks.yaml
     seeds: [0, 1, 2]

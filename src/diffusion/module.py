@@ -22,7 +22,7 @@ from torch import nn
 from torchmetrics import MeanSquaredError, MetricCollection
 from torchmetrics.image import PeakSignalNoiseRatio, StructuralSimilarityIndexMeasure
 
-from src.diffusion.predictor import CHECKPOINT_FORMAT, CHECKPOINT_KEY
+from src.diffusion.predictor import CHECKPOINT_FORMAT, CHECKPOINT_KEY, SubgoalPredictor
 from src.diffusion.sampling import (
     SAMPLERS,
     check_prediction_target,
@@ -89,6 +89,15 @@ class SubgoalDDPM(pl.LightningModule):
     conditioned on the true task at ``eval_guidance_scale``; every
     ``image_every_n_epochs`` a current | imagined | true grid goes to TensorBoard.
 
+    ``teacher`` (a subgoal model file, ``.safetensors`` or ``.ckpt``) adds distillation
+    of the task conditioning: each training pair is also predicted toward another task
+    of the vocabulary, drawn at random, from the same kind of noisy input, and regressed
+    onto what the frozen teacher predicts for that task, weighted by ``distill_weight``.
+    The frames have a true future only for the task in progress; the teacher supplies
+    what the other tasks would look like, so a smaller student learns how the dream
+    should change with the task, not only how it looks for the task the data shows.
+    The teacher is read weights-only and is not part of the student's checkpoints.
+
     ``train_timesteps`` [low, high) limits the diffusion times trained on (and scored by
     the val/test loss). ``[T - 1, T]`` makes a one-step model: DDIM-1 (trailing spacing)
     calls the network once, at t = T − 1, where x_t is almost pure noise, so a model of
@@ -119,6 +128,8 @@ class SubgoalDDPM(pl.LightningModule):
         condition_dropout: float = 0.1,
         eval_guidance_scale: float = 1.0,
         train_timesteps: tuple[int, int] | None = None,
+        teacher: str | None = None,
+        distill_weight: float = 1.0,
     ) -> None:
         super().__init__()
         check_prediction_target(prediction_target)
@@ -156,6 +167,9 @@ class SubgoalDDPM(pl.LightningModule):
             self.register_buffer("task_lookup", net.task_ids(names), persistent=False)
         else:
             self.task_lookup = None
+        self._teacher: tuple[nn.Module, torch.Tensor] | None = None
+        if teacher is not None:
+            self._teacher = self._load_teacher(teacher, distill_weight)
 
         # [0, 1] intensities: PSNR and MSE read like image-quality numbers elsewhere.
         # PSNR is per frame then averaged (dim=(1, 2, 3)), as the sampler benchmark does.
@@ -190,17 +204,55 @@ class SubgoalDDPM(pl.LightningModule):
             ids = torch.where(draw < self.hparams.condition_dropout, self.net.null_task, ids)
         return ids
 
-    def model_step(
+    def _load_teacher(self, path: str, weight: float) -> tuple[nn.Module, torch.Tensor]:
+        """The frozen teacher network and, per student class id, the teacher's id of the
+        same task; every way the two models cannot be distilled is an error naming it."""
+        if weight <= 0:
+            raise ValueError(f"distill_weight must be > 0 with a teacher, got {weight}")
+        if self.task_lookup is None:
+            raise ValueError(
+                "distillation from a teacher teaches the task conditioning, but this "
+                "network is not task-conditioned: set model.net.init_args.task_vocabulary"
+            )
+        teacher = SubgoalPredictor.from_checkpoint(path, device="cpu", precision="32")
+        student_type = self.noise_scheduler.config.prediction_type
+        teacher_type = teacher.noise_scheduler_config.get("prediction_type")
+        problems = []
+        if (teacher.net.sample_size, teacher.net.image_channels) != (
+            self.net.sample_size,
+            self.net.image_channels,
+        ):
+            problems.append(
+                f"it dreams {teacher.net.image_channels}×{teacher.net.sample_size} px frames, "
+                f"the student {self.net.image_channels}×{self.net.sample_size}"
+            )
+        if teacher.prediction_target != self.hparams.prediction_target:
+            problems.append(
+                f"it predicts the {teacher.prediction_target}, the student the "
+                f"{self.hparams.prediction_target} (prediction_target)"
+            )
+        if teacher_type != "sample" or student_type != "sample":
+            problems.append(
+                f"both must predict the frame itself (prediction_type 'sample'), so the "
+                f"teacher's output is a target for the student's; teacher {teacher_type!r}, "
+                f"student {student_type!r}"
+            )
+        missing = sorted(set(self.net.task_vocabulary) - set(teacher.task_vocabulary or ()))
+        if missing:
+            problems.append(f"it knows no task {missing} of the student's vocabulary")
+        if problems:
+            raise ValueError(f"teacher {path} cannot teach this student: " + "; ".join(problems))
+        ids = teacher.net.task_ids(self.net.task_vocabulary)
+        return teacher.net, ids
+
+    def _noisy_target(
         self,
-        batch: tuple[torch.Tensor, ...],
-        net: nn.Module,
-        generator: torch.Generator | None = None,
-        drop_condition: bool = False,
-    ) -> torch.Tensor:
-        """MSE of ``net``'s ε (or x0, with ``prediction_type="sample"``) on one batch, at
-        diffusion times drawn uniformly from ``train_timesteps`` (default: all); the task
-        is dropped at random when training."""
-        current, future, labels = self._check_batch(batch)
+        current: torch.Tensor,
+        future: torch.Tensor,
+        generator: torch.Generator | None,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(noisy target, its diffusion times, the target, the noise) for one batch, at
+        times drawn uniformly from ``train_timesteps`` (default: all)."""
         noise = torch.randn(
             future.shape, generator=generator, device=future.device, dtype=future.dtype
         )
@@ -217,9 +269,52 @@ class SubgoalDDPM(pl.LightningModule):
         )
         target = diffusion_target(current, future, self.hparams.prediction_target)
         noisy = self.noise_scheduler.add_noise(target, noise, timesteps)
+        return noisy, timesteps, target, noise
+
+    def model_step(
+        self,
+        batch: tuple[torch.Tensor, ...],
+        net: nn.Module,
+        generator: torch.Generator | None = None,
+        drop_condition: bool = False,
+    ) -> torch.Tensor:
+        """MSE of ``net``'s ε (or x0, with ``prediction_type="sample"``) on one batch, at
+        diffusion times drawn uniformly from ``train_timesteps`` (default: all); the task
+        is dropped at random when training."""
+        current, future, labels = self._check_batch(batch)
+        noisy, timesteps, target, noise = self._noisy_target(current, future, generator)
         task = self.task_condition(labels, drop=drop_condition, generator=generator)
         prediction = net(noisy, timesteps, current, task)
         wanted = noise if self.hparams.prediction_type == "epsilon" else target
+        return F.mse_loss(prediction.float(), wanted.float())
+
+    def distillation_step(
+        self, batch: tuple[torch.Tensor, ...], generator: torch.Generator | None = None
+    ) -> torch.Tensor | None:
+        """MSE between the student's and the teacher's predictions toward another task
+        than each pair's own (uniform over the rest of the vocabulary), from the same
+        noisy input; None when no pair of the batch has a task."""
+        if self._teacher is None:
+            raise RuntimeError("distillation_step needs a teacher (model.teacher)")
+        teacher, teacher_ids = self._teacher
+        current, future, labels = self._check_batch(batch)
+        task = self.task_condition(labels)
+        if task is None:
+            return None
+        has_task = task != self.net.null_task
+        if not has_task.any():
+            return None
+        current, future, task = current[has_task], future[has_task], task[has_task]
+        size = len(self.net.task_vocabulary)
+        if size < 2:
+            raise ValueError("distillation needs a task vocabulary of at least 2 tasks")
+        shift = torch.randint(1, size, task.shape, generator=generator, device=task.device)
+        other = (task + shift) % size
+        noisy, timesteps, _, _ = self._noisy_target(current, future, generator)
+        teacher.to(current.device)
+        with torch.no_grad():
+            wanted = teacher(noisy, timesteps, current, teacher_ids.to(task.device)[other])
+        prediction = self.net(noisy, timesteps, current, other)
         return F.mse_loss(prediction.float(), wanted.float())
 
     def _check_batch(
@@ -244,14 +339,21 @@ class SubgoalDDPM(pl.LightningModule):
     # -- training ----------------------------------------------------------------------
 
     def training_step(self, batch: tuple[torch.Tensor, ...], batch_idx: int):
+        batch_size = batch[0].shape[0]
         loss = self.model_step(batch, self.net, drop_condition=True)
+        if self._teacher is not None:
+            distill = self.distillation_step(batch)
+            if distill is not None:
+                self.log("train/loss_data", loss, batch_size=batch_size)
+                self.log("train/loss_distill", distill, batch_size=batch_size)
+                loss = loss + self.hparams.distill_weight * distill
         if not torch.isfinite(loss):
             raise FloatingPointError(
                 f"training loss is {loss.item()} at epoch {self.current_epoch}, step "
                 f"{self.global_step}: check the frames for NaN/inf, lower the learning "
                 f"rate, or train in bf16-mixed / 32 rather than 16-mixed"
             )
-        self.log("train/loss", loss, prog_bar=True, batch_size=batch[0].shape[0])
+        self.log("train/loss", loss, prog_bar=True, batch_size=batch_size)
         return loss
 
     def optimizer_step(self, *args: Any, **kwargs: Any) -> None:

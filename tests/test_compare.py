@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -13,6 +15,7 @@ from src.cli import main as cli_main
 from src.rl.compare import RUN_CSV_COLUMNS, main
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV
 
+REPO = Path(__file__).resolve().parents[1]
 STEPS = [1000, 2000, 3000, 4000]
 # variant -> seed -> success at env steps 1000, 2000, …; slow seed 1 stopped at 3000, so
 # every figure is taken over 1000–3000.
@@ -217,6 +220,12 @@ USER_ERRORS = {
         "empty",
         A_DIRECTORY,
         ["--threshold", "4", "--metric", "rollout_success_rate"],
+    ),
+    # A success rate's default 0.9 is no number of tasks: the sparse return needs one.
+    "--metric sparse_return needs --threshold: a number of tasks completed": (
+        "empty",
+        A_DIRECTORY,
+        ["--metric", "sparse_return"],
     ),
     "--threshold 0: tasks completed per episode, above 0": (
         "empty",
@@ -456,7 +465,12 @@ def test_tasks_completed_is_a_metric_with_a_threshold_above_1(tmp_path, capsys):
     assert (shaped["threshold"], shaped["reached"], baseline["reached"]) == ("4.0", "3/4", "0/2")
     assert float(shaped["steps_to_threshold_iqm"]) == 3500
     assert float(shaped["steps_to_threshold_mean"]) == 3250
-    assert float(shaped["final_success_iqm"]) == 4 and float(shaped["final_success_mean"]) == 3.25
+    # The final value's columns name the metric: tasks, not a success rate.
+    final = [key for key in shaped if key.startswith("final_")]
+    assert final == [f"final_sparse_return_{part}" for part in ("iqm", "low", "high", "mean")]
+    assert float(shaped["final_sparse_return_iqm"]) == 4
+    assert float(shaped["final_sparse_return_mean"]) == 3.25
+    assert not any("success" in key for key in shaped)
     # AUCs 8/3, 10/3, 5/3, 1/6 against 1.42, 1.0: 6 of 8 pairs.
     assert float(shaped["p_improvement_vs_ppo_state_four_tasks"]) == pytest.approx(6 / 8)
 
@@ -505,3 +519,10 @@ def test_tasks_completed_is_a_metric_with_a_threshold_above_1(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("error: --threshold 4: a success rate") and "Traceback" not in err
     assert "--metric sparse_return" in err
+
+
+def test_importing_compare_does_not_import_torch():
+    # Comparing curves needs no torch; its fingerprint and TensorBoard-export modules
+    # (which import it) are imported where compare uses them.
+    code = "import src.rl.compare, sys; assert 'torch' not in sys.modules, 'torch imported'"
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=120)

@@ -77,6 +77,36 @@ def test_plan_gives_each_trial_its_rl_command_and_what_it_owes(tmp_path):
     ]
 
 
+def test_an_overrides_string_reaches_the_rl_config_as_the_string_its_yaml_wrote(tmp_path):
+    # A string the sweep YAML quotes ("1e-4", "32") stays a string: a str key (device)
+    # gets it as written, not the float 0.0001 written back as "0.0001". Unquoted, 1e-4
+    # is a float; a float key reads a quoted number as its number.
+    sweep_yaml = tmp_path / "sweep.yaml"
+    extra = '  device: "1e-4"\n  variant: "32"\n  ppo.learning_rate: "3e-4"\n'
+    extra += "  ppo.gamma: 1e-2\n"
+    smoke = SMOKE.read_text()
+    assert smoke.count("\noverrides:\n") == 1
+    sweep_yaml.write_text(smoke.replace("\noverrides:\n", "\noverrides:\n" + extra))
+    config, dumped, _ = sweep.parse(["--config", str(sweep_yaml)])
+    overrides = {
+        "device": "1e-4",
+        "variant": "32",
+        "ppo.learning_rate": "3e-4",
+        "ppo.gamma": 0.01,
+    }
+    assert {key: config.overrides[key] for key in overrides} == overrides
+    # sweep.yaml, which replicate reads back, holds the same values.
+    again = sweep_yaml.with_name("dumped.yaml")
+    again.write_text(dumped)
+    assert sweep.parse(["--config", str(again)])[0].overrides == config.overrides
+
+    argv, variant = sweep.trial_options(config, config.variants[0], 0)
+    rl_config = sweep.parse_config(argv)[0]
+    assert (variant, rl_config.variant, rl_config.device) == ("32", "32", "1e-4")
+    assert rl_config.ppo.learning_rate == 3e-4 and rl_config.ppo.gamma == 0.01
+    assert rl_config.env.vec_env == "dummy"
+
+
 def test_plan_runs_stage_by_stage_and_every_variants_first_seed_before_any_second(tmp_path):
     # A sweep cut short must leave as many seeds of each variant of a stage, not all of
     # the first; and no trial of a later stage before every one of an earlier stage.
@@ -107,6 +137,9 @@ def test_plan_runs_stage_by_stage_and_every_variants_first_seed_before_any_secon
         (["--cpus_per_trial", "1000"], "cpus_per_trial must be in"),
         (["--resources_per_trial", '{"dreamer_test": 1}'], "resources_per_trial needs --address"),
         (["--metric", "success"], "metric 'success': expected one of"),
+        # A success rate's 0.9 is no number of tasks: refused before training, not after.
+        (["--metric", "sparse_return"], "metric sparse_return needs threshold: a number"),
+        (["--threshold", "4"], "threshold 4: a success rate, in (0, 1]"),
         (
             ["--resources_per_trial", '{"CPU": 1}', "--address", "127.0.0.1:1"],
             "custom resources only",

@@ -9,11 +9,12 @@ earliest last evaluation of all runs, so a seed that trained longer does not loo
 for it. Per run:
 
 - ``auc``: mean success over the budget (trapezoids between evaluations ÷ its length);
-- ``final_success``: success at the end of the budget;
+- ``final_success``: success at the end of the budget (``final_sparse_return`` with
+  ``--metric sparse_return``, below);
 - ``steps_to_threshold``: the first evaluated step within the budget with success ≥ the
-  threshold (``--threshold``, 0.9 unless given). A run that never gets there is
-  **censored at the budget**: it counts as the budget itself, so a variant's figure is
-  then a lower bound, and ``reached`` says how many of its runs did get there.
+  threshold (``--threshold``; for a success rate 0.9 unless given). A run that never gets
+  there is **censored at the budget**: it counts as the budget itself, so a variant's
+  figure is then a lower bound, and ``reached`` says how many of its runs did get there.
 
 Success is the evaluations' (``--metric success_rate``, the default: the kitchen's
 success test on the evaluation episodes, with the config's ``eval.deterministic``
@@ -23,10 +24,15 @@ sampled actions the agent trains with; lagging, since 100 episodes span up to 28
 Both are rates, in [0, 1], and so is the threshold. ``--metric sparse_return`` takes the
 figures over the evaluations' mean sparse return instead: the kitchen's sparse reward pays
 1 for each task when it is done, so it is the tasks completed per evaluation episode, 0 to
-the number of tasks (0–4 in the four-task study: ``--threshold 4``, all four done); the
-figures are then in tasks (the AUC the mean tasks completed over the budget), and so are
-the figure's axis and the tables' words, though ``summary.csv`` keeps its column names
-(``final_success_iqm`` is then the final sparse return).
+the number of tasks (0–4 in the four-task study: ``--threshold 4``, all four done). Its
+threshold is then a number of tasks, which no default fits (a rate's 0.9 would be less
+than one task per episode): ``--threshold`` must be given. The figures are then in tasks
+(the AUC the mean tasks completed over the budget), and so are the figure's axis, the
+tables' words and the final value's columns in ``summary.csv``:
+``final_sparse_return_iqm`` (``_low``, ``_high``, ``_mean``) where a success rate's are
+``final_success_iqm`` and so on (both rates keep that name, as every committed
+``summary.csv`` has it); ``auc_*`` and ``steps_to_threshold_*`` are named alike for every
+metric.
 
 Per variant each figure is given as the interquartile mean (IQM) with a 95 %
 stratified-bootstrap interval, beside the plain mean, and the probability of improvement
@@ -66,23 +72,23 @@ import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from jsonargparse import ArgumentParser
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
-from src.rl.fingerprint import (
-    RunFingerprints,
-    describe_variant,
-    differing_parts,
-    fingerprint_path,
-    read_fingerprints,
-    write_fingerprints,
-)
-from src.rl.tensorboard_export import EVENT_FILE, TENSORBOARD_DIR, RunScalars, write_tensorboard
 from src.utils.io import atomic_path
 from src.utils.report import format_table
+
+# src.rl.fingerprint (through src.utils.precision) and src.rl.tensorboard_export (through
+# torch.utils.tensorboard) import torch, which reading curves does not need: they are
+# imported where they are used, so that importing this module (the sweep's planning,
+# scripts that want its constants) does not pay for torch.
+if TYPE_CHECKING:
+    from src.rl.fingerprint import RunFingerprints
+    from src.rl.tensorboard_export import RunScalars
 
 # TensorBoard tag of each per-run CSV column (compare reads runs that predate the CSV).
 TAGS = {
@@ -108,16 +114,50 @@ SUCCESS_METRICS = {
     SPARSE_RETURN: "tasks completed per evaluation episode (sparse return)",
 }
 RATE_METRICS = ("success_rate", ROLLOUT_SUCCESS)
+# steps_to_threshold's threshold for a success rate when none is given; the sparse return
+# has none (a number of tasks is the study's choice).
+RATE_THRESHOLD = 0.9
 FLOAT32_TOLERANCE = 1e-6
 SEED_DIR = re.compile(r"seed\d+")
 RUN_CSV = re.compile(r"seed\d+\.csv")
-METRICS = ("steps_to_threshold", "auc", "final_success")
+# The per-run figures (run_scores' keys); summary.csv holds <name>_iqm, _low, _high and
+# _mean of each, the name of "final" being final_column(metric).
+FIGURES = ("steps_to_threshold", "auc", "final")
 PER_RUN_TABLE = "per_run.md"
 
 
 def metric_noun(metric: str) -> str:
     """What the tables call the metric's values: "success" for a success rate."""
     return "success" if metric in RATE_METRICS else metric.replace("_", " ")
+
+
+def final_column(metric: str) -> str:
+    """summary.csv's name of the final value: ``final_success`` for a success rate,
+    ``final_sparse_return`` for the sparse return."""
+    return "final_" + metric_noun(metric).replace(" ", "_")
+
+
+def check_threshold(metric: str, threshold: float | None, option: str = "--threshold") -> float:
+    """The threshold of steps_to_threshold for ``metric``: a success rate's is in (0, 1],
+    0.9 unless given; the sparse return's a number of tasks above 0, with no default.
+    ``ValueError`` naming ``option`` otherwise."""
+    if threshold is None:
+        if metric in RATE_METRICS:
+            return RATE_THRESHOLD
+        metric_option = option.replace("threshold", "metric")  # --metric, or metric
+        raise ValueError(
+            f"{metric_option} {metric} needs {option}: a number of tasks completed per "
+            "evaluation episode (such as 4, all four of the four-task study); a success "
+            f"rate's default {RATE_THRESHOLD:g} would be less than one task per episode"
+        )
+    if metric in RATE_METRICS and not 0 < threshold <= 1:
+        raise ValueError(
+            f"{option} {threshold:g}: a success rate, in (0, 1], for --metric {metric} "
+            f"(a number of tasks completed, such as 4, is a threshold for --metric {SPARSE_RETURN})"
+        )
+    if metric not in RATE_METRICS and not 0 < threshold < math.inf:
+        raise ValueError(f"{option} {threshold:g}: tasks completed per episode, above 0")
+    return threshold
 
 
 @dataclass
@@ -173,6 +213,8 @@ def find_runs(paths: list[Path]) -> list[tuple[str, str, Path]]:
     compare's own TensorBoard export of a run holds the evaluations of its per-run CSV:
     it is read only where that CSV is not among the runs (the export given alone), so a
     study's folder (``runs/`` beside ``tensorboard/``) compares as its CSVs."""
+    from src.rl.tensorboard_export import EVENT_FILE
+
     sources: dict[Path, Path] = {}  # run directory or CSV → the file to read
     exports: dict[Path, Path] = {}
     for path in paths:
@@ -324,7 +366,7 @@ def run_scores(runs: list[Run], threshold: float, budget: tuple[float, float]) -
         "steps_to_threshold": np.where(np.isnan(reach), end, reach),
         "reached": int(np.sum(~np.isnan(reach))),
         "auc": np.array([run.auc(start, end) for run in runs]),
-        "final_success": np.array([float(run.success_at(end)) for run in runs]),
+        "final": np.array([float(run.success_at(end)) for run in runs]),
     }
 
 
@@ -337,6 +379,8 @@ def summarise(
     reps: int,
     seed: int = 0,
 ) -> dict:
+    from src.rl.fingerprint import describe_variant
+
     scores = run_scores(runs, threshold, budget)
     row: dict = {
         "variant": variant,
@@ -346,15 +390,16 @@ def summarise(
         "threshold": threshold,
         "reached": f"{scores['reached']}/{len(runs)}",
     }
-    for metric in METRICS:
-        values = scores[metric]
+    for figure in FIGURES:
+        values = scores[figure]
+        column = final_column(runs[0].metric) if figure == "final" else figure
         point, (low, high) = _interval_estimates(values[:, None], _iqm, reps, seed)
         row.update(
             {
-                f"{metric}_iqm": float(point[0]),
-                f"{metric}_low": float(low[0]),
-                f"{metric}_high": float(high[0]),
-                f"{metric}_mean": float(values.mean()),
+                f"{column}_iqm": float(point[0]),
+                f"{column}_low": float(low[0]),
+                f"{column}_high": float(high[0]),
+                f"{column}_mean": float(values.mean()),
             }
         )
     if baseline is not None:
@@ -530,7 +575,7 @@ def write_tables(
         writer.writerows({key: _round(value) for key, value in row.items()} for row in rows)
 
     threshold, budget = rows[0]["threshold"], rows[0]["budget_steps"]
-    noun = metric_noun(metric)
+    noun, final = metric_noun(metric), final_column(metric)
     readable = []
     for row in rows:
         cells = {
@@ -543,8 +588,8 @@ def write_tables(
             "mean": f"{row['steps_to_threshold_mean']:.0f}",
             "AUC, IQM [95% CI]": _with_interval(row, "auc", ".3f"),
             "AUC mean": f"{row['auc_mean']:.3f}",
-            f"final {noun}, IQM [95% CI]": _with_interval(row, "final_success", ".2f"),
-            "final mean": f"{row['final_success_mean']:.2f}",
+            f"final {noun}, IQM [95% CI]": _with_interval(row, final, ".2f"),
+            "final mean": f"{row[final + '_mean']:.2f}",
             "s per 100k": row["wall_clock_s_per_100k"],
             "fingerprint": row["fingerprint"],
         }
@@ -581,7 +626,7 @@ def write_run_table(
                     "run": run.name,
                     f"first ≥ {threshold:g}": "never" if math.isnan(reached) else f"{reached:.0f}",
                     "AUC": f"{scores['auc'][index]:.3f}",
-                    f"final {noun}": f"{scores['final_success'][index]:.2f}",
+                    f"final {noun}": f"{scores['final'][index]:.2f}",
                     f"max {noun}": f"{np.nanmax(run.success):.2f}",
                     "last step": f"{run.steps[-1]}",
                     "wall-clock s": f"{run.evaluations['wall_clock_s'][-1]:.0f}",
@@ -600,6 +645,8 @@ def write_run_table(
 def write_run_csv(run: Run, path: Path) -> None:
     """The run's evaluations at ``path``, and its fingerprint beside them (none left
     there when the run records none)."""
+    from src.rl.fingerprint import fingerprint_path, write_fingerprints
+
     with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=RUN_CSV_COLUMNS)
         writer.writeheader()
@@ -619,6 +666,8 @@ def write_run_csv(run: Run, path: Path) -> None:
 def print_fingerprints(variants: dict[str, list[Run]]) -> None:
     """Each run's fingerprints; for a variant that mixes them, what differs from the
     first."""
+    from src.rl.fingerprint import differing_parts
+
     print("\nfingerprints (what decided each run's learning):")
     for variant, runs in variants.items():
         for run in runs:
@@ -637,6 +686,8 @@ def tensorboard_run(run: Run) -> RunScalars:
     column under the tag training logs it with, its variant and its seed (from its name
     ``seed<k>``) as hparams. Values as its per-run CSV holds them, so the export is the
     same whether compare read the run's directory or its CSV."""
+    from src.rl.tensorboard_export import RunScalars
+
     hyperparameters: dict[str, str | int] = {"variant": run.variant}
     if SEED_DIR.fullmatch(run.name):
         hyperparameters["seed"] = int(run.name.removeprefix("seed"))
@@ -662,7 +713,7 @@ def run_csv_path(out: Path, variant: str, name: str) -> Path:
 def compare(
     paths: list[Path],
     out: Path,
-    threshold: float = 0.9,
+    threshold: float | None = None,
     baseline: str = "ppo_state",
     reps: int = 2000,
     metric: str = "success_rate",
@@ -670,18 +721,16 @@ def compare(
     strict: bool = False,
 ) -> list[Path]:
     """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
-    there is nothing to compare, a run lacks ``metric`` or a setting is out of range.
-    ``write_runs`` False leaves the per-run CSVs and their TensorBoard export out (a
-    second comparison of runs whose CSVs are written already)."""
+    there is nothing to compare, a run lacks ``metric`` or a setting is out of range
+    (``threshold`` None: a success rate's default, none for the sparse return:
+    :func:`check_threshold`). ``write_runs`` False leaves the per-run CSVs and their
+    TensorBoard export out (a second comparison of runs whose CSVs are written already)."""
+    from src.rl.fingerprint import describe_variant, fingerprint_path, read_fingerprints
+    from src.rl.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
+
     if metric not in SUCCESS_METRICS:
         raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
-    if metric in RATE_METRICS and not 0 < threshold <= 1:
-        raise ValueError(
-            f"--threshold {threshold:g}: a success rate, in (0, 1], for --metric {metric} "
-            f"(a number of tasks completed, such as 4, is a threshold for --metric {SPARSE_RETURN})"
-        )
-    if metric not in RATE_METRICS and not 0 < threshold < math.inf:
-        raise ValueError(f"--threshold {threshold:g}: tasks completed per episode, above 0")
+    threshold = check_threshold(metric, threshold)
     if reps < 1:
         raise ValueError(f"--reps {reps}: at least 1 bootstrap resample")
     if out.exists() and not out.is_dir():
@@ -750,6 +799,8 @@ def compare(
 
 
 def main(argv: list[str] | None = None) -> int:
+    from src.rl.tensorboard_export import TENSORBOARD_DIR
+
     parser = ArgumentParser(
         prog="python -m src.cli compare",
         description="Learning curves and a summary table of runs at a common step budget.",
@@ -760,10 +811,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument(
         "--threshold",
-        type=float,
-        default=0.9,
-        help="for steps to threshold: a success rate in (0, 1], or with --metric "
-        "sparse_return a number of tasks completed (4: all four of the four-task study)",
+        type=float | None,
+        default=None,
+        help="for steps to threshold: a success rate in (0, 1] (0.9 unless given), or "
+        "with --metric sparse_return a number of tasks completed, which it needs (4: all "
+        "four of the four-task study)",
     )
     parser.add_argument(
         "--baseline", type=str, default="ppo_state", help="variant for P(improvement)"

@@ -68,6 +68,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Callable
@@ -76,7 +77,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentParser
+import yaml
+from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentParser, set_dumper
 
 from src.rl.checkpoints import load_latest_checkpoint
 from src.rl.config import parse_config
@@ -93,14 +95,43 @@ from src.utils.io import atomic_path
 from src.utils.report import format_table
 
 TRIAL_LOG = "rl.log"
-# The threshold of the success-rate comparisons when the headline metric is not a rate.
-SUCCESS_RATE_THRESHOLD = 0.9
 # In <results_dir>/<study>/: "<variant>/seed<k> <commit>" for every finished run.
 COMMITS = "commit.txt"
 # rl options that the sweep sets for each trial.
 TRIAL_KEYS = ("config", "seed", "total_timesteps", "output_dir", "resume", "progress_bar")
 # The key of a trial's reported result that carries its run's results (run_results).
 RESULTS_KEY = "run_results"
+# An override's value, as its YAML wrote it. Not Any: jsonargparse reads a str under Any
+# as YAML again, so a quoted "32" or "1e-4" would reach the rl command as a number; in a
+# union a str stays a str, and numbers, bools, lists, mappings and null keep their types.
+OverrideValue = str | bool | int | float | list | dict | None
+# The format sweep.yaml is dumped in (_dump_sweep_yaml).
+SWEEP_YAML_FORMAT = "sweep_yaml"
+
+
+class _SweepYamlDumper(yaml.SafeDumper):
+    """PyYAML's safe dumper that also quotes a string such as "1e-4": a float to
+    jsonargparse's loader, which reads sweep.yaml back (replicate), though a string to
+    PyYAML's own resolver (YAML 1.1 wants a dot), so jsonargparse's dump leaves it bare."""
+
+
+_SweepYamlDumper.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _dump_sweep_yaml(data: Any) -> str:
+    """jsonargparse's YAML dump (its keyword arguments), strings quoted as they must be
+    for its loader to read them back as strings."""
+    return yaml.dump(
+        data,
+        Dumper=_SweepYamlDumper,
+        default_flow_style=False,
+        allow_unicode=True,
+        sort_keys=False,
+    )
 
 
 @dataclass
@@ -110,7 +141,7 @@ class VariantSpec:
     config: str
     seeds: list[int]
     # rl options for this variant only, by dotted key: {"env.n_envs": 2}.
-    overrides: dict[str, Any] = field(default_factory=dict)
+    overrides: dict[str, OverrideValue] = field(default_factory=dict)
     # Trials of stage 0 run before any of stage 1, and so on: a study says which of its
     # questions must be answered first (the main comparison before costly extras).
     stage: int = 0
@@ -122,7 +153,7 @@ class SweepConfig:
     variants: list[VariantSpec]
     total_timesteps: int
     # rl options for every trial, by dotted key (a variant's own overrides win).
-    overrides: dict[str, Any] = field(default_factory=dict)
+    overrides: dict[str, OverrideValue] = field(default_factory=dict)
     # Ray CPUs each trial holds: with n cores, n / cpus_per_trial trials run at once.
     cpus_per_trial: float = 1.0
     # Custom Ray resources each trial holds besides its CPUs, e.g. {"kitchen_host": 1}:
@@ -135,9 +166,10 @@ class SweepConfig:
     # comparison lands in <results_dir>/<study>/; sparse_return for the four tasks (tasks
     # completed per evaluation episode), whose threshold is then a number of tasks. The
     # success rates are compared too, each in a folder of its own, at threshold 0.9 when
-    # the headline's threshold is not a rate.
+    # the headline's threshold is not a rate. ``threshold``: a success rate's is 0.9
+    # unless given; sparse_return needs one (compare's check_threshold).
     metric: str = "success_rate"
-    threshold: float = 0.9
+    threshold: float | None = None
     baseline: str = "ppo_state"
     bootstrap_reps: int = 2000
     # Ray Tune's storage_path, its own experiment state and trial logs: a local path
@@ -197,7 +229,10 @@ def build_parser() -> ArgumentParser:
 
 def _option(key: str, value: Any) -> list[str]:
     # jsonargparse reads each value as YAML, and JSON is YAML: lists, bools and numbers
-    # arrive typed; strings go as they are.
+    # arrive typed. Strings go as they are: a key typed str (or a union with str, or a
+    # Literal) takes the text as it is, "32" and "1e-4" included, where a JSON-quoted
+    # '"32"' would keep its quotes; a key of a dict[str, Any] (env.kwargs.*) reads it as
+    # YAML, as it does a config file's "32" (no text reaches it as the string "32").
     return [f"--{key}", value if isinstance(value, str) else json.dumps(value)]
 
 
@@ -413,7 +448,8 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
         if trial.source != committed_run_csv(config, trial.variant, trial.seed):
             store_run_results(config, trial, run_results(trial.run_dir))
     sources = [trial.source for trial in finished]
-    rate_threshold = config.threshold if config.metric in RATE_METRICS else SUCCESS_RATE_THRESHOLD
+    # None: compare's default for a success rate.
+    rate_threshold = config.threshold if config.metric in RATE_METRICS else None
     with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
         written = compare(
             sources,
@@ -574,7 +610,8 @@ def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
     namespace.pop("config", None)
     options = {key: namespace.pop(key) for key in ("address", "status", "allow_mixed")}
     config = SweepConfig(**vars(parser.instantiate(namespace)))
-    return config, parser.dump(namespace), options
+    set_dumper(SWEEP_YAML_FORMAT, _dump_sweep_yaml)
+    return config, parser.dump(namespace, format=SWEEP_YAML_FORMAT), options
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -591,12 +628,14 @@ def main(argv: list[str] | None = None) -> int:
                     f"resources_per_trial: {key}: {amount:g}: custom resources only (CPUs "
                     "are cpus_per_trial), each a positive amount"
                 )
-        from src.rl.compare import SUCCESS_METRICS
+        from src.rl.compare import SUCCESS_METRICS, check_threshold
 
         if config.metric not in SUCCESS_METRICS:
             raise ValueError(
                 f"metric {config.metric!r}: expected one of {', '.join(SUCCESS_METRICS)}"
             )
+        # compare would refuse it only after the trials, in write_results.
+        check_threshold(config.metric, config.threshold, option="threshold")
         if config.resources_per_trial and address is None:
             raise ValueError(
                 "resources_per_trial needs --address: the local Ray that the sweep starts "

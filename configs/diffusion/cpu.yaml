@@ -18,7 +18,9 @@
 # - A fixed budget of optimizer steps (max_steps 3,000 ≈ 5 epochs of the ≈9,400
 #   training pairs of dreamer/kitchen-expert-v1), so two runs compare at the same
 #   budget whatever else the machine is doing; max_time 1 h 45 is only a safety stop.
-#   To train longer, resume with --ckpt_path last and a larger --trainer.max_steps.
+#   To train longer, resume with --ckpt_path last and a larger --trainer.max_steps
+#   (and --trainer.max_time null, or a larger one: a resumed run's clock starts at the
+#   training time its checkpoint has already spent).
 # - Task-conditioned: the task in progress at I_t enters as a class embedding, dropped
 #   to the null task for 10 % of the pairs (classifier-free guidance), so the same
 #   weights also dream without a task. The unconditioned run of the same budget, to

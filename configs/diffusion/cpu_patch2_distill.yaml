@@ -16,8 +16,9 @@
 # - from the 6,190-step cpu_patch2 checkpoint (val PSNR 29.21 dB), 1,238 more optimizer
 #   steps (2 epochs): to step 7,428. The model scored is the last checkpoint, fixed in
 #   advance, not the one of the best val PSNR (which cannot see the task direction);
-# - no time limit: cpu.yaml's max_time counts from the first step of the run resumed,
-#   so it would stop this one after 1 h 45 of cpu_patch2's own training;
+# - no time limit: cpu.yaml's max_time counts the training time the resumed checkpoint
+#   has already spent, so it would stop this run after 1 h 45 of cpu_patch2's training
+#   and its own together;
 # - its own run directory.
 trainer:
   max_steps: 7428

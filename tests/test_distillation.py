@@ -131,6 +131,8 @@ def test_a_teacher_that_cannot_teach_the_student_is_refused_with_the_reason(tmp_
         _student(_teacher(tmp_path, vocabulary=["kettle", "microwave"]))
     with pytest.raises(ValueError, match="not task-conditioned"):
         _student(_teacher(tmp_path), net=ConditionalUNet(**TINY_NET))
+    with pytest.raises(ValueError, match="has one task only"):
+        _student(_teacher(tmp_path), net=ConditionalUNet(**TINY_NET, task_vocabulary=["kettle"]))
     with pytest.raises(ValueError, match="distill_weight must be > 0"):
         _student(_teacher(tmp_path), distill_weight=0.0)
     with pytest.raises(FileNotFoundError, match="no subgoal model"):

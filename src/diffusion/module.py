@@ -214,6 +214,11 @@ class SubgoalDDPM(pl.LightningModule):
                 "distillation from a teacher teaches the task conditioning, but this "
                 "network is not task-conditioned: set model.net.init_args.task_vocabulary"
             )
+        if len(self.net.task_vocabulary) < 2:
+            raise ValueError(
+                "distillation teaches the dreams toward the other tasks, but the student's "
+                f"task_vocabulary has one task only ({self.net.task_vocabulary})"
+            )
         teacher = SubgoalPredictor.from_checkpoint(path, device="cpu", precision="32")
         student_type = self.noise_scheduler.config.prediction_type
         teacher_type = teacher.noise_scheduler_config.get("prediction_type")
@@ -306,8 +311,6 @@ class SubgoalDDPM(pl.LightningModule):
             return None
         current, future, task = current[has_task], future[has_task], task[has_task]
         size = len(self.net.task_vocabulary)
-        if size < 2:
-            raise ValueError("distillation needs a task vocabulary of at least 2 tasks")
         shift = torch.randint(1, size, task.shape, generator=generator, device=task.device)
         other = (task + shift) % size
         noisy, timesteps, _, _ = self._noisy_target(current, future, generator)

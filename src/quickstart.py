@@ -60,6 +60,7 @@ def subgoal_model(env_kwargs: dict[str, Any]):
     from src.envs.dreamer_kitchen import (
         DEFAULT_GUIDANCE_SCALE,
         DEFAULT_PRECISION,
+        DEFAULT_RUNTIME,
         DEFAULT_SAMPLER,
         DEFAULT_SAMPLER_STEPS,
         load_subgoal_predictor,
@@ -72,6 +73,7 @@ def subgoal_model(env_kwargs: dict[str, Any]):
         env_kwargs.get("sampler_steps", DEFAULT_SAMPLER_STEPS),
         env_kwargs.get("sampler_precision", DEFAULT_PRECISION),
         env_kwargs.get("guidance_scale", DEFAULT_GUIDANCE_SCALE),
+        env_kwargs.get("sampler_runtime", DEFAULT_RUNTIME),
     )
 
 

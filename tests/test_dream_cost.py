@@ -83,6 +83,7 @@ def test_bench_sampler_defaults_are_the_envs_inference_defaults():
     )
     assert args.precision == INFERENCE_DEFAULTS["precision"]
     assert args.guidance_scale == INFERENCE_DEFAULTS["guidance_scale"]
+    assert args.runtime == INFERENCE_DEFAULTS["runtime"]
 
 
 def test_bench_sampler_compares_models_on_the_same_pairs(tmp_path, capsys):

@@ -6,11 +6,13 @@ batch-1 forward (``torch.utils.flop_counter``), the parameters, and the millisec
 one forward at batch 1 on ``--threads`` torch threads, timed in interleaved rounds in
 this one process (so a busy neighbour slows every row alike). With ``--checkpoint``,
 trained models join as rows too, timed through ``SubgoalPredictor.predict`` with the
-env's sampler (the whole dream: uint8 in, uint8 out).
+env's sampler (the whole dream: uint8 in, uint8 out). ``--runtime torch onnx`` times
+every row once per runtime of the network (PyTorch eager, ONNX Runtime).
 
-A table, then one JSON line: ``{"rows": [{"net", "gflops", "params_m", "ms",
-"gflops_ratio", "speedup"}, ...], "threads", "cpu"}``; the ratios are the shipped
-network's over the row's (higher is cheaper), measured in the same run.
+A table, then one JSON line: ``{"rows": [{"net", "runtime", "gflops", "params_m", "ms",
+"gflops_ratio", "speedup"}, ...], "threads", "cpu"}``; the ratios are the first row's
+(the shipped network, first runtime) over the row's (higher is cheaper), measured in
+the same run.
 """
 
 from __future__ import annotations
@@ -21,12 +23,18 @@ from typing import Any
 import torch
 
 from src.diffusion.cost import dream_gflop, forward_gflop, interleaved_ms, predict_call
-from src.diffusion.predictor import INFERENCE_DEFAULTS, SHIPPED_CHECKPOINT, SubgoalPredictor
+from src.diffusion.onnx_runtime import OnnxNet
+from src.diffusion.predictor import (
+    INFERENCE_DEFAULTS,
+    RUNTIMES,
+    SHIPPED_CHECKPOINT,
+    SubgoalPredictor,
+)
 from src.diffusion.unet import ConditionalUNet
 from src.utils.precision import cpu_description
 from src.utils.report import emit_report
 
-COLUMNS = ("net", "gflops", "params_m", "ms", "gflops_ratio", "speedup")
+COLUMNS = ("net", "runtime", "gflops", "params_m", "ms", "gflops_ratio", "speedup")
 NO_LEVEL_ATTENTION = {"down_block_types": ["DownBlock2D"] * 3, "up_block_types": ["UpBlock2D"] * 3}
 # The options issue 27 named, each alone and combined: a space-to-depth stem (the UNet
 # works at half the frame size inside), fewer channels, no attention at the levels.
@@ -43,6 +51,13 @@ CANDIDATES: dict[str, dict[str, Any]] = {
         "patch_size": 2, "block_out_channels": [32, 64, 80], "norm_num_groups": 16,
         "attention_head_dim": 10,
     },
+    # Smaller students for a distilled dream (the patch-2 network at a quarter of its
+    # FLOPs again): fewer channels, or a 4×4 fold (16, 8 and 4 px inside).
+    "patch 2, mid attention only, channels (16, 32, 48)": {
+        "patch_size": 2, **NO_LEVEL_ATTENTION, "block_out_channels": [16, 32, 48],
+        "norm_num_groups": 16, "attention_head_dim": 6,
+    },
+    "patch 4, mid attention only": {"patch_size": 4, **NO_LEVEL_ATTENTION},
 }  # fmt: skip
 
 
@@ -58,6 +73,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--rounds", type=int, default=20, help="timed rounds (median)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (the env's: 1)")
+    parser.add_argument(
+        "--runtime",
+        nargs="+",
+        choices=[runtime for runtime in RUNTIMES if runtime != "auto"],
+        default=["torch"],
+        help="what runs each network, one row each: torch (eager) and/or onnx (ONNX Runtime)",
+    )
     return parser
 
 
@@ -78,42 +100,55 @@ def main(argv: list[str]) -> int:
     nets = candidate_nets(shipped.net)
     rows: list[dict[str, Any]] = []
     runs = {}
-    for name, net in nets.items():
-        size, channels = net.sample_size, net.image_channels
-        frame = torch.zeros(1, channels, size, size)
-        task = None if net.task_vocabulary is None else torch.zeros(1, dtype=torch.long)
+    for runtime in args.runtime:
+        for name, net in nets.items():
+            size, channels = net.sample_size, net.image_channels
+            frame = torch.zeros(1, channels, size, size)
+            task = None if net.task_vocabulary is None else torch.zeros(1, dtype=torch.long)
+            call = OnnxNet(net) if runtime == "onnx" else net
 
-        def forward(net=net, frame=frame, task=task):
-            with torch.inference_mode():
-                net(frame, torch.tensor([999]), frame, task)
+            def forward(call=call, frame=frame, task=task):
+                with torch.inference_mode():
+                    call(frame, torch.tensor([999]), frame, task)
 
-        runs[name] = forward
-        rows.append(
-            {
-                "net": name,
-                "gflops": forward_gflop(net),
-                "params_m": sum(p.numel() for p in net.parameters()) / 1e6,
-            }
-        )
-    sampler = (INFERENCE_DEFAULTS["sampler"], INFERENCE_DEFAULTS["steps"])
-    for path in args.checkpoint:
-        predictor = SubgoalPredictor.from_checkpoint(
-            path, device="cpu", sampler=sampler[0], steps=sampler[1], precision="32"
-        )
-        name = f"{path} ({sampler[0]}-{sampler[1]} dream)"
-        runs[name] = predict_call(predictor)
-        rows.append(
-            {
-                "net": name,
-                "gflops": dream_gflop(predictor),
-                "params_m": sum(p.numel() for p in predictor.net.parameters()) / 1e6,
-            }
-        )
+            key = f"{name} [{runtime}]"
+            runs[key] = forward
+            rows.append(
+                {
+                    "net": name,
+                    "runtime": runtime,
+                    "key": key,
+                    "gflops": forward_gflop(net),
+                    "params_m": sum(p.numel() for p in net.parameters()) / 1e6,
+                }
+            )
+        sampler = (INFERENCE_DEFAULTS["sampler"], INFERENCE_DEFAULTS["steps"])
+        for path in args.checkpoint:
+            predictor = SubgoalPredictor.from_checkpoint(
+                path,
+                device="cpu",
+                sampler=sampler[0],
+                steps=sampler[1],
+                precision="32",
+                runtime=runtime,
+            )
+            name = f"{path} ({sampler[0]}-{sampler[1]} dream)"
+            key = f"{name} [{runtime}]"
+            runs[key] = predict_call(predictor)
+            rows.append(
+                {
+                    "net": name,
+                    "runtime": runtime,
+                    "key": key,
+                    "gflops": dream_gflop(predictor),
+                    "params_m": sum(p.numel() for p in predictor.net.parameters()) / 1e6,
+                }
+            )
     ms = interleaved_ms(runs, args.rounds)
     base = rows[0]
-    base_ms = ms[base["net"]]
+    base_ms = ms[base["key"]]
     for row in rows:
-        row["ms"] = ms[row["net"]]
+        row["ms"] = ms[row.pop("key")]
         row["gflops_ratio"] = base["gflops"] / row["gflops"]
         row["speedup"] = base_ms / row["ms"]
     summary = {"rows": rows, "threads": args.threads, "rounds": args.rounds}

@@ -48,6 +48,7 @@ from src.diffusion.predictor import (
     DATA_CONFIG_KEYS,
     INFERENCE_DEFAULTS,
     PRECISIONS,
+    RUNTIMES,
     SHIPPED_CHECKPOINT,
     SubgoalPredictor,
 )
@@ -167,6 +168,13 @@ def _parser() -> argparse.ArgumentParser:
         default=INFERENCE_DEFAULTS["precision"],
         choices=PRECISIONS,
         help="auto: bf16 where the device has bfloat16 units (the env's default), else 32",
+    )
+    parser.add_argument(
+        "--runtime",
+        default=INFERENCE_DEFAULTS["runtime"],
+        choices=RUNTIMES,
+        help="what runs the network: auto (the env's default: ONNX Runtime for float32 on "
+        "the CPU, else PyTorch), torch or onnx",
     )
     return parser
 
@@ -526,6 +534,7 @@ def score_model(
         "condition": condition,
         "guidance_scale": args.guidance_scale,
         "precision": predictor.precision,  # "auto" resolved
+        "runtime": predictor.runtime,  # "auto" resolved
     }
 
 
@@ -546,7 +555,11 @@ def main(argv: list[str]) -> int:
     args = parser.parse_args(argv)
     predictors = [
         SubgoalPredictor.from_checkpoint(
-            path, device=args.device, precision=args.precision, guidance_scale=args.guidance_scale
+            path,
+            device=args.device,
+            precision=args.precision,
+            guidance_scale=args.guidance_scale,
+            runtime=args.runtime,
         )
         for path in args.checkpoint
     ]

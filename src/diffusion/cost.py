@@ -46,7 +46,11 @@ def dream_input(predictor: SubgoalPredictor) -> tuple[np.ndarray, list[str] | No
 
 def dream_gflop(predictor: SubgoalPredictor) -> float:
     """GFLOP of one batch-1 dream with the predictor's sampler: every network pass its
-    steps and guidance make, and the sampler's own arithmetic."""
+    steps and guidance make, and the sampler's own arithmetic. A predictor run by ONNX
+    Runtime is counted through its network in PyTorch (the same graph: torch's counter
+    cannot see ONNX Runtime's kernels)."""
+    if predictor.runtime != "torch":
+        predictor = predictor.with_runtime("torch")
     frame, tasks = dream_input(predictor)
     return _counted_gflop(lambda: predictor.predict(frame, tasks=tasks))
 

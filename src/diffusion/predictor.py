@@ -40,6 +40,10 @@ CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
 # "auto": bf16 where the device multiplies bfloat16 natively, else 32 (src/utils/precision.py).
 PRECISIONS = ("auto", "32", "bf16")
+# What runs the network: PyTorch, or ONNX Runtime (float32 on the CPU: 1.5-2.3x faster at
+# batch 1 on one thread, src/diffusion/onnx_runtime.py); "auto": ONNX Runtime where it
+# can run, i.e. on the CPU in float32, else PyTorch.
+RUNTIMES = ("auto", "torch", "onnx")
 SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 
 
@@ -49,9 +53,16 @@ SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 # noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (docs/subgoal_model.md);
 # bf16 autocast where the device has bfloat16 units (≈1.5× faster on the AMX CPUs it was
 # chosen on, 64x slower where emulated: "auto"); guidance (w ≠ 1, a second pass) did not
-# raise the task-direction score.
+# raise the task-direction score; ONNX Runtime where it can run ("auto": the same dreams
+# to ≈ 3e-6, 1.5x faster for this model on one AVX2 core, docs/subgoal_model.md).
 SHIPPED_CHECKPOINT = shipped_file(SHIPPED_MODEL_NAME)
-INFERENCE_DEFAULTS = {"sampler": "ddim", "steps": 1, "precision": "auto", "guidance_scale": 1.0}
+INFERENCE_DEFAULTS = {
+    "sampler": "ddim",
+    "steps": 1,
+    "precision": "auto",
+    "guidance_scale": 1.0,
+    "runtime": "auto",
+}
 # The data-module settings that define the frames and the validation split.
 DATA_CONFIG_KEYS = (
     "dataset_id",
@@ -77,6 +88,23 @@ def resolve_device(device: str | torch.device = "auto") -> torch.device:
     return torch.device("cpu")
 
 
+def resolve_runtime(runtime: str, device: torch.device, precision: str) -> str:
+    """``runtime`` with "auto" resolved for a predictor on ``device`` at ``precision``
+    ("32" or "bf16", itself resolved): ONNX Runtime runs float32 on the CPU only."""
+    if runtime not in RUNTIMES:
+        raise ValueError(f"runtime must be one of {RUNTIMES}, got {runtime!r}")
+    onnx_can_run = device.type == "cpu" and precision == "32"
+    if runtime == "auto":
+        return "onnx" if onnx_can_run else "torch"
+    if runtime == "onnx" and not onnx_can_run:
+        raise ValueError(
+            f"runtime='onnx' runs float32 on the CPU, but this predictor is set to "
+            f"precision {precision!r} on {device}; use runtime='torch' (or 'auto'), "
+            "or precision='32' and device='cpu'"
+        )
+    return runtime
+
+
 class SubgoalPredictor:
     """Imagines I_{t+k} from I_t (and the task in progress) with the EMA network and a
     fast sampler.
@@ -99,6 +127,7 @@ class SubgoalPredictor:
         prediction_target: str = "frame",
         precision: str = "32",
         guidance_scale: float = 1.0,
+        runtime: str = "torch",
     ) -> None:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
@@ -106,15 +135,37 @@ class SubgoalPredictor:
         self.device = resolve_device(device)
         if precision == "auto":
             precision = "bf16" if bfloat16_is_native(self.device) else "32"
+        runtime = resolve_runtime(runtime, self.device, precision)
         # What runs, "auto" resolved: benchmarks report it.
-        self.precision = precision
+        self.precision, self.runtime = precision, runtime
         self.net = net.to(self.device).eval().requires_grad_(False)
+        # What the samplers call: the network itself, or its ONNX Runtime session.
+        self._forward = self.net
+        if runtime == "onnx":
+            from src.diffusion.onnx_runtime import OnnxNet
+
+            self._forward = OnnxNet(self.net)
         self.noise_scheduler_config = dict(noise_scheduler_config)
         # The frame pairs the model was trained on (dataset, k, render preset, split), so
         # a benchmark scores the same validation episodes and an env renders alike.
         self.data_config = dict(data_config or {})
         self.prediction_target = check_prediction_target(prediction_target)
         self.set_sampler(sampler, steps)
+
+    def with_runtime(self, runtime: str) -> SubgoalPredictor:
+        """A predictor of the same network and settings, run by ``runtime``."""
+        return SubgoalPredictor(
+            self.net,
+            self.noise_scheduler_config,
+            device=self.device,
+            sampler=self.sampler,
+            steps=self.steps,
+            data_config=self.data_config,
+            prediction_target=self.prediction_target,
+            precision=self.precision,
+            guidance_scale=self.guidance_scale,
+            runtime=runtime,
+        )
 
     @property
     def image_size(self) -> int:
@@ -144,12 +195,15 @@ class SubgoalPredictor:
         steps: int = 10,
         precision: str = "32",
         guidance_scale: float = 1.0,
+        runtime: str = "torch",
     ) -> SubgoalPredictor:
         """Load a ``.ckpt`` from training or a ``.safetensors`` export (config beside it).
 
         ``precision="bf16"`` runs the network under bfloat16 autocast (≈1.5x faster on
         CPUs with AMX, far slower on CPUs without bfloat16 units); ``"auto"`` chooses it
-        only where the device has them. The sampler's arithmetic stays in float32."""
+        only where the device has them. The sampler's arithmetic stays in float32.
+        ``runtime="onnx"`` runs the network with ONNX Runtime (float32, CPU); ``"auto"``
+        chooses it wherever it can run."""
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"no subgoal model at {path}")
@@ -170,6 +224,7 @@ class SubgoalPredictor:
             prediction_target=meta.get("prediction_target", "frame"),
             precision=precision,
             guidance_scale=guidance_scale,
+            runtime=runtime,
         )
 
     def save_weights(self, path: str | Path) -> Path:
@@ -252,7 +307,7 @@ class SubgoalPredictor:
             self.device.type, dtype=torch.bfloat16, enabled=self.precision == "bf16"
         ):
             imagined = sample_subgoal(
-                self.net,
+                self._forward,
                 self._scheduler,
                 current,
                 self.steps,

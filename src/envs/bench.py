@@ -17,11 +17,13 @@ import torch
 from jsonargparse import ArgumentParser
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+from src.diffusion.predictor import RUNTIMES
 from src.envs import ENV_ID
 from src.envs.dreamer_kitchen import (
     DEFAULT_GOAL_INTERVAL,
     DEFAULT_GUIDANCE_SCALE,
     DEFAULT_PRECISION,
+    DEFAULT_RUNTIME,
     DEFAULT_SAMPLER,
     DEFAULT_SAMPLER_STEPS,
     load_subgoal_predictor,
@@ -71,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sampler_steps", type=int, default=DEFAULT_SAMPLER_STEPS)
     parser.add_argument("--precision", type=str, default=DEFAULT_PRECISION)
     parser.add_argument("--guidance_scale", type=float, default=DEFAULT_GUIDANCE_SCALE)
+    parser.add_argument("--runtime", type=str, default=DEFAULT_RUNTIME, choices=RUNTIMES)
     parser.add_argument("--seed", type=int, default=0)
     # One thread, as the RL runs use: on 2 shared cores, a second torch thread that waits
     # on a busy core made single predictions up to 30x slower here.
@@ -85,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         args.sampler_steps,
         args.precision,
         args.guidance_scale,
+        args.runtime,
     )
     size = predictor.image_size
     preset = predictor.data_config.get("render_preset", DEFAULT_RENDER_PRESET)
@@ -149,6 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         "image_size": size,
         "sampler": f"{args.sampler}-{args.sampler_steps}",
         "precision": predictor.precision,  # "auto" resolved
+        "runtime": predictor.runtime,  # "auto" resolved
         "render_preset": preset,
         "subgoal_condition": "task" if predictor.task_vocabulary is not None else "none",
         "torch_threads": args.torch_threads,

@@ -65,6 +65,7 @@ DEFAULT_SAMPLER = INFERENCE_DEFAULTS["sampler"]
 DEFAULT_SAMPLER_STEPS = INFERENCE_DEFAULTS["steps"]
 DEFAULT_PRECISION = INFERENCE_DEFAULTS["precision"]
 DEFAULT_GUIDANCE_SCALE = INFERENCE_DEFAULTS["guidance_scale"]
+DEFAULT_RUNTIME = INFERENCE_DEFAULTS["runtime"]
 # "task": dream toward the task in progress (the first requested task not yet done);
 # "none": the model's unconditioned dream; "auto": "task" when the model knows tasks.
 SUBGOAL_CONDITIONS = ("auto", "task", "none")
@@ -76,6 +77,7 @@ PREDICTOR_KWARGS = {
     "sampler_steps": "steps",
     "sampler_precision": "precision",
     "guidance_scale": "guidance_scale",
+    "sampler_runtime": "runtime",
 }
 
 
@@ -112,6 +114,8 @@ class DreamerKitchenEnv(gym.Env):
         sampler_precision: str | int = DEFAULT_PRECISION,
         subgoal_condition: str = "auto",
         guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
+        # "auto", "torch" or "onnx": what runs the subgoal network (SubgoalPredictor).
+        sampler_runtime: str = DEFAULT_RUNTIME,
         device: str = "cpu",
         robot_noise_ratio: float = 0.01,
         object_noise_ratio: float = 0.0005,
@@ -164,7 +168,13 @@ class DreamerKitchenEnv(gym.Env):
         self.predictor = None
         if goal_source == "diffusion" and not external_imagination:
             self.predictor = predictor or load_subgoal_predictor(
-                checkpoint, device, sampler, sampler_steps, sampler_precision, guidance_scale
+                checkpoint,
+                device,
+                sampler,
+                sampler_steps,
+                sampler_precision,
+                guidance_scale,
+                sampler_runtime,
             )
         model = self.predictor or predictor
         if model is not None:
@@ -474,6 +484,7 @@ def load_subgoal_predictor(
     steps: int = DEFAULT_SAMPLER_STEPS,
     precision: str | int = DEFAULT_PRECISION,
     guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
+    runtime: str = DEFAULT_RUNTIME,
 ):
     """The subgoal model at ``checkpoint`` (default: the shipped one; see
     :func:`subgoal_checkpoint_path`), with a clear error when it is not there."""
@@ -495,4 +506,5 @@ def load_subgoal_predictor(
         steps=steps,
         precision=str(precision),  # a config's 32 is the precision "32"
         guidance_scale=guidance_scale,
+        runtime=runtime,
     )

@@ -10,7 +10,9 @@ checkpoint, not building the envs or loading the subgoal model. ``ratio_vs_state
 each rate ÷ ppo_state's, measured in the same run (higher is better).
 ``--imagination batched in_env`` trains ppo_dreamer once per imagination layout
 (``env.imagination``), and ``--checkpoint A B`` once per subgoal model, so that layouts
-or models are compared in the same run. ``dreamer_ratio`` is the first ppo_dreamer row's.
+or models are compared in the same run; ``--runtime torch onnx`` likewise once per
+runtime of the subgoal network (``env.kwargs.sampler_runtime``). ``dreamer_ratio`` is the
+first ppo_dreamer row's.
 """
 
 from __future__ import annotations
@@ -25,6 +27,12 @@ from typing import Literal
 
 from jsonargparse import ArgumentParser
 
+from src.diffusion.predictor import (
+    INFERENCE_DEFAULTS,
+    RUNTIMES,
+    resolve_device,
+    resolve_runtime,
+)
 from src.rl.checkpoints import CHECKPOINT_DIR, LATEST_CHECKPOINT
 from src.rl.config import parse_config
 from src.rl.train import main as rl_main
@@ -33,7 +41,8 @@ from src.utils.report import emit_report
 CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "rl"
 VARIANTS = ("ppo_state", "ppo_image", "ppo_dreamer")
 PAPER_BATCH_SIZE = 64
-COLUMNS = ("variant", "checkpoint", "n_envs", "vec_env", "imagination", "env_steps", "train_s")
+COLUMNS = ("variant", "checkpoint", "runtime", "n_envs", "vec_env", "imagination", "env_steps")
+COLUMNS += ("train_s",)
 COLUMNS += ("env_steps_per_s",)
 COLUMNS += ("ratio_vs_state",)
 
@@ -44,12 +53,16 @@ def variant_args(
     output_dir: Path,
     imagination: str | None = None,
     checkpoint: str | None = None,
+    runtime: str | None = None,
 ) -> list[str]:
     """The ``rl`` argv of one benchmarked variant (``imagination``: ppo_dreamer's
-    ``env.imagination``, ``checkpoint`` its subgoal model; default the config's)."""
+    ``env.imagination``, ``checkpoint`` its subgoal model, ``runtime`` what runs that
+    model; default the config's)."""
     config_args = ["--config", str(CONFIGS / f"{variant}.yaml")]
     if checkpoint is not None and variant == "ppo_dreamer":
         config_args += ["--env.kwargs.checkpoint", checkpoint]
+    if runtime is not None and variant == "ppo_dreamer":
+        config_args += ["--env.kwargs.sampler_runtime", runtime]
     if imagination is not None:
         config_args += ["--env.imagination", imagination]
     if args.n_envs is not None:
@@ -75,6 +88,16 @@ def variant_args(
     if args.max_episode_steps is not None:
         argv += ["--env.max_episode_steps", str(args.max_episode_steps)]
     return argv
+
+
+def _runtime(config) -> str:
+    """The runtime the config's env ran its subgoal network with, "auto" resolved as
+    the predictor resolves it (ONNX Runtime for float32 on the CPU)."""
+    from src.rl.fingerprint import imagination_precision
+
+    runtime = config.env.kwargs.get("sampler_runtime", INFERENCE_DEFAULTS["runtime"])
+    device = resolve_device(config.env.kwargs.get("device", "cpu"))
+    return resolve_runtime(runtime, device, imagination_precision(config))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -108,6 +131,14 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="ppo_dreamer's env.imagination, one ppo_dreamer row each (default: the config's)",
     )
+    parser.add_argument(
+        "--runtime",
+        nargs="+",
+        choices=list(RUNTIMES),
+        default=None,
+        help="what runs ppo_dreamer's subgoal network, one ppo_dreamer row each "
+        "(default: the env's, auto)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.rollouts < 2:
@@ -116,15 +147,16 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_train_") as scratch:
-        runs = [(variant, None, None) for variant in VARIANTS[:-1]]
+        runs = [(variant, None, None, None) for variant in VARIANTS[:-1]]
         runs += [
-            ("ppo_dreamer", mode, checkpoint)
+            ("ppo_dreamer", mode, checkpoint, runtime)
             for checkpoint in args.checkpoint or [None]
             for mode in args.imagination or [None]
+            for runtime in args.runtime or [None]
         ]
-        for number, (variant, imagination, checkpoint) in enumerate(runs):
+        for number, (variant, imagination, checkpoint, runtime) in enumerate(runs):
             run_dir = Path(scratch) / f"{number}_{variant}"
-            rl_argv = variant_args(variant, args, run_dir, imagination, checkpoint)
+            rl_argv = variant_args(variant, args, run_dir, imagination, checkpoint, runtime)
             # SB3's per-rollout tables would bury the benchmark's own table.
             with contextlib.redirect_stdout(io.StringIO()):
                 code = rl_main(rl_argv)
@@ -140,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
                     "vec_env": config.env.vec_env,
                     "imagination": config.env.imagination if variant == "ppo_dreamer" else "",
                     "checkpoint": checkpoint or "",
+                    "runtime": _runtime(config) if variant == "ppo_dreamer" else "",
                     "env_steps": latest["step"],
                     "train_s": round(latest["elapsed_s"], 2),
                     "env_steps_per_s": round(latest["step"] / latest["elapsed_s"], 2),

@@ -726,13 +726,14 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     from src.rl import bench_train
 
     args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
-    args += ["--imagination", "batched", "in_env"]
+    args += ["--imagination", "batched", "in_env", "--runtime", "torch"]
     assert bench_train.main([*args, "--checkpoint", str(tiny_models[32])]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     rows = report["rows"]
     variants = [row["variant"] for row in rows]
     assert variants == ["ppo_state", "ppo_image", "ppo_dreamer", "ppo_dreamer"]
     assert report["imagination"] == ["", "", "batched", "in_env"]
+    assert [row["runtime"] for row in rows] == ["", "", "torch", "torch"]
     # 2 rollouts of 16 steps per env, with the configs' own env count.
     assert all(row["env_steps"] == 2 * 16 * row["n_envs"] for row in rows)
     assert all(row["env_steps_per_s"] > 0 for row in rows)
@@ -973,4 +974,6 @@ def test_bench_train_compares_env_layouts(tiny_models, capsys):
     assert all(row["env_steps"] == 64 for row in report["rows"])  # 2 rollouts × 16 × 2 envs
     # One ppo_dreamer row per subgoal model, in the order given; the ratio is the first's.
     assert [row["checkpoint"] for row in report["rows"]] == ["", "", *models]
+    # The env's default runtime, resolved: ONNX Runtime for ppo_dreamer's float32 dreams.
+    assert [row["runtime"] for row in report["rows"]] == ["", "", "onnx", "onnx"]
     assert report["dreamer_ratio"] == report["rows"][2]["ratio_vs_state"]

@@ -162,6 +162,41 @@ def test_resume_refuses_other_hyperparameters(tmp_path, capsys):
     assert (run_dir / "config.yaml").read_text() == config
 
 
+def _files(run_dir: Path) -> dict[str, bytes]:
+    return {
+        path.relative_to(run_dir).as_posix(): path.read_bytes()
+        for path in sorted(run_dir.rglob("*"))
+        if path.is_file()
+    }
+
+
+def test_a_refused_resume_changes_none_of_the_runs_files(tmp_path, capsys):
+    """Every check that can refuse a resume comes before the run's records are written:
+    its config.yaml, commits.txt and fingerprint.json (and every other file) stay as
+    they were, and no TensorBoard file is added."""
+    run_dir = tmp_path / "run"
+    args = [*STATE_RUN, "--output_dir", str(run_dir)]
+    assert rl_main(args) == 0
+    resume = [*args, "--total_timesteps", "48", "--resume", "true"]
+    refusals = [
+        # Found by the model's check (hyperparameters), by the run state's (its envs),
+        # by the fingerprint's (its file).
+        (["--ppo.learning_rate", "0.001"], "ppo.learning_rate 0.0003 in the checkpoint"),
+        (["--env.n_envs", "2"], "saved with another env.n_envs"),
+        ([], "fingerprint.json is not a readable run fingerprint"),
+    ]
+    for extra, message in refusals:
+        if not extra:
+            (run_dir / "fingerprint.json").write_text("{not json")
+        before = _files(run_dir)
+        assert {"config.yaml", "commits.txt", "fingerprint.json"} <= before.keys()
+        capsys.readouterr()
+        assert rl_main([*resume, *extra]) == 2, message
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err
+        assert _files(run_dir) == before, message
+
+
 @pytest.mark.parametrize("native", [True, False])
 def test_auto_first_layers_follow_the_cpu_and_resume_checks_the_choice(
     native, tmp_path, capsys, monkeypatch

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -444,6 +445,22 @@ def test_command_line_overrides_and_run_naming():
         ["--config", str(CONFIGS / "ppo_state.yaml"), "--output_dir", "runs/x"]
     )
     assert config.run_dir == Path("runs/x")
+
+
+def test_sac_ent_coef_given_as_a_string_float_is_that_float():
+    """A command line's (or a sweep's) ``--sac.ent_coef 0.1`` arrives as the string '0.1'
+    (its type is str | float): read as the float, as a YAML 0.1 is, so SB3 gets a float
+    and the saved config holds one; 'auto' and 'auto_<x>' stay SB3's strings."""
+    sac = ["--config", str(CONFIGS / "sac_state.yaml")]
+    for given, expected in (("0.1", 0.1), ("1e-3", 0.001), ("auto", "auto")):
+        config, dumped = parse_config([*sac, "--sac.ent_coef", given])
+        assert config.sac.ent_coef == expected and type(config.sac.ent_coef) is type(expected)
+        assert yaml.safe_load(dumped)["sac"]["ent_coef"] == expected
+    config, _ = parse_config([*sac, "--sac.ent_coef", "auto_0.5"])
+    assert config.sac.ent_coef == "auto_0.5"
+    for bad in ("abc", "nan"):
+        with pytest.raises(ValueError, match="sac.ent_coef must be a float, 'auto' or 'auto_<x>'"):
+            parse_config([*sac, "--sac.ent_coef", bad])
 
 
 def test_paper_four_task_set_is_a_config_switch():

@@ -16,6 +16,7 @@ config, with no ``base``: it loads on its own.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -128,7 +129,8 @@ class SACConfig:
     gamma: float = 0.99
     train_freq: int = 1
     gradient_steps: int = 1
-    # A float, or "auto" / "auto_<initial value>" for SB3's learned temperature.
+    # A float, or "auto" / "auto_<initial value>" for SB3's learned temperature. A float
+    # given as a string (a command line's, a sweep's override) is read as that float.
     ent_coef: str | float = "auto"
     her: bool = False
     n_sampled_goal: int = 4
@@ -271,9 +273,23 @@ def parse_config(argv: list[str] | None) -> tuple[ExperimentConfig, str]:
     except Exception as error:  # jsonargparse raises ArgumentError and its subclasses
         raise ValueError(str(error)) from error
     namespace.pop("config", None)
+    namespace["sac.ent_coef"] = float_if_number(namespace["sac.ent_coef"])
     config = ExperimentConfig(**vars(parser.instantiate(namespace)))
     validate(config)
     return config, parser.dump(namespace, skip_none=False)
+
+
+def float_if_number(value: Any) -> Any:
+    """A string that reads as a finite float as that float, anything else as it is: the
+    ``str`` of ``str | float`` takes a command line's ``--sac.ent_coef 0.1`` as '0.1'."""
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            return value
+        if math.isfinite(number):
+            return number
+    return value
 
 
 def validate(config: ExperimentConfig) -> None:

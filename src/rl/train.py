@@ -25,7 +25,7 @@ from stable_baselines3 import PPO, SAC, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.env_util import make_vec_env
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger, configure
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import (
     DummyVecEnv,
@@ -275,17 +275,25 @@ def resume_model(
     return model
 
 
-def resume_run_state(model: BaseAlgorithm, checkpoint: Mapping[str, Any]) -> None:
-    """:func:`restore_run_state` from the checkpoint's run state file; ``ValueError`` for
-    a damaged one or one of another config."""
+def load_run_state(checkpoint: Mapping[str, Any]) -> dict[str, Any]:
+    """The checkpoint's run state, read from its file; ``ValueError`` for a damaged one."""
     path = checkpoint["run_state"]
     try:
-        state = load_state(path)
+        return load_state(path)
     except UNREADABLE_FILE_ERRORS as error:
         raise damaged_checkpoint_error(path, error) from error
+
+
+def resume_run_state(
+    model: BaseAlgorithm, checkpoint: Mapping[str, Any], state: dict[str, Any]
+) -> None:
+    """:func:`restore_run_state` of ``state``, the checkpoint's run state
+    (:func:`load_run_state`); ``ValueError`` for a damaged one or one of another config.
+    Putting a state back twice puts it back once: the first time checks it."""
     try:
         restore_run_state(model, state)
     except (KeyError, TypeError) as error:
+        path = checkpoint["run_state"]
         raise damaged_checkpoint_error(path, f"{type(error).__name__}: {error}") from error
 
 
@@ -364,11 +372,17 @@ def main(argv: list[str] | None = None) -> int:
     eval_seed = config.seed + EVAL_SEED_OFFSET
     eval_env = make_env(config, 1, eval_seed, evaluation=True)
 
+    run_state = None
     if checkpoint is None:
         model = build_model(config, train_env)
     else:
         try:
             model = resume_model(config, train_env, checkpoint)
+            # Put back now too, to refuse a run state that does not fit before anything
+            # is written (the logger: one that writes nothing, for the pending values).
+            run_state = load_run_state(checkpoint)
+            model.set_logger(Logger(folder=None, output_formats=[]))
+            resume_run_state(model, checkpoint, run_state)
         except ValueError as error:  # a damaged checkpoint, or one of another config
             train_env.close()
             eval_env.close()
@@ -379,12 +393,22 @@ def main(argv: list[str] | None = None) -> int:
     # default is "auto": bf16 with the units, 32 without), for runs compared across machines.
     native = "has" if bfloat16_is_native(model.device) else "has no"
     print(f"{model.device} {native} bfloat16 units; first layers: {model.first_layer_dtype}")
-    # Written once the run is known to start: a refused resume keeps the run's own config.
+    # Written once the run is known to start: a refused resume changes none of the run's
+    # files. The fingerprint first: it refuses an unreadable fingerprint.json before it
+    # writes. Here, with the envs and the model built: every module the run trains with
+    # is loaded.
     run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        start = record_run_fingerprint(
+            run_dir, config, model.first_layer_dtype, model.num_timesteps
+        )
+    except ValueError as error:
+        train_env.close()
+        eval_env.close()
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     (run_dir / "config.yaml").write_text(config_yaml)
     record_run_commit(run_dir, model.num_timesteps)
-    # Here, with the envs and the model built: every module the run trains with is loaded.
-    start = record_run_fingerprint(run_dir, config, model.first_layer_dtype, model.num_timesteps)
     dirty = f" (uncommitted: {', '.join(start['uncommitted'] or ['unknown'])})"
     print(f"fingerprint {start['fingerprint']}{dirty * start['dirty']}")
     model.set_logger(configure(str(run_dir), ["stdout", "tensorboard"]))
@@ -416,11 +440,12 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     remaining = config.total_timesteps - model.num_timesteps
-    if checkpoint is not None:
-        # Last before learn: the random generators must not be drawn from in between.
+    if run_state is not None:
+        # Again, last before learn: the random generators must not be drawn from in
+        # between, and the pending logger values go to the run's logger.
         try:
-            resume_run_state(model, checkpoint)
-        except ValueError as error:
+            resume_run_state(model, checkpoint, run_state)
+        except ValueError as error:  # checked above: not expected
             train_env.close()
             eval_env.close()
             print(f"error: {error}", file=sys.stderr)

@@ -65,6 +65,7 @@ from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16, lean
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
 from src.rl.resume_state import restore_run_state
 from src.rl.run_provenance import RunClock, record_run_commit
+from src.utils.io import atomic_path
 from src.utils.precision import bfloat16_is_native
 from src.utils.state_file import load_state
 
@@ -407,7 +408,8 @@ def main(argv: list[str] | None = None) -> int:
         eval_env.close()
         print(f"error: {error}", file=sys.stderr)
         return 2
-    (run_dir / "config.yaml").write_text(config_yaml)
+    with atomic_path(run_dir / "config.yaml") as tmp:
+        tmp.write_text(config_yaml)
     record_run_commit(run_dir, model.num_timesteps)
     dirty = f" (uncommitted: {', '.join(start['uncommitted'] or ['unknown'])})"
     print(f"fingerprint {start['fingerprint']}{dirty * start['dirty']}")

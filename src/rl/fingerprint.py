@@ -96,7 +96,18 @@ NOT_LEARNING = (
     "src/rl/run_provenance.py",
     "src/utils/provenance.py",
 )
-PACKAGES = ("torch", "stable-baselines3", "gymnasium", "gymnasium-robotics", "mujoco", "numpy")
+# onnx and onnxruntime trace and run the subgoal network under runtime "onnx" (the
+# env's default for float32 dreams on the CPU).
+PACKAGES = (
+    "torch",
+    "stable-baselines3",
+    "gymnasium",
+    "gymnasium-robotics",
+    "mujoco",
+    "numpy",
+    "onnx",
+    "onnxruntime",
+)
 SOURCE_ROOT = Path(src.__file__).resolve().parent
 
 

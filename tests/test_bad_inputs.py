@@ -180,14 +180,15 @@ def test_a_refused_resume_changes_none_of_the_runs_files(tmp_path, capsys):
     resume = [*args, "--total_timesteps", "48", "--resume", "true"]
     refusals = [
         # Found by the model's check (hyperparameters), by the run state's (its envs),
-        # by the fingerprint's (its file).
-        (["--ppo.learning_rate", "0.001"], "ppo.learning_rate 0.0003 in the checkpoint"),
-        (["--env.n_envs", "2"], "saved with another env.n_envs"),
-        ([], "fingerprint.json is not a readable run fingerprint"),
+        # by the fingerprint's (its file: not JSON, or JSON of another shape).
+        (["--ppo.learning_rate", "0.001"], "ppo.learning_rate 0.0003 in the checkpoint", None),
+        (["--env.n_envs", "2"], "saved with another env.n_envs", None),
+        ([], "fingerprint.json is not a readable run fingerprint", "{not json"),
+        ([], "fingerprint.json is not a readable run fingerprint", "[]"),
     ]
-    for extra, message in refusals:
-        if not extra:
-            (run_dir / "fingerprint.json").write_text("{not json")
+    for extra, message, fingerprint_text in refusals:
+        if fingerprint_text is not None:
+            (run_dir / "fingerprint.json").write_text(fingerprint_text)
         before = _files(run_dir)
         assert {"config.yaml", "commits.txt", "fingerprint.json"} <= before.keys()
         capsys.readouterr()

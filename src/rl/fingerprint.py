@@ -379,12 +379,17 @@ def record_run_fingerprint(
     if path.is_file():
         try:
             data = json.loads(path.read_text())
-        except ValueError as error:
+            # Valid JSON of another shape ({} or a list) is as unreadable as bad JSON.
+            previous = kept_starts([entry for entry in data["starts"] if entry["step"] < step])
+            if not isinstance(data["fingerprints"], dict):
+                raise TypeError("its fingerprints are not a mapping")
+        except (ValueError, KeyError, TypeError) as error:
             raise ValueError(
-                f"{path} is not a readable run fingerprint ({error}); move it aside to "
+                f"{path} is not a readable run fingerprint ({error!r}); move it aside to "
                 "continue the run (its earlier fingerprints are then lost)"
             ) from error
-    previous = kept_starts([entry for entry in data["starts"] if entry["step"] < step])
+    else:
+        previous = []
     if previous and previous[-1]["fingerprint"] != fingerprint:
         before = previous[-1]["fingerprint"]
         changed = differing_parts(data["fingerprints"][before], parts)

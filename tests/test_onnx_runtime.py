@@ -141,3 +141,20 @@ def test_a_dream_under_onnx_runtime_counts_the_flops_of_its_network():
     predictor = _predictor("onnx")
     assert dream_gflop(predictor) == pytest.approx(forward_gflop(predictor.net), rel=0.02)
     assert predictor.with_runtime("torch").runtime == "torch"
+
+
+def test_a_pickled_copy_opens_its_session_at_its_first_call_on_the_threads_set_by_then():
+    # SubprocVecEnv unpickles the env's predictor in a worker before the worker sets its
+    # torch threads; the copy's session must follow the threads set after that.
+    copy = pickle.loads(pickle.dumps(OnnxNet(_net())))
+    assert copy._session is None
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        frame = torch.zeros(1, 1, 32, 32)
+        with torch.inference_mode():
+            expected = copy.net(frame, 999, frame)
+        assert (copy(frame, 999, frame) - expected).abs().max().item() <= TOLERANCE
+        assert copy._session.get_session_options().intra_op_num_threads == 2
+    finally:
+        torch.set_num_threads(before)

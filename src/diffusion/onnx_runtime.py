@@ -41,34 +41,41 @@ class OnnxNet:
     """
 
     def __init__(self, net: ConditionalUNet, threads: int | None = None) -> None:
-        import onnxruntime
-
+        if threads is not None and threads < 1:
+            raise ValueError(f"threads must be ≥ 1, got {threads}")
         self.net = net
         self.conditioned = net.task_vocabulary is not None
         self._threads = threads  # as asked: None follows torch in whichever process runs it
-        threads = torch.get_num_threads() if threads is None else threads
-        if threads < 1:
-            raise ValueError(f"threads must be ≥ 1, got {threads}")
+        self._session = None
+        self.max_abs_error = self._build_session()
+
+    def _build_session(self) -> float:
+        """Trace the network, open its session, and return how far it is from PyTorch."""
+        import onnxruntime
+
         options = onnxruntime.SessionOptions()
-        options.intra_op_num_threads = threads
+        options.intra_op_num_threads = self._threads or torch.get_num_threads()
         options.inter_op_num_threads = 1
         # Several env processes share a few cores: a thread spinning while it waits for
         # work would take a core from a neighbour (ONNX Runtime spins by default).
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")
         options.add_session_config_entry("session.inter_op.allow_spinning", "0")
-        self.session = onnxruntime.InferenceSession(
-            _export(net), options, providers=["CPUExecutionProvider"]
+        self._session = onnxruntime.InferenceSession(
+            _export(self.net), options, providers=["CPUExecutionProvider"]
         )
-        self._input_names = [i.name for i in self.session.get_inputs()]
-        self.max_abs_error = self._check_against_torch()
+        self._input_names = [i.name for i in self._session.get_inputs()]
+        return self._check_against_torch()
 
-    # A session cannot be pickled; a copy sent to another process (SubprocVecEnv's
-    # workers get the env's predictor so) builds its own from the network.
+    # A session cannot be pickled. A copy sent to another process (SubprocVecEnv's
+    # workers get the env's predictor so) builds its own from the network at its first
+    # call: by then the worker has set its torch threads, which the session follows.
     def __getstate__(self) -> dict:
-        return {"net": self.net, "threads": self._threads}
+        return {"net": self.net, "threads": self._threads, "max_abs_error": self.max_abs_error}
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["net"], state["threads"])
+        self.net, self._threads = state["net"], state["threads"]
+        self.conditioned = self.net.task_vocabulary is not None
+        self.max_abs_error, self._session = state["max_abs_error"], None
 
     # The network's metadata, so code that reads it (the predictor) needs no branch.
     @property
@@ -119,7 +126,9 @@ class OnnxNet:
             feeds["task"] = task.detach().to(torch.long).reshape(batch).numpy()
         elif task is not None:
             raise ValueError("this network is not task-conditioned; pass task=None")
-        (output,) = self.session.run(None, {name: feeds[name] for name in self._input_names})
+        if self._session is None:  # a copy unpickled in this process
+            self.max_abs_error = self._build_session()
+        (output,) = self._session.run(None, {name: feeds[name] for name in self._input_names})
         return torch.from_numpy(output)
 
     def _check_against_torch(self) -> float:

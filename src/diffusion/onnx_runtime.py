@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import io
 import warnings
-from collections.abc import Sequence
 
 import numpy as np
 import torch
@@ -77,30 +76,6 @@ class OnnxNet:
         self.conditioned = self.net.task_vocabulary is not None
         self.max_abs_error, self._session = state["max_abs_error"], None
 
-    # The network's metadata, so code that reads it (the predictor) needs no branch.
-    @property
-    def config(self) -> dict:
-        return self.net.config
-
-    @property
-    def sample_size(self) -> int:
-        return self.net.sample_size
-
-    @property
-    def image_channels(self) -> int:
-        return self.net.image_channels
-
-    @property
-    def task_vocabulary(self) -> list[str] | None:
-        return self.net.task_vocabulary
-
-    @property
-    def null_task(self) -> int:
-        return self.net.null_task
-
-    def task_ids(self, tasks: Sequence[str | None], device: torch.device | None = None):
-        return self.net.task_ids(tasks, device=device)
-
     def __call__(
         self,
         noisy_future: torch.Tensor,
@@ -135,7 +110,7 @@ class OnnxNet:
         """The largest difference from the PyTorch network on a random batch of 2 at two
         timesteps; ``RuntimeError`` above :data:`TOLERANCE`."""
         generator = torch.Generator().manual_seed(0)
-        shape = (2, self.image_channels, self.sample_size, self.sample_size)
+        shape = (2, self.net.image_channels, self.net.sample_size, self.net.sample_size)
         noisy = torch.randn(shape, generator=generator)
         current = torch.rand(shape, generator=generator) * 2 - 1
         task = None

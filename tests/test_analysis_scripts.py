@@ -39,3 +39,20 @@ def test_exploration_success_replays_the_same_draws_and_episodes(monkeypatch, ca
     assert line, first
     assert float(line[1]) == int(line[2]) and 1 <= float(line[3]) <= 280
     assert _run("exploration_success", argv, monkeypatch, capsys) == first
+
+
+def test_onnx_same_dreams_compares_both_runtimes_on_the_shipped_models(monkeypatch, capsys):
+    out = _run("onnx_same_dreams", ["--frames", "2"], monkeypatch, capsys)
+    lines = re.findall(
+        r"^(.+): graph within (\S+) of PyTorch; (\d+) of (\d+) dream pixels differ, "
+        r"by at most (\d+) grey level\(s\)$",
+        out,
+        re.MULTILINE,
+    )
+    assert [line[0] for line in lines] == [
+        "checkpoints/subgoal_cpu.safetensors",
+        "checkpoints/subgoal_patch2_distill.safetensors",
+    ]
+    for _, graph, moved, total, most in lines:
+        assert float(graph) <= 1e-4 and int(total) == 2 * 64 * 64
+        assert int(most) <= 1 and int(moved) < 0.01 * int(total)

@@ -43,7 +43,6 @@ class OnnxNet:
         if threads is not None and threads < 1:
             raise ValueError(f"threads must be ≥ 1, got {threads}")
         self.net = net
-        self.conditioned = net.task_vocabulary is not None
         self._threads = threads  # as asked: None follows torch in whichever process runs it
         self._session = None
         self.max_abs_error = self._build_session()
@@ -73,7 +72,6 @@ class OnnxNet:
 
     def __setstate__(self, state: dict) -> None:
         self.net, self._threads = state["net"], state["threads"]
-        self.conditioned = self.net.task_vocabulary is not None
         self.max_abs_error, self._session = state["max_abs_error"], None
 
     def __call__(
@@ -95,12 +93,9 @@ class OnnxNet:
             "timestep": _per_sample(torch.as_tensor(timestep), batch),
             "current": current.detach().to(torch.float32).contiguous().numpy(),
         }
-        if self.conditioned:
-            if task is None:
-                task = torch.full((batch,), self.net.null_task, dtype=torch.long)
+        task = self.net.class_labels(task, batch)
+        if task is not None:
             feeds["task"] = task.detach().to(torch.long).reshape(batch).numpy()
-        elif task is not None:
-            raise ValueError("this network is not task-conditioned; pass task=None")
         if self._session is None:  # a copy unpickled in this process
             self.max_abs_error = self._build_session()
         (output,) = self._session.run(None, {name: feeds[name] for name in self._input_names})
@@ -114,7 +109,7 @@ class OnnxNet:
         noisy = torch.randn(shape, generator=generator)
         current = torch.rand(shape, generator=generator) * 2 - 1
         task = None
-        if self.conditioned:
+        if self.net.task_vocabulary is not None:
             task = torch.tensor([0, self.net.null_task])
         timestep = torch.tensor([999, 10])
         with torch.inference_mode():

@@ -40,7 +40,7 @@ CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
 # "auto": bf16 where the device multiplies bfloat16 natively, else 32 (src/utils/precision.py).
 PRECISIONS = ("auto", "32", "bf16")
-# What runs the network: PyTorch, or ONNX Runtime (float32 on the CPU: 1.5-2.3x faster at
+# What runs the network: PyTorch, or ONNX Runtime (float32 on the CPU: 1.5-2x faster at
 # batch 1 on one thread, src/diffusion/onnx_runtime.py); "auto": ONNX Runtime where it
 # can run, i.e. on the CPU in float32, else PyTorch.
 RUNTIMES = ("auto", "torch", "onnx")
@@ -54,7 +54,7 @@ SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 # bf16 autocast where the device has bfloat16 units (≈1.5× faster on the AMX CPUs it was
 # chosen on, 64x slower where emulated: "auto"); guidance (w ≠ 1, a second pass) did not
 # raise the task-direction score; ONNX Runtime where it can run ("auto": the same dreams
-# to ≈ 3e-6, 1.5x faster for this model on one AVX2 core, docs/subgoal_model.md).
+# to 2e-6, 1.5x faster for this model on one AVX2 core, docs/subgoal_model.md).
 SHIPPED_CHECKPOINT = shipped_file(SHIPPED_MODEL_NAME)
 INFERENCE_DEFAULTS = {
     "sampler": "ddim",

@@ -147,6 +147,20 @@ class ConditionalUNet(nn.Module):
         ids = [self.null_task if t is None else vocabulary.index(t) for t in tasks]
         return torch.tensor(ids, dtype=torch.long, device=device)
 
+    def class_labels(
+        self, task: torch.Tensor | None, batch: int, device: torch.device | None = None
+    ) -> torch.Tensor | None:
+        """What the network is conditioned on for ``task`` (class ids or None): the null
+        task's ids for None on a task-conditioned network; an unconditioned network takes
+        only None, and gets None."""
+        if self.task_vocabulary is None:
+            if task is not None:
+                raise ValueError("this network is not task-conditioned; pass task=None")
+            return None
+        if task is None:
+            return torch.full((batch,), self.null_task, dtype=torch.long, device=device)
+        return task
+
     def enable_gradient_checkpointing(self) -> None:
         """Recompute block activations in backward: less memory for about 30% more time."""
         self.unet.enable_gradient_checkpointing()
@@ -162,13 +176,7 @@ class ConditionalUNet(nn.Module):
 
         ``task``: class ids (B,) from :meth:`task_ids`; None means the null task for a
         task-conditioned network. An unconditioned network accepts only None."""
-        if self.task_vocabulary is None:
-            if task is not None:
-                raise ValueError("this network is not task-conditioned; pass task=None")
-        elif task is None:
-            task = torch.full(
-                (noisy_future.shape[0],), self.null_task, dtype=torch.long, device=current.device
-            )
+        task = self.class_labels(task, noisy_future.shape[0], current.device)
         inputs = torch.cat([noisy_future, current], dim=1)
         patch = self.config["patch_size"]
         if patch == 1:

@@ -232,7 +232,8 @@ def make_dreamer_vec_env(
     if dreams and imagination == "in_env" and kwargs.get("predictor") is None:
         # Each env loads its own copy, in its worker; a missing or unfitting model is
         # found here first, with its own message, not as a worker's dropped connection.
-        check_model_fit(load_subgoal_predictor(**predictor_args), kwargs)
+        # Only its metadata is read: PyTorch, not an ONNX Runtime session traced for nothing.
+        check_model_fit(load_subgoal_predictor(**{**predictor_args, "runtime": "torch"}), kwargs)
     if dreams and imagination == "batched":
         predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(**predictor_args)
         kwargs["external_imagination"] = True

@@ -426,3 +426,29 @@ def test_malformed_yaml_names_the_file(command, tmp_path, capsys):
     assert _exit_code([command, "--config", str(bad)]) == 2
     err = capsys.readouterr().err
     assert 'in "bad.yaml", line 1' in err and "<unicode string>" not in err
+
+
+def test_an_eval_env_that_cannot_be_built_is_an_error_and_closes_the_train_env(
+    tmp_path, monkeypatch, capsys
+):
+    """The eval env is built with the training env's checks: a ValueError there (e.g. a
+    subgoal model that does not fit it) is exit 2 with the message, the training env
+    (its worker processes) is closed, and no run directory is written."""
+    from src.rl import train
+
+    closed, real_make_env = [], train.make_env
+
+    def make_env(config, n_envs, seed, evaluation, **kwargs):
+        if evaluation:
+            raise ValueError("eval env refused on purpose")
+        venv = real_make_env(config, n_envs, seed, evaluation, **kwargs)
+        real_close = venv.close
+        venv.close = lambda: (closed.append(venv), real_close())
+        return venv
+
+    monkeypatch.setattr(train, "make_env", make_env)
+    run_dir = tmp_path / "run"
+    assert rl_main([*STATE_RUN, "--output_dir", str(run_dir)]) == 2
+    assert "eval env refused on purpose" in capsys.readouterr().err
+    assert len(closed) == 1
+    assert not run_dir.exists()

@@ -223,3 +223,24 @@ def test_state_files_round_trip_without_pickle(tmp_path):
         assert all(raw[name].dtype != object for name in raw.files)
     with pytest.raises(TypeError, match="cannot store a set"):
         save_state({"tasks": {"kettle"}}, tmp_path / "bad.npz")
+
+
+def test_a_saved_state_of_other_layers_is_refused_before_anything_is_put_back():
+    """The env's wrappers and the VecEnv's layers are checked by one rule: saved layer
+    types that are not the stack's are a ValueError naming both, and nothing is set."""
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from src.envs.env_state import set_env_state
+    from src.rl.resume_state import restore_vec_env_state
+
+    env = gym.make("CartPole-v1")
+    saved = [{"type": "TimeLimit", "state": {}}, {"type": "CartPoleEnv", "state": {}}]
+    with pytest.raises(ValueError, match=r"of the wrappers \['TimeLimit', 'CartPoleEnv'\]"):
+        set_env_state(env, saved)
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("CartPole-v1")]))
+    returns = venv.returns.copy()
+    saved = [{"type": "VecNormalize", "state": {"returns": returns + 1}}]
+    with pytest.raises(ValueError, match=r"VecEnv layers \['VecNormalize'\], this run's env "):
+        restore_vec_env_state(venv, saved)
+    assert np.array_equal(venv.returns, returns)

@@ -458,8 +458,8 @@ def test_sac_ent_coef_given_as_a_string_float_is_that_float():
         assert yaml.safe_load(dumped)["sac"]["ent_coef"] == expected
     config, _ = parse_config([*sac, "--sac.ent_coef", "auto_0.5"])
     assert config.sac.ent_coef == "auto_0.5"
-    for bad in ("abc", "nan"):
-        with pytest.raises(ValueError, match="sac.ent_coef must be a float, 'auto' or 'auto_<x>'"):
+    for bad in ("abc", "nan", "-0.1", "auto_abc", "auto_0", "auto_-1", "auto_nan", "auto_"):
+        with pytest.raises(ValueError, match=r"sac.ent_coef must be a float >= 0, 'auto' or "):
             parse_config([*sac, "--sac.ent_coef", bad])
 
 

@@ -148,11 +148,29 @@ def _set_base_state(env: gym.Env, state: dict[str, Any]) -> None:
         raise TypeError(f"cannot restore the state of a {type(env).__name__} env")
 
 
-def _layers(env: gym.Env) -> list[gym.Env]:
-    layers = [env]
-    while isinstance(layers[-1], gym.Wrapper):
-        layers.append(layers[-1].env)
+def layer_stack(outer: Any, wrapper: type, inner: str) -> list[Any]:
+    """``outer`` and every layer below it, outermost first: gym's wrappers
+    (``gym.Wrapper``, ``"env"``) or SB3's VecEnv wrappers (``VecEnvWrapper``, ``"venv"``)."""
+    layers = [outer]
+    while isinstance(layers[-1], wrapper):
+        layers.append(getattr(layers[-1], inner))
     return layers
+
+
+def check_saved_layers(states: list[dict[str, Any]], layers: list[Any], what: str) -> None:
+    """Refuses a saved state whose layer types (``states``' ``"type"``) are not the
+    stack's, before any of it is put back: a checkpoint of another config."""
+    saved = [entry["type"] for entry in states]
+    found = [type(layer).__name__ for layer in layers]
+    if saved != found:
+        raise ValueError(
+            f"the saved state is of the {what} {saved}, this run's env has {found}: "
+            "saved with another config"
+        )
+
+
+def _layers(env: gym.Env) -> list[gym.Env]:
+    return layer_stack(env, gym.Wrapper, "env")
 
 
 def get_env_state(env: gym.Env) -> list[dict[str, Any]]:
@@ -180,12 +198,7 @@ def get_env_state(env: gym.Env) -> list[dict[str, Any]]:
 def set_env_state(env: gym.Env, states: list[dict[str, Any]]) -> None:
     """Put :func:`get_env_state`'s states back into an env of the same stack."""
     layers = _layers(env)
-    saved = [state["type"] for state in states]
-    if saved != [type(layer).__name__ for layer in layers]:
-        raise ValueError(
-            f"the saved env state is of the wrappers {saved}, this env has "
-            f"{[type(layer).__name__ for layer in layers]}: saved with another config"
-        )
+    check_saved_layers(states, layers, "wrappers")
     for layer, entry in zip(layers, states, strict=True):
         state = entry["state"]
         if not isinstance(layer, gym.Wrapper):

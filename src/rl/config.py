@@ -276,7 +276,7 @@ def parse_config(argv: list[str] | None) -> tuple[ExperimentConfig, str]:
     namespace["sac.ent_coef"] = float_if_number(namespace["sac.ent_coef"])
     config = ExperimentConfig(**vars(parser.instantiate(namespace)))
     validate(config)
-    return config, parser.dump(namespace, skip_none=False)
+    return config, parser.dump(namespace, skip_unset=False)
 
 
 def float_if_number(value: Any) -> Any:
@@ -290,6 +290,18 @@ def float_if_number(value: Any) -> Any:
         if math.isfinite(number):
             return number
     return value
+
+
+def valid_sac_ent_coef(value: str | float) -> bool:
+    """SB3's ``ent_coef`` forms: a fixed float >= 0, ``'auto'``, or ``'auto_<x>'`` (learned,
+    starting at x > 0); checked here because SB3 refuses a bad x only when it builds the
+    model."""
+    if not isinstance(value, str):
+        return value >= 0
+    if value == "auto":
+        return True
+    initial = float_if_number(value.removeprefix("auto_")) if value.startswith("auto_") else None
+    return isinstance(initial, float) and initial > 0
 
 
 def validate(config: ExperimentConfig) -> None:
@@ -336,10 +348,10 @@ def validate(config: ExperimentConfig) -> None:
                 f"ppo.n_steps × env.n_envs = {config.ppo.n_steps * env.n_envs} steps"
             )
     else:
-        ent_coef = config.sac.ent_coef
-        if isinstance(ent_coef, str) and not (ent_coef == "auto" or ent_coef.startswith("auto_")):
+        if not valid_sac_ent_coef(config.sac.ent_coef):
             raise ValueError(
-                f"sac.ent_coef must be a float, 'auto' or 'auto_<x>', got {ent_coef!r}"
+                "sac.ent_coef must be a float >= 0, 'auto' or 'auto_<x>' with x > 0, "
+                f"got {config.sac.ent_coef!r}"
             )
         if config.sac.her and not dict_obs:
             raise ValueError(

@@ -38,7 +38,12 @@ from stable_baselines3.common.vec_env import (
     VecTransposeImage,
 )
 
-from src.envs.env_state import generator_state, restored_generator
+from src.envs.env_state import (
+    check_saved_layers,
+    generator_state,
+    layer_stack,
+    restored_generator,
+)
 from src.envs.wrappers import BatchedImagination, VecFlattenGoalObservation
 
 STATELESS_VEC_WRAPPERS = (VecFlattenGoalObservation, VecTransposeImage)
@@ -88,10 +93,7 @@ def restore_random_state(model: BaseAlgorithm, state: dict[str, Any]) -> None:
 
 
 def _vec_layers(venv: VecEnv) -> list[VecEnv]:
-    layers = [venv]
-    while isinstance(layers[-1], VecEnvWrapper):
-        layers.append(layers[-1].venv)
-    return layers
+    return layer_stack(venv, VecEnvWrapper, "venv")
 
 
 def vec_env_state(venv: VecEnv) -> list[dict[str, Any]]:
@@ -117,12 +119,7 @@ def vec_env_state(venv: VecEnv) -> list[dict[str, Any]]:
 
 def restore_vec_env_state(venv: VecEnv, states: list[dict[str, Any]]) -> None:
     layers = _vec_layers(venv)
-    saved = [entry["type"] for entry in states]
-    if saved != [type(layer).__name__ for layer in layers]:
-        raise ValueError(
-            f"the saved state is of the VecEnv layers {saved}, this run's env has "
-            f"{[type(layer).__name__ for layer in layers]}: saved with another config"
-        )
+    check_saved_layers(states, layers, "VecEnv layers")
     for layer, entry in zip(layers, states, strict=True):
         state = entry["state"]
         if isinstance(layer, VecNormalize):

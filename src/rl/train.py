@@ -358,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     set_random_seed(config.seed)
+    eval_seed = config.seed + EVAL_SEED_OFFSET
+    train_env = None
     try:
         train_env = make_env(
             config,
@@ -366,12 +368,13 @@ def main(argv: list[str] | None = None) -> int:
             evaluation=False,
             normalization_path=checkpoint.get("normalization") if checkpoint else None,
         )
+        eval_env = make_env(config, 1, eval_seed, evaluation=True)
     except (ValueError, FileNotFoundError) as error:
         # A subgoal model that is missing or does not fit, saved statistics that do not.
+        if train_env is not None:
+            train_env.close()
         print(f"error: {error}", file=sys.stderr)
         return 2
-    eval_seed = config.seed + EVAL_SEED_OFFSET
-    eval_env = make_env(config, 1, eval_seed, evaluation=True)
 
     run_state = None
     if checkpoint is None:

@@ -104,7 +104,7 @@ def missing_paths(page: Path, repo: Path = REPO) -> list[str]:
 def test_link_targets_skip_code_and_read_every_link_form():
     markdown = "\n".join(
         [
-            "See [a](docs/a.md#part), ![b](<img b.png> \"title\") and [c][ref].",
+            'See [a](docs/a.md#part), ![b](<img b.png> "title") and [c][ref].',
             "`[not](a_link.md)` and https://example.org are not links.",
             "```bash",
             "echo [not](in_code.md)",

@@ -51,9 +51,7 @@ def _model(tmp_path: Path, weights: bytes) -> Path:
     return path
 
 
-def test_the_fingerprint_is_stable_and_changes_with_config_model_and_source(
-    tmp_path, monkeypatch
-):
+def test_the_fingerprint_is_stable_and_changes_with_config_model_and_source(tmp_path, monkeypatch):
     monkeypatch.setattr(fingerprint, "SOURCE_ROOT", tmp_path / "src")
     _write(tmp_path, {"src/learn.py": "x = 1\n"})
     sources = ["src/learn.py"]

@@ -116,7 +116,8 @@ def _join(names: list[str]) -> str:
 
 
 def _variant_sentence(variant: str, rows: list[dict]) -> str:
-    """"**v** (5 runs, 3 code versions): seed0 and seed1 share V2; seed2 alone on V3; …"."""
+    """The sentence "**v** (5 runs, 3 code versions): seed0 and seed1 share V2; seed2 alone
+    on V3; …"."""
     groups: dict[str, list[str]] = {}
     for row in rows:
         groups.setdefault(row["code"], []).append(row["run"].split("/")[1])
@@ -214,8 +215,10 @@ def report(analysis: dict[str, Any], results: Path) -> str:
         "One learning source (S), one config of the variant (C), one subgoal model (M).",
         "",
         format_table(
-            [{"version": label, **entry, "runs": ", ".join(entry["runs"])}
-             for label, entry in versions.items()],  # fmt: skip
+            [
+                {"version": label, **entry, "runs": ", ".join(entry["runs"])}
+                for label, entry in versions.items()
+            ],
             ["version", "variant", "source", "config", "model", "runs"],
         ),
         "",

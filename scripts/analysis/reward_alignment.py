@@ -193,9 +193,7 @@ def main() -> None:
                 "pass --config of its variant"
             )
         deterministic = args.deterministic == "true"
-        played[policy], sparse[policy] = _play(
-            model, env, args.episodes, args.seed, deterministic
-        )
+        played[policy], sparse[policy] = _play(model, env, args.episodes, args.seed, deterministic)
         print(f"{policy}: done", flush=True)
     first = min(played["expert"].lengths)
     scales = {

@@ -45,9 +45,7 @@ def benchmark_sequence(tasks: list[str], seeds: int, max_steps: int) -> dict:
     completion over the successful episodes (mean; the sequence's also the largest)."""
     env = make_franka_kitchen(tasks, max_steps)
     expert = KitchenExpert(env, tasks)
-    completions = [
-        run_episode(env, expert, seed, order=tasks).completions for seed in range(seeds)
-    ]
+    completions = [run_episode(env, expert, seed, order=tasks).completions for seed in range(seeds)]
     env.close()
     results = {}
     for task in tasks:

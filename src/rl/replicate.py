@@ -223,9 +223,7 @@ def code_by_git(run: CommittedRun, uncommitted: list[str] | None, steps: int) ->
     segments = [s for s in versions.parse_commits(text).get(line, []) if s.step < steps]
     result: dict[str, Any] = {
         "basis": "git",
-        "trained_from": [
-            f"{s.commit} from step {s.step}" + " (dirty)" * s.dirty for s in segments
-        ],
+        "trained_from": [f"{s.commit} from step {s.step}" + " (dirty)" * s.dirty for s in segments],
         "differences": [],
         "unknown": [],
         "resumed_at": [s.step for s in segments if s.step > 0],

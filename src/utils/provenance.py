@@ -49,9 +49,9 @@ def uncommitted_files(paths: list[Path], repo: Path = REPO) -> list[str] | None:
         return []
     try:
         # -z: paths as they are, without quoting; a rename or copy puts its source after.
+        command = ["git", "-C", str(repo), "status", "--porcelain", "-z", "--untracked-files=all"]
         status = subprocess.run(
-            ["git", "-C", str(repo), "status", "--porcelain", "-z", "--untracked-files=all",
-             "--", *inside],  # fmt: skip
+            [*command, "--", *inside],
             capture_output=True,
             text=True,
             check=True,

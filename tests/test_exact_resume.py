@@ -146,18 +146,22 @@ def test_ppo_dreamer_killed_and_resumed_is_the_uninterrupted_run(tiny_models, tm
     _assert_same_run(straight, resumed)
 
 
-@pytest.mark.parametrize("variant", ["sac_state", "sac_her_dreamer"])
+@pytest.mark.parametrize("variant", ["sac_state", "sac_her_dreamer", "sac_dreamer_shaped"])
 def test_sac_split_at_a_checkpoint_is_the_uninterrupted_run(variant, tiny_models, tmp_path):
     """SAC resumes exactly with its replay buffer (HER's with the episode in progress
-    open, the dreams' batched generator with it): run to 96 steps and on to 160 from
-    that checkpoint, against 160 straight."""
-    model = []
-    if variant == "sac_her_dreamer":
+    open, the dreams' batched generator with it; under the shaped reward, the refresh
+    charges of the episodes under way, which their logged returns include): run to 96
+    steps and on to 160 from that checkpoint, against 160 straight."""
+    config, model = variant, []
+    if variant != "sac_state":
         model = ["--env.kwargs.checkpoint", str(tiny_models[32]), "--env.kwargs.sampler_steps", "1"]
+    if variant == "sac_dreamer_shaped":  # HER cannot recompute the shaped reward
+        config = "sac_her_dreamer"
+        model += ["--sac.her", "false", "--env.kwargs.reward_type", "shaped"]
 
     def args(run_dir: Path, steps: int) -> list[str]:
         return [
-            "--config", str(CONFIGS / f"{variant}.yaml"), *model,
+            "--config", str(CONFIGS / f"{config}.yaml"), *model,
             "--env.n_envs", "1", "--env.vec_env", "dummy",
             "--env.max_episode_steps", "20",
             "--total_timesteps", str(steps),

@@ -143,7 +143,8 @@ def test_a_refresh_step_is_charged_exactly_the_change_of_dream(tiny_predictor):
 
 def test_batched_imagination_charges_the_refresh_to_the_step_before(tiny_predictor):
     """Dreams imagined outside the envs arrive after their step: BatchedImagination adds
-    the step's charge for them, and truncation is scored on the terminal observation."""
+    the step's charge for them, truncation is scored on the terminal observation, and the
+    episode return the Monitor reports (SB3's ep_rew_mean) is the sum of these rewards."""
     from src.envs.wrappers import make_dreamer_vec_env
 
     steps = 2 * INTERVAL  # truncated on a refresh: the terminal view keeps its old dream
@@ -163,12 +164,17 @@ def test_batched_imagination_charges_the_refresh_to_the_step_before(tiny_predict
     )
     observations = venv.reset()
     venv.action_space.seed(8)
+    returns = np.zeros(2)
     for t in range(steps):
         before = [{k: v[i] for k, v in observations.items()} for i in range(2)]
         observations, rewards, dones, infos = venv.step(
             np.stack([venv.action_space.sample() for _ in range(2)])
         )
+        returns += rewards
         for i in range(2):
+            if dones[i]:
+                assert infos[i]["episode"]["r"] == pytest.approx(returns[i], abs=1e-4)
+                returns[i] = 0.0
             after = infos[i].get("terminal_observation")
             if after is None:
                 after = {k: v[i] for k, v in observations.items()}

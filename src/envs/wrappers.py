@@ -144,8 +144,10 @@ class BatchedImagination(VecEnvWrapper):
     env's task in progress when the envs dream task-conditioned (``subgoal_task``), and
     installs them (``set_goal``) before the observation goes on to the agent. What
     ``set_goal`` returns after a step (the shaped reward's charge for the new dream,
-    ``reward_type="shaped"``) is added to that env's reward; the per-env ``Monitor``
-    below this wrapper records the rewards without it.
+    ``reward_type="shaped"``) is added to that env's reward, and to the episode return
+    that the per-env ``Monitor`` below reports at the episode's end (``info["episode"]``,
+    SB3's ``rollout/ep_rew_mean``), which it recorded without the charges. A Monitor's
+    own CSV (``monitor_dir``) keeps its returns without them.
     """
 
     def __init__(self, venv: VecEnv, predictor, seed: int = 0) -> None:
@@ -155,6 +157,8 @@ class BatchedImagination(VecEnvWrapper):
         self.predictor = predictor
         self.generator = torch.Generator().manual_seed(seed)
         self.task_conditioned = all(c == "task" for c in venv.get_attr("subgoal_condition"))
+        # Per env, the charges added to its rewards since its episode began (resumable).
+        self.charged = np.zeros(self.num_envs, np.float64)
 
     def seed(self, seed: int | None = None):
         if seed is not None:
@@ -182,11 +186,20 @@ class BatchedImagination(VecEnvWrapper):
         return observations, owed
 
     def reset(self):
+        self.charged[:] = 0.0
         return self._imagine(self.venv.reset())[0]
 
     def step_wait(self):
         observations, rewards, dones, infos = self.venv.step_wait()
         observations, owed = self._imagine(observations)
+        # A done env owes nothing here: its observation is its next episode's first.
+        self.charged += owed
+        for index in np.flatnonzero(dones):
+            episode = infos[index].get("episode")
+            if episode is not None:
+                # Rounded as Monitor rounds the returns it reports.
+                episode["r"] = round(float(episode["r"]) + float(self.charged[index]), 6)
+            self.charged[index] = 0.0
         return observations, rewards + owed, dones, infos
 
 

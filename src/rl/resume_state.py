@@ -103,7 +103,10 @@ def vec_env_state(venv: VecEnv) -> list[dict[str, Any]]:
         if isinstance(layer, VecNormalize):
             state: dict[str, Any] = {"returns": layer.returns.copy()}
         elif isinstance(layer, BatchedImagination):
-            state = {"generator": layer.generator.get_state().numpy()}
+            state = {
+                "generator": layer.generator.get_state().numpy(),
+                "charged": layer.charged.copy(),
+            }
         elif isinstance(layer, DummyVecEnv | SubprocVecEnv):
             state = {"envs": layer.env_method("get_resume_state")}
         elif isinstance(layer, STATELESS_VEC_WRAPPERS):
@@ -127,6 +130,10 @@ def restore_vec_env_state(venv: VecEnv, states: list[dict[str, Any]]) -> None:
         elif isinstance(layer, BatchedImagination):
             generator = torch.from_numpy(np.array(state["generator"], dtype=np.uint8))
             layer.generator.set_state(generator)
+            # Checkpoints from before the episode returns carried the charges have none:
+            # the episodes under way then count none, as the run did before its stop.
+            charged = state.get("charged", np.zeros(layer.num_envs))
+            layer.charged = np.array(charged, dtype=np.float64).reshape(layer.num_envs)
         elif isinstance(layer, DummyVecEnv | SubprocVecEnv):
             if len(state["envs"]) != layer.num_envs:
                 raise ValueError(

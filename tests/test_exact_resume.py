@@ -248,3 +248,26 @@ def test_a_saved_state_of_other_layers_is_refused_before_anything_is_put_back():
     with pytest.raises(ValueError, match=r"VecEnv layers \['VecNormalize'\], this run's env "):
         restore_vec_env_state(venv, saved)
     assert np.array_equal(venv.returns, returns)
+
+
+def test_refresh_charges_of_another_env_count_are_refused(tiny_predictor):
+    """A BatchedImagination state with the charges of another number of envs names
+    env.n_envs; one from before the charges were kept resumes with none owed."""
+    from src.envs.env_state import ResumableEnv
+    from src.envs.wrappers import make_dreamer_vec_env
+    from src.rl.resume_state import restore_vec_env_state, vec_env_state
+
+    kwargs = {"predictor": tiny_predictor, "image_size": 32, "reward_type": "shaped"}
+    venv = make_dreamer_vec_env(
+        2, {**kwargs, "shaping_gamma": 0.9}, max_episode_steps=10, wrapper_class=ResumableEnv
+    )
+    venv.reset()
+    states = vec_env_state(venv)
+    states[0]["state"]["charged"] = np.zeros(3)
+    with pytest.raises(ValueError, match="refresh charges of 3 envs, this run has 2: saved "):
+        restore_vec_env_state(venv, states)
+    venv.charged[:] = 1.0
+    del states[0]["state"]["charged"]
+    restore_vec_env_state(venv, states)
+    assert np.array_equal(venv.charged, np.zeros(2))
+    venv.close()

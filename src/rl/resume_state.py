@@ -132,8 +132,13 @@ def restore_vec_env_state(venv: VecEnv, states: list[dict[str, Any]]) -> None:
             layer.generator.set_state(generator)
             # Checkpoints from before the episode returns carried the charges have none:
             # the episodes under way then count none, as the run did before its stop.
-            charged = state.get("charged", np.zeros(layer.num_envs))
-            layer.charged = np.array(charged, dtype=np.float64).reshape(layer.num_envs)
+            charged = np.array(state.get("charged", np.zeros(layer.num_envs)), np.float64)
+            if charged.shape != (layer.num_envs,):
+                raise ValueError(
+                    f"the saved state holds refresh charges of {charged.size} envs, this run "
+                    f"has {layer.num_envs}: saved with another env.n_envs"
+                )
+            layer.charged = charged
         elif isinstance(layer, DummyVecEnv | SubprocVecEnv):
             if len(state["envs"]) != layer.num_envs:
                 raise ValueError(

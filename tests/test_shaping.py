@@ -185,6 +185,23 @@ def test_batched_imagination_charges_the_refresh_to_the_step_before(tiny_predict
     venv.close()
 
 
+def test_a_monitor_csv_of_batched_shaped_dreams_is_refused(tiny_predictor, tmp_path):
+    """Monitor writes its CSV row inside the env, before BatchedImagination adds the
+    refresh charges: that file's returns would not be what the agent was paid."""
+    from src.envs.wrappers import make_dreamer_vec_env
+
+    kwargs = {"predictor": tiny_predictor, "reward_type": "shaped", "shaping_gamma": GAMMA}
+    with pytest.raises(ValueError, match="imagination='in_env'"):
+        make_dreamer_vec_env(env_kwargs=kwargs, monitor_dir=str(tmp_path))
+    assert not list(tmp_path.iterdir())
+    # Without the charges (another reward) the CSV is the returns, and is written.
+    venv = make_dreamer_vec_env(
+        env_kwargs={**kwargs, "reward_type": "sparse"}, monitor_dir=str(tmp_path)
+    )
+    venv.close()
+    assert list(tmp_path.glob("*.monitor.csv"))
+
+
 def test_her_compute_reward_refuses_the_shaped_reward(tiny_predictor):
     env = _make(tiny_predictor, 5)
     observation, _ = env.reset(seed=0)

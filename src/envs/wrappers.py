@@ -147,7 +147,8 @@ class BatchedImagination(VecEnvWrapper):
     ``reward_type="shaped"``) is added to that env's reward, and to the episode return
     that the per-env ``Monitor`` below reports at the episode's end (``info["episode"]``,
     SB3's ``rollout/ep_rew_mean``), which it recorded without the charges. A Monitor's
-    own CSV (``monitor_dir``) keeps its returns without them.
+    own CSV is written before this wrapper sees the episode, so
+    :func:`make_dreamer_vec_env` refuses ``monitor_dir`` with batched shaped dreams.
     """
 
     def __init__(self, venv: VecEnv, predictor, seed: int = 0) -> None:
@@ -248,6 +249,15 @@ def make_dreamer_vec_env(
         # Only its metadata is read: PyTorch, not an ONNX Runtime session traced for nothing.
         check_model_fit(load_subgoal_predictor(**{**predictor_args, "runtime": "torch"}), kwargs)
     if dreams and imagination == "batched":
+        if monitor_dir is not None and kwargs.get("reward_type") == "shaped":
+            # Its rows are written inside the env, before BatchedImagination adds the
+            # refresh charges: its returns would not be the rewards the agent got.
+            raise ValueError(
+                "monitor_dir with reward_type='shaped' and imagination='batched' would "
+                "record episode returns without the dream-refresh charges; use "
+                "imagination='in_env', or leave monitor_dir unset and read "
+                "info['episode'] (SB3's rollout/ep_rew_mean)"
+            )
         predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(**predictor_args)
         kwargs["external_imagination"] = True
         # The envs hold no model: what they would read from it is settled here.

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -529,6 +530,7 @@ def test_her_relabelled_rewards_keep_the_sparse_term(tiny_models, monkeypatch):
     )
     venv = make_env(config, 1, seed=0, evaluation=False)
     model = build_model(config, venv)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
     model.learn(64)
     buffer = model.replay_buffer
     assert buffer.copy_info_dict
@@ -650,7 +652,6 @@ def test_lean_actor_update_gives_sb3s_update_without_the_unused_gradients(tiny_m
     of SB3's own computation, but the actor's loss leaves no gradient on the critic's
     weights, and the critic's first layers differentiate only the actions' columns."""
     import torch
-    from stable_baselines3.common.logger import Logger
 
     from src.rl.policies import InputLinear
     from src.rl.replay_buffer import load_replay_buffer, save_replay_buffer
@@ -675,6 +676,7 @@ def test_lean_actor_update_gives_sb3s_update_without_the_unused_gradients(tiny_m
     plain.policy.load_state_dict(lean.policy.state_dict())
     plain.log_ent_coef.data.copy_(lean.log_ent_coef.data)
     plain.learning_starts = 10**9  # collect without updating
+    plain.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
     plain.learn(40)
     with tempfile.TemporaryDirectory() as directory:
         path = Path(directory) / "buffer.npz"

@@ -312,3 +312,70 @@ def test_reward_alignment_scores_the_same_episodes_by_either_reward(
         # The pixel reward holds no sparse term: all of it is the dense part.
         assert pixel["dense_return"] == pytest.approx(pixel["return"])
         assert pixel["return"] < 0 and shaped["dense_abs_per_step"] > 0
+
+
+def _load_script(name: str):
+    import importlib.util
+
+    script = CONFIGS.parents[1] / "scripts" / "analysis" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_shaping_action_ranking_branches_each_step_from_the_same_state(
+    tiny_models, tmp_path, monkeypatch, capsys
+):
+    """Each step of the expert's episode is branched from one restored state: the real
+    step pays what the expert's branch paid (else the script stops), the refresh step is
+    told apart, and without the restore the check fires."""
+    import json
+    import sys
+
+    from src.rl.config import parse_config
+
+    module = _load_script("shaping_action_ranking")
+    _, dumped = parse_config(
+        [
+            "--config", str(CONFIGS / "ppo_dreamer_shaped.yaml"),
+            "--env.kwargs.checkpoint", str(tiny_models[32]),
+            "--env.kwargs.sampler_steps", "1",
+            "--env.max_episode_steps", "8",
+        ]
+    )  # fmt: skip
+    config = tmp_path / "config.yaml"
+    config.write_text(dumped)
+    out = tmp_path / "ranking.json"
+    argv = ["--config", str(config), "--episodes", "1", "--random", "2", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", ["shaping_action_ranking.py", *argv])
+    module.main()
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert json.loads(out.read_text()) == printed
+    rows = {row["steps"]: row for row in printed["rows"]}
+    # 8 steps, a new dream after every 5th (configs/rl/ppo_dreamer.yaml's goal_interval).
+    assert rows["within an interval"]["n"] == 7 and rows["refresh"]["n"] == 1
+    for row in rows.values():
+        assert 0 <= row["expert_above_random"] <= 1 and 0 <= row["expert_above_still"] <= 1
+    monkeypatch.setattr(module, "set_env_state", lambda env, state: None)
+    with pytest.raises(RuntimeError, match="restoring the env's state missed something"):
+        module.main()
+
+
+def test_shaping_action_ranking_counts_ties_half_and_leaves_out_the_last_step():
+    module = _load_script("shaping_action_ranking")
+    steps = [
+        {"kind": "within an interval", "expert": 1.0, "still": 1.0, "random": [0.0, 1.0, 2.0, 1.0],
+         "terminated": False},
+        {"kind": "within an interval", "expert": 0.0, "still": -1.0, "random": [1.0, 1.0, 1.0, 1.0],
+         "terminated": False},
+        {"kind": "refresh", "expert": 5.0, "still": 0.0, "random": [0.0, 0.0, 0.0, 0.0],
+         "terminated": True},
+    ]  # fmt: skip
+    (row,) = module.summarise(steps)
+    assert row["steps"] == "within an interval" and row["n"] == 2
+    # (1 + ½ + 0 + ½)/4 on the first step, 0 on the second.
+    assert row["expert_above_random"] == pytest.approx(0.25)
+    assert row["expert_above_still"] == pytest.approx(0.75)  # a tie, then above
+    assert row["expert_shaping"] == pytest.approx(0.5)
+    assert row["random_shaping"] == pytest.approx(1.0)

@@ -39,7 +39,6 @@ reach, the reward does not point at the task.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +49,6 @@ from src.rl.config import parse_config
 from src.rl.evaluate import load_policy, policy_files
 from src.rl.playback import Episodes, play_episodes
 from src.rl.train import make_env, reward_type_of
-from src.utils.io import atomic_path
 from src.utils.report import emit_report
 
 
@@ -228,10 +226,7 @@ def main() -> None:
         "dense_discounted",
         "dense_abs_per_step",
     ]
-    emit_report(summary, rows, columns)
-    if args.out:
-        with atomic_path(args.out, suffix=".json") as tmp:
-            tmp.write_text(json.dumps(summary, indent=4) + "\n")
+    emit_report(summary, rows, columns, out=args.out)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,6 @@ JSON line, also written atomically to ``--out``.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +40,6 @@ from src.envs.wrappers import make_dreamer_vec_env
 from src.kitchen.expert import KitchenExpert
 from src.rl.config import parse_config
 from src.rl.train import reward_type_of
-from src.utils.io import atomic_path
 from src.utils.report import emit_report
 
 KINDS = ("within an interval", "refresh")
@@ -188,10 +186,7 @@ def main() -> None:
         "rows": rows,
     }
     columns = list(rows[0])
-    emit_report(summary, rows, columns)
-    if args.out:
-        with atomic_path(args.out, suffix=".json") as tmp:
-            tmp.write_text(json.dumps(summary, indent=4) + "\n")
+    emit_report(summary, rows, columns, out=args.out)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
+
+from src.utils.io import atomic_path
 
 
 def _cell(value: Any) -> str:
@@ -29,8 +32,15 @@ def format_table(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> s
 
 
 def emit_report(
-    summary: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], columns: Sequence[str]
+    summary: Mapping[str, Any],
+    rows: Sequence[Mapping[str, Any]],
+    columns: Sequence[str],
+    out: Path | None = None,
 ) -> None:
-    """Print the table, then ``summary`` as one JSON object on the last line."""
+    """Print the table, then ``summary`` as one JSON object on the last line; with
+    ``out``, also write ``summary`` there (indented), atomically."""
     print(format_table(rows, columns), flush=True)
     print(json.dumps(summary, sort_keys=False), flush=True)
+    if out is not None:
+        with atomic_path(out, suffix=".json") as tmp:
+            tmp.write_text(json.dumps(summary, indent=4) + "\n")

@@ -30,7 +30,6 @@ import minari
 import numpy as np
 import torch
 from jsonargparse import ArgumentParser
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from src.data.frame_pairs import FramePairs, FramePairSpec, load_or_build_frame_pairs
 from src.kitchen.collect import CollectConfig, collect_dataset
@@ -152,31 +151,6 @@ def save_dream_preview(
 # -- step 3: an agent at the controls --------------------------------------------------
 
 
-class TaskSteps(VecEnvWrapper):
-    """Records, for the first env, the step of each episode at which each task was first
-    counted done (DreamerKitchen-v0's ``info["tasks_completed"]``)."""
-
-    def __init__(self, venv: VecEnv) -> None:
-        super().__init__(venv)
-        self.episodes: list[dict[str, int]] = []
-        self._current: dict[str, int] = {}
-        self._step = 0
-
-    def reset(self):
-        self._current, self._step = {}, 0
-        return self.venv.reset()
-
-    def step_wait(self):
-        observation, rewards, dones, infos = self.venv.step_wait()
-        self._step += 1
-        for task in infos[0].get("tasks_completed", []):
-            self._current.setdefault(task, self._step)
-        if dones[0]:
-            self.episodes.append(self._current)
-            self._current, self._step = {}, 0
-        return observation, rewards, dones, infos
-
-
 def policy_rollout(path: Path, policy: Path, seed: int, episodes: int = 1) -> dict:
     """``episodes`` episodes of the saved ``policy`` in its own evaluation env (the
     subgoal model it was trained with), acting in its config's evaluation mode
@@ -187,18 +161,17 @@ def policy_rollout(path: Path, policy: Path, seed: int, episodes: int = 1) -> di
     from src.rl.playback import play_episodes
 
     model, env, experiment, _ = load_policy(policy, seed)
-    recorder = TaskSteps(env)
     try:
         played = play_episodes(
             model,
-            recorder,
+            env,
             episodes,
             seed,
             experiment.eval.deterministic,
             lambda episode, _: episode == 0,
         )
     finally:
-        recorder.close()
+        env.close()
     write_gif(played.frames, path, upscale=GIF_SCALE)
     return {
         "tasks": list(experiment.env.tasks),
@@ -206,7 +179,7 @@ def policy_rollout(path: Path, policy: Path, seed: int, episodes: int = 1) -> di
         "episodes": [
             {"success": bool(success), "steps": length, "done_at": done_at}
             for success, length, done_at in zip(
-                played.successes, played.lengths, recorder.episodes, strict=True
+                played.successes, played.lengths, played.done_at, strict=True
             )
         ],
     }

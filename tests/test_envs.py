@@ -438,3 +438,24 @@ def test_a_configs_precision_32_read_as_a_number_is_the_precision_32(tiny_models
     assert config.env.kwargs["sampler_precision"] == 32
     predictor = load_subgoal_predictor(str(tiny_models[32]), precision=32)
     assert predictor.precision == "32"
+
+
+def test_the_state_only_kitchen_reports_what_dreamer_kitchen_reports(tiny_predictor):
+    """One evaluation scores every variant: the state-only env's ``info`` has
+    DreamerKitchen-v0's scoring names, with the same values for the same episode."""
+    from src.envs.wrappers import make_kitchen_state_env
+
+    tasks = ["microwave", "kettle"]
+    state_env = make_kitchen_state_env(tasks, max_episode_steps=20)
+    dreamer_env = _make(tiny_predictor, tasks_to_complete=tasks)
+    state_env.reset(seed=0)
+    dreamer_env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (3, *state_env.action_space.shape))
+    for action in actions.astype(np.float32):
+        state_info = state_env.step(action)[-1]
+        dreamer_info = dreamer_env.step(action)[-1]
+        for key in ("is_success", "sparse_reward", "tasks_completed"):
+            assert state_info[key] == dreamer_info[key], key
+        assert isinstance(state_info["tasks_completed"], list)
+    state_env.close()
+    dreamer_env.close()

@@ -1,5 +1,6 @@
-"""quickstart's parts: the task steps it reports, its dreams beside the true futures, and
-a machine without OpenGL answered by an error line that names the fix."""
+"""quickstart's parts: the task steps it reports (play_episodes records them), its dreams
+beside the true futures, and a machine without OpenGL answered by an error line that
+names the fix."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from src.data.frame_pairs import FramePairs
-from src.quickstart import TaskSteps, describe_episode, dream_pairs, psnr, save_dream_preview
+from src.quickstart import describe_episode, dream_pairs, psnr, save_dream_preview
+from src.rl.playback import play_episodes
 
 
 class TwoTasks(gym.Env):
@@ -30,16 +32,21 @@ class TwoTasks(gym.Env):
         return np.zeros(1, np.float32), 0.0, False, self.t == 5, info
 
 
-def test_task_steps_records_when_each_task_was_first_done_per_episode():
-    env = TaskSteps(DummyVecEnv([TwoTasks]))
-    env.reset()
-    for _ in range(7):  # one episode and 2 steps of the next
-        env.step(np.zeros((1, 1), np.float32))
-    assert env.episodes == [{"kettle": 2, "microwave": 4}]
-    for _ in range(3):
-        env.step(np.zeros((1, 1), np.float32))
-    assert env.episodes[1] == {"kettle": 2, "microwave": 4}  # counted from its own start
+class StandStill:
+    """SB3's ``predict`` signature, acting with zeros."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return np.zeros((1, 1), np.float32), state
+
+
+def test_play_episodes_records_when_each_task_was_first_done_per_episode():
+    env = DummyVecEnv([TwoTasks])
+    played = play_episodes(StandStill(), env, 2, seed=0)
     env.close()
+    # Each counted from its own episode's start, though the env reports a task done at
+    # every step after it was.
+    assert played.done_at == [{"kettle": 2, "microwave": 4}] * 2
+    assert played.lengths == [5, 5] and played.successes == [1.0, 1.0]
     line = describe_episode({"steps": 280, "done_at": {"kettle": 21}}, ["kettle", "microwave"])
     assert line == "kettle done at step 21; microwave not done in 280 steps"
 

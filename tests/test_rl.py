@@ -781,6 +781,7 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
     # 8 steps are too few to move the kettle (the shipped agent's fastest episodes take
     # 16), so neither episode succeeds, and the kitchen's reward paid nothing.
     assert report["success_rate"] == report["sparse_return"] == 0.0
+    assert report["task_completion"] == {"kettle": 0.0}
     # The env's own reward beside the kitchen's: ppo_dreamer's pixel reward, ≤ 0, over
     # two episodes of 8 steps each.
     assert report["return"] < 0

@@ -26,9 +26,9 @@ GIF_RENDER_SIZE = 64
 class KitchenStateObservation(gym.Wrapper):
     """FrankaKitchen-v1 as a state-only task: the 59-dim ``observation`` alone, and in
     ``info`` the names DreamerKitchen-v0 uses — ``is_success`` (every requested task
-    done, by the kitchen's own test) and ``sparse_reward`` — so one evaluation scores
-    every variant. ``render`` uses the project's renderer: FrankaKitchen's own
-    ``rgb_array`` renders at ≈1.4 frames/s on a CPU (docs/design.md)."""
+    done, by the kitchen's own test), ``sparse_reward`` and ``tasks_completed`` — so one
+    evaluation scores every variant. ``render`` uses the project's renderer:
+    FrankaKitchen's own ``rgb_array`` renders at ≈1.4 frames/s on a CPU (docs/design.md)."""
 
     def __init__(self, env: gym.Env, tasks: Sequence[str]) -> None:
         super().__init__(env)
@@ -42,8 +42,13 @@ class KitchenStateObservation(gym.Wrapper):
 
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
-        done_tasks = set(info["episode_task_completions"])
-        info = {**info, "is_success": self.tasks <= done_tasks, "sparse_reward": float(reward)}
+        done_tasks = list(info["episode_task_completions"])
+        info = {
+            **info,
+            "is_success": self.tasks <= set(done_tasks),
+            "sparse_reward": float(reward),
+            "tasks_completed": done_tasks,
+        }
         return observation["observation"], reward, terminated, truncated, info
 
     def render(self) -> np.ndarray:

@@ -10,7 +10,9 @@ shipped agent, ``checkpoints/ppo_dreamer_kettle.zip``. The env is the evaluation
 the policy's config, seeded with ``--seed``: the same seed gives every policy the same
 initial states. Scored by the kitchen's own success test and sparse task reward, beside
 the env's own reward (``return``: what the policy was trained on; ``reward_per_step``
-over all episodes' steps, since episodes that succeed end early);
+over all episodes' steps, since episodes that succeed end early), with which tasks each
+episode did (``tasks_done``) and the fraction of episodes that did each task
+(``task_completion``: what tells a multi-task policy's partial progress apart);
 ``--gif`` writes the first ``--gif_episodes`` episodes (for DreamerKitchen-v0: current |
 imagined subgoal). Prints a table of episodes, then one JSON line.
 """
@@ -135,6 +137,7 @@ def evaluate_policy(
     env.close()
     if gif is not None:
         write_gif(played.frames, gif, upscale=gif_upscale)
+    tasks = list(experiment.env.tasks)
     rows = [
         {
             "episode": index,
@@ -142,13 +145,15 @@ def evaluate_policy(
             "sparse_return": sparse_return,
             "return": episode_return,
             "length": length,
+            "tasks_done": ", ".join(task for task in tasks if task in done_at) or "none",
         }
-        for index, (success, sparse_return, episode_return, length) in enumerate(
+        for index, (success, sparse_return, episode_return, length, done_at) in enumerate(
             zip(
                 played.successes,
                 played.sparse_returns,
                 played.returns,
                 played.lengths,
+                played.done_at,
                 strict=True,
             )
         )
@@ -164,6 +169,9 @@ def evaluate_policy(
         "return": float(np.mean(played.returns)),
         "reward_per_step": played.reward_per_step,
         "episode_length": float(np.mean(played.lengths)),
+        "task_completion": {
+            task: float(np.mean([task in done_at for done_at in played.done_at])) for task in tasks
+        },
         "gif": str(gif) if gif is not None else None,
     }
     return summary, rows
@@ -205,5 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    emit_report(summary, rows, ["episode", "success", "sparse_return", "return", "length"])
+    emit_report(
+        summary, rows, ["episode", "success", "sparse_return", "return", "length", "tasks_done"]
+    )
     return 0

@@ -26,6 +26,9 @@ class Episodes:
     # reward for DreamerKitchen-v0's default), unnormalised, as the evaluation env's
     # VecNormalize leaves rewards alone.
     rewards: list[list[float]] = field(default_factory=list)
+    # The step (from 1) at which each task was first counted done, by the kitchen's own
+    # test (``info["tasks_completed"]``); a task not done is absent.
+    done_at: list[dict[str, int]] = field(default_factory=list)
     frames: list[np.ndarray] = field(default_factory=list)
 
     @property
@@ -63,7 +66,7 @@ def play_episodes(
     if record(0, 0):
         played.frames.append(_render(env))
     state, episode_start = None, np.ones(env.num_envs, dtype=bool)
-    sparse_return, rewards = 0.0, []
+    sparse_return, rewards, done_at = 0.0, [], {}
     while len(played.successes) < episodes:
         action, state = model.predict(
             observation, state=state, episode_start=episode_start, deterministic=deterministic
@@ -72,11 +75,14 @@ def play_episodes(
         episode_start = dones
         sparse_return += float(infos[0].get("sparse_reward", 0.0))
         rewards.append(float(step_rewards[0]))
+        for task in infos[0].get("tasks_completed", ()):
+            done_at.setdefault(task, len(rewards))
         if dones[0]:  # the env has reset; its view belongs to the next episode
             played.successes.append(float(infos[0]["is_success"]))
             played.sparse_returns.append(sparse_return)
             played.rewards.append(rewards)
-            sparse_return, rewards = 0.0, []
+            played.done_at.append(done_at)
+            sparse_return, rewards, done_at = 0.0, [], {}
             if len(played.successes) < episodes and record(len(played.successes), 0):
                 played.frames.append(_render(env))
         elif record(len(played.successes), len(rewards)):

@@ -56,3 +56,49 @@ def test_onnx_same_dreams_compares_both_runtimes_on_the_shipped_models(monkeypat
     for _, graph, moved, total, most in lines:
         assert float(graph) <= 1e-4 and int(total) == 2 * 64 * 64
         assert int(most) <= 1 and int(moved) < 0.01 * int(total)
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ANALYSIS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_ppo_update_stats_summarises_each_runs_training_statistics(tmp_path, capsys):
+    import json
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    def write_run(run_dir: Path, values: dict[int, float], start: int = 0) -> None:
+        writer = SummaryWriter(str(run_dir), filename_suffix=f".{start}")
+        for step, value in values.items():
+            for tag in ("train/approx_kl", "train/clip_fraction", "train/std"):
+                writer.add_scalar(tag, value, step)
+        writer.close()
+
+    root = tmp_path / "runs" / "study"
+    write_run(root / "small" / "seed0", {100: 1.0, 200: 3.0})
+    # Resumed after step 100: its step 200 logged again, and the latest value counts.
+    write_run(root / "small" / "seed1", {100: 2.0, 200: 9.0}, start=0)
+    write_run(root / "small" / "seed1", {200: 4.0}, start=1)
+    write_run(root / "large" / "seed0", {100: 10.0, 200: 20.0})
+    (root / "empty" / "seed0").mkdir(parents=True)  # no events: not a run
+    module = _load("ppo_update_stats")
+    out = tmp_path / "updates.json"
+    assert module.main([str(root), "--out", str(out)]) == 0
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert printed == json.loads(out.read_text())
+    small, large = printed["variants"]["small"], printed["variants"]["large"]
+    assert small["runs"] == 2 and large["runs"] == 1
+    assert small["approx_kl"] == {"min": 2.0, "median": 2.5, "max": 3.0}
+    assert large["clip_fraction"] == {"min": 15.0, "median": 15.0, "max": 15.0}
+    # From 3/4 of each run's last step (150) on: its last update alone.
+    assert module.main([str(root), "--since", "0.75"]) == 0
+    late = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["variants"]
+    assert late["small"]["std"] == {"min": 3.0, "median": 3.5, "max": 4.0}
+
+    assert module.main([str(root), "--since", "1"]) == 2
+    assert "--since must be in [0, 1)" in capsys.readouterr().err
+    assert module.main([str(root / "empty")]) == 2
+    assert "no run under" in capsys.readouterr().err

@@ -253,7 +253,7 @@ def _run_name(key: Path) -> tuple[str, str]:
     return key.name, key.name
 
 
-def _scalars(accumulator: EventAccumulator, tag: str) -> dict[int, float]:
+def scalars_by_step(accumulator: EventAccumulator, tag: str) -> dict[int, float]:
     """step → value of a tag; a step logged twice (a resumed run repeating the steps after
     its last checkpoint) keeps its latest value."""
     by_step: dict[int, tuple[float, float]] = {}
@@ -290,7 +290,7 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
         if TAGS["success_rate"] not in present:
             return None
         columns = {
-            column: _scalars(accumulator, tag) if tag in present else {}
+            column: scalars_by_step(accumulator, tag) if tag in present else {}
             for column, tag in TAGS.items()
         }
         rows = [
@@ -305,7 +305,7 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
     rows.sort(key=lambda row: row["step"])
     if ROLLOUT_SUCCESS_TAG in present:
         steps = [row["step"] for row in rows]
-        rollout = _latest_at(_scalars(accumulator, ROLLOUT_SUCCESS_TAG), steps)
+        rollout = _latest_at(scalars_by_step(accumulator, ROLLOUT_SUCCESS_TAG), steps)
         for row, value in zip(rows, rollout, strict=True):
             row[ROLLOUT_SUCCESS] = value
     evaluations = {

@@ -1,0 +1,110 @@
+"""How large each run's PPO updates were: SB3's own training statistics (``train/*`` in a
+run's TensorBoard events), summarised per run and per variant, to tell whether one
+variant's policy moves less per update than another's:
+
+    python scripts/analysis/ppo_update_stats.py runs/shaping [--since 0.5]
+        [--out results/shaping/ppo_updates.json]
+
+For every run directory under the paths (as ``compare`` finds them), the mean of each
+statistic over the updates logged from ``--since`` of the run's last step on (0: all of
+them); then, per variant, the smallest, median and largest of those run means. A run
+that logged a step twice (resumed after its last checkpoint) counts that update once,
+its latest value, as ``compare`` reads it. Prints a table of runs, then the per-variant
+summary as one JSON line (and writes it to ``--out``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from src.rl.compare import find_runs, scalars_by_step
+from src.rl.evaluations import EVALUATIONS_CSV
+from src.utils.report import emit_report
+
+# SB3 PPO's logged update statistics: the KL between the policy before and after an
+# update, the fraction of samples its ratio clip cut, and the Gaussian's std.
+STATISTICS = ("train/approx_kl", "train/clip_fraction", "train/std")
+
+
+def run_statistics(run_dir: Path, since: float) -> dict[str, float] | None:
+    """Mean of each statistic over the updates from ``since`` × the last logged step on,
+    and how many updates that is; None for a directory without PPO's statistics."""
+    accumulator = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    accumulator.Reload()
+    present = set(accumulator.Tags()["scalars"])
+    if not set(STATISTICS) <= present:
+        return None
+    logged = {tag: scalars_by_step(accumulator, tag) for tag in STATISTICS}
+    last = max(max(values) for values in logged.values())
+    row: dict[str, float] = {"updates": 0, "last_step": int(last)}
+    for tag, values in logged.items():
+        kept = [value for step, value in values.items() if step >= since * last]
+        row[tag.removeprefix("train/")] = float(np.mean(kept))
+        row["updates"] = max(row["updates"], len(kept))
+    return row
+
+
+def summarise(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
+    """Per variant and statistic: the smallest, median and largest run mean."""
+    summary: dict[str, dict[str, dict[str, float]]] = {}
+    for variant in sorted({row["variant"] for row in rows}):
+        runs = [row for row in rows if row["variant"] == variant]
+        summary[variant] = {"runs": len(runs)}
+        for tag in STATISTICS:
+            name = tag.removeprefix("train/")
+            values = [row[name] for row in runs]
+            summary[variant][name] = {
+                "min": float(np.min(values)),
+                "median": float(np.median(values)),
+                "max": float(np.max(values)),
+            }
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("paths", nargs="+", type=Path, help="run directories or their roots")
+    parser.add_argument(
+        "--since", type=float, default=0.0, help="from this fraction of a run's steps on"
+    )
+    parser.add_argument("--out", type=Path, default=None)
+    args = parser.parse_args(argv)
+    if not 0.0 <= args.since < 1.0:
+        print(f"error: --since must be in [0, 1), got {args.since}", file=sys.stderr)
+        return 2
+    try:
+        found = find_runs(args.paths)
+    except (FileNotFoundError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    rows = []
+    for variant, name, source in found:
+        # A per-run CSV carries evaluations only; the training statistics are in the
+        # run directory's event files.
+        run_dir = source.parent if source.name == EVALUATIONS_CSV else source
+        if not run_dir.is_dir():
+            continue
+        statistics = run_statistics(run_dir, args.since)
+        if statistics is not None:
+            rows.append({"variant": variant, "run": name, **statistics})
+    if not rows:
+        print(
+            f"error: no run under {', '.join(map(str, args.paths))} logged PPO's training "
+            f"statistics ({', '.join(STATISTICS)}); give the training runs' directories "
+            "(runs/<study>), not a study's committed CSVs",
+            file=sys.stderr,
+        )
+        return 2
+    summary = {"since": args.since, "variants": summarise(rows)}
+    columns = ["variant", "run", "updates", "last_step", "approx_kl", "clip_fraction", "std"]
+    emit_report(summary, rows, columns, out=args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -100,6 +100,11 @@ def test_shipped_config_trains_and_logs_eval_metrics(variant, tiny_models, tmp_p
     for tag in ("eval/success_rate", "eval/sparse_return", "eval/episode_length", "time/elapsed_s"):
         assert tag in scalars, tag
     assert [event.step for event in events.Scalars("eval/success_rate")] == [16, 32]
+    # Task by task (here kettle alone): the tasks done per episode, summed over tasks.
+    per_task = events.Scalars("eval/task_completion/kettle")
+    assert [event.value for event in per_task] == [
+        event.value for event in events.Scalars("eval/sparse_return")
+    ]
     assert "hyperparameters/text_summary" in events.Tags()["tensors"]
     assert "_hparams_/experiment" in _plugin_tags(run_dir, "hparams")  # the HParams view
     if variant in ("ppo_state", "sac_state"):

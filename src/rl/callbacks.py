@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,7 +78,10 @@ class SuccessEvalCallback(EveryEnvSteps):
     The headline metric is ``eval/success_rate``: the fraction of episodes in which the
     kitchen's own test says every requested task is done — the same metric for every
     variant, whatever reward it trains on. Also ``eval/sparse_return`` (the kitchen's task
-    reward summed over an episode), ``eval/episode_length`` and ``time/elapsed_s``. Given
+    reward summed over an episode), ``eval/episode_length`` and ``time/elapsed_s``; given
+    the env's ``tasks``, ``eval/task_completion/<task>`` too (the fraction of episodes that
+    did that task, spaces in its name as ``_``: a multi-task run's progress task by task,
+    summing to ``eval/sparse_return``), logged but not a column of the CSV below. Given
     the ``goal_interval`` of an env with goal frames, the first episode gives the image
     ``eval/frames``: current | imagined | reached, the last being the view
     ``goal_interval`` steps after the subgoal was set.
@@ -103,9 +106,11 @@ class SuccessEvalCallback(EveryEnvSteps):
         goal_interval: int | None = None,
         deterministic: bool = True,
         csv_path: Path | None = None,
+        tasks: Sequence[str] = (),
     ) -> None:
         super().__init__(freq)
         self.eval_env = eval_env
+        self.tasks = list(tasks)
         self.episodes = episodes
         self.seed = seed
         self.clock = clock
@@ -151,6 +156,10 @@ class SuccessEvalCallback(EveryEnvSteps):
         }
         for key, value in self.last_result.items():
             self.logger.record(key, value)
+        for task in self.tasks:
+            done = np.mean([task in done_at for done_at in played.done_at])
+            tag = f"eval/task_completion/{task.replace(' ', '_')}"
+            self.logger.record(tag, float(done))
         elapsed = self.clock.elapsed()
         self.logger.record("time/elapsed_s", elapsed)
         if len(played.frames) == 2:  # the first episode lasted goal_interval steps

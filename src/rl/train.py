@@ -430,6 +430,7 @@ def main(argv: list[str] | None = None) -> int:
             goal_interval=goal_interval_of(config),
             deterministic=config.eval.deterministic,
             csv_path=run_dir / EVALUATIONS_CSV,
+            tasks=config.env.tasks,
         ),
         CheckpointCallback(run_dir, config.checkpoint_freq, clock),
     ]

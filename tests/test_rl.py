@@ -766,6 +766,49 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     assert report["dreamer_ratio"] == rows[2]["ratio_vs_state"]
 
 
+def test_task_completion_replays_each_runs_final_evaluation(tiny_models, tmp_path, capsys):
+    """scripts/analysis/task_completion.py: a study's runs, their last checkpoints on
+    their own evaluation episodes, give back the figures training recorded, task by task."""
+    import importlib.util
+
+    script = Path(__file__).parents[1] / "scripts" / "analysis" / "task_completion.py"
+    spec = importlib.util.spec_from_file_location("task_completion", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+
+    root = tmp_path / "runs" / "study"
+    two_tasks = ["--env.tasks", "[microwave, kettle]", "--seed", "3"]
+    for variant in ("ppo_state", "ppo_dreamer"):
+        run_dir = root / variant / "seed3"
+        args = [*_overrides(variant, tiny_models), *two_tasks, "--output_dir", str(run_dir)]
+        assert main(args) == 0
+    capsys.readouterr()
+    out = tmp_path / "task_completion.json"
+    assert module.main([str(root), "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads(lines[-1])
+    assert summary == json.loads(out.read_text())
+    assert summary["tasks"] == ["microwave", "kettle"] and summary["all_replayed"]
+    assert set(summary["variants"]) == {"ppo_state", "ppo_dreamer"}
+    for variant in summary["variants"].values():
+        assert variant["runs"] == 1 and set(variant) == {"runs", "microwave", "kettle"}
+    assert sum(" True " in line for line in lines) == 2  # each run's row: replayed
+
+    # A run's recorded evaluation that its checkpoint does not give back is reported so.
+    csv = root / "ppo_state" / "seed3" / EVALUATIONS_CSV
+    rows = read_evaluations(csv)
+    rows[-1]["sparse_return"] = 1.0
+    with csv.open("w") as handle:
+        handle.write(",".join(EVALUATION_COLUMNS) + "\n")
+        for row in rows:
+            handle.write(",".join(str(row[column]) for column in EVALUATION_COLUMNS) + "\n")
+    assert module.main([str(root)]) == 0
+    assert not json.loads(capsys.readouterr().out.strip().splitlines()[-1])["all_replayed"]
+
+    assert module.main([str(tmp_path / "nothing")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
 def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, capsys):
     import imageio.v3 as iio
 

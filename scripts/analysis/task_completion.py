@@ -10,9 +10,12 @@ checkpoint plays the run's own evaluation (``eval.episodes`` episodes seeded wit
 training seed + 10,000, in ``eval.deterministic``'s action mode) through ``evaluate``.
 Per run: the fraction of episodes that did each task, and whether the replay gave the
 tasks completed per episode that training's evaluation at that step recorded in
-``evaluations.csv`` (``replayed``: a check that the figures are the run's). Per variant:
-each task's mean rate over its runs. Prints a table of runs, then the per-variant summary
-as one JSON line (and writes it to ``--out``).
+``evaluations.csv`` (``replayed``: a check that the figures are the run's). Runs from
+before training evaluated after each update (docs/rl.md, "Resuming") recorded their
+evaluation at the last step one update before the checkpoint there, so for them a
+difference is expected and ``training_sparse_return`` is that earlier policy's. Per
+variant: each task's mean rate over its runs. Prints a table of runs, then the
+per-variant summary as one JSON line (and writes it to ``--out``).
 """
 
 from __future__ import annotations

@@ -94,6 +94,12 @@ class SuccessEvalCallback(EveryEnvSteps):
     (:func:`own_random_stream`), so every evaluation sees the same initial states and
     differs only by the policy; its normalisation statistics are copied from the
     training env first.
+
+    Checked when a rollout starts, as :class:`CheckpointCallback` is, and when training
+    ends: after the update that used the steps collected so far, so the evaluation at
+    step N scores the policy that the checkpoint at N holds, and the last evaluation the
+    final policy. Checked at each step instead (SB3's ``EvalCallback``), the evaluation at
+    a rollout's last step would score the weights from before that rollout's update.
     """
 
     def __init__(
@@ -127,6 +133,12 @@ class SuccessEvalCallback(EveryEnvSteps):
             self._rows = [
                 row for row in read_evaluations(self.csv_path) if row["step"] <= self.num_timesteps
             ]
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        self._call_if_due()
 
     def _on_due(self) -> None:
         self.evaluate()

@@ -13,10 +13,15 @@ import pytest
 ANALYSIS = Path(__file__).resolve().parents[1] / "scripts" / "analysis"
 
 
-def _run(name: str, argv: list[str], monkeypatch, capsys) -> str:
+def _load(name: str):
     spec = importlib.util.spec_from_file_location(name, ANALYSIS / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def _run(name: str, argv: list[str], monkeypatch, capsys) -> str:
+    module = _load(name)
     monkeypatch.setattr(sys, "argv", [f"{name}.py", *argv])
     module.main()
     return capsys.readouterr().out
@@ -56,13 +61,6 @@ def test_onnx_same_dreams_compares_both_runtimes_on_the_shipped_models(monkeypat
     for _, graph, moved, total, most in lines:
         assert float(graph) <= 1e-4 and int(total) == 2 * 64 * 64
         assert int(most) <= 1 and int(moved) < 0.01 * int(total)
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ANALYSIS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_ppo_update_stats_summarises_each_runs_training_statistics(tmp_path, capsys):

@@ -120,35 +120,48 @@ def test_shipped_config_trains_and_logs_eval_metrics(variant, tiny_models, tmp_p
     assert parse_config(["--config", str(run_dir / "config.yaml")])[0].variant == variant
 
 
-def test_the_evaluation_at_a_step_scores_the_checkpoint_of_that_step(
+def test_evaluations_and_gifs_at_a_step_play_the_checkpoint_of_that_step(
     tiny_models, tmp_path, monkeypatch
 ):
-    """Evaluated after the update that used the steps so far, as checkpoints are taken:
-    the weights each evaluation scored are those of the checkpoint at its step, and the
-    last evaluation's are the final policy's."""
+    """Evaluated and filmed after the update that used the steps so far, as checkpoints
+    are taken: the weights each evaluation scored and each GIF played are those of the
+    checkpoint at its step, and the last ones the final policy's."""
     from src.rl import callbacks
     from src.rl.checkpoints import load_model_checkpoint
 
-    scored: dict[int, list[np.ndarray]] = {}
-    evaluate = callbacks.SuccessEvalCallback.evaluate
+    played: dict[str, dict[int, list[np.ndarray]]] = {"evaluation": {}, "gif": {}}
 
-    def recording(self):
-        weights = [p.detach().clone().numpy() for p in self.model.policy.parameters()]
-        scored[self.num_timesteps] = weights
-        return evaluate(self)
+    def recording(kind, method):
+        def record_then_call(self):
+            weights = [p.detach().clone().numpy() for p in self.model.policy.parameters()]
+            played[kind][self.num_timesteps] = weights
+            return method(self)
 
-    monkeypatch.setattr(callbacks.SuccessEvalCallback, "evaluate", recording)
+        return record_then_call
+
+    monkeypatch.setattr(
+        callbacks.SuccessEvalCallback,
+        "evaluate",
+        recording("evaluation", callbacks.SuccessEvalCallback.evaluate),
+    )
+    monkeypatch.setattr(
+        callbacks.RolloutGifCallback,
+        "_on_due",
+        recording("gif", callbacks.RolloutGifCallback._on_due),
+    )
     run_dir = tmp_path / "ppo_state" / "seed0"
     assert main([*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]) == 0
-    assert sorted(scored) == [16, 32]
+    assert sorted(played["evaluation"]) == [16, 32]
+    assert sorted(played["gif"]) == [32]  # eval.gif_freq 32: the last step, after training
     config, _ = parse_config(["--config", str(run_dir / "config.yaml")])
     venv = make_env(config, 1, seed=0, evaluation=True)
     model = build_model(config, venv)
-    for step, weights in scored.items():
-        load_model_checkpoint(model, run_dir / "checkpoints" / f"model_{step:09d}.zip")
-        saved = [p.detach().numpy() for p in model.policy.parameters()]
-        for scored_tensor, saved_tensor in zip(weights, saved, strict=True):
-            np.testing.assert_array_equal(scored_tensor, saved_tensor)
+    for by_step in played.values():
+        for step, weights in by_step.items():
+            load_model_checkpoint(model, run_dir / "checkpoints" / f"model_{step:09d}.zip")
+            saved = [p.detach().numpy() for p in model.policy.parameters()]
+            for played_tensor, saved_tensor in zip(weights, saved, strict=True):
+                np.testing.assert_array_equal(played_tensor, saved_tensor)
     venv.close()
 
 

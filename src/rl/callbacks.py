@@ -49,7 +49,17 @@ def own_random_stream(model: BaseAlgorithm, seed: int):
 
 
 class EveryEnvSteps(BaseCallback):
-    """Calls :meth:`_on_due` each time the env step count reaches a multiple of ``freq``."""
+    """Calls :meth:`_on_due` each time the env step count has reached a multiple of
+    ``freq``, checked when a rollout starts and when training ends.
+
+    Checked when a rollout starts, not at each step: that is after the update that used
+    the steps collected so far (SB3 trains between rollouts, PPO and SAC alike), so what
+    runs at step N sees the policy of step N. Checked at a rollout's last step, as SB3's
+    own ``EvalCallback`` and ``CheckpointCallback`` are, it would see the weights from
+    before that rollout's update: a run resumed from such a checkpoint would never learn
+    from the rollout, and an evaluation or a GIF would show the policy of one update
+    earlier.
+    """
 
     def __init__(self, freq: int, verbose: int = 0) -> None:
         super().__init__(verbose)
@@ -60,8 +70,13 @@ class EveryEnvSteps(BaseCallback):
         self._next_due = (self.num_timesteps // self.freq + 1) * self.freq
 
     def _on_step(self) -> bool:
-        self._call_if_due()
         return True
+
+    def _on_rollout_start(self) -> None:
+        self._call_if_due()
+
+    def _on_training_end(self) -> None:
+        self._call_if_due()
 
     def _call_if_due(self) -> None:
         if self.num_timesteps >= self._next_due:
@@ -95,11 +110,9 @@ class SuccessEvalCallback(EveryEnvSteps):
     differs only by the policy; its normalisation statistics are copied from the
     training env first.
 
-    Checked when a rollout starts, as :class:`CheckpointCallback` is, and when training
-    ends: after the update that used the steps collected so far, so the evaluation at
-    step N scores the policy that the checkpoint at N holds, and the last evaluation the
-    final policy. Checked at each step instead (SB3's ``EvalCallback``), the evaluation at
-    a rollout's last step would score the weights from before that rollout's update.
+    Checked when a rollout starts (:class:`EveryEnvSteps`), as checkpoints are, so the
+    evaluation at step N scores the policy that the checkpoint at N holds; and at the
+    end of training whether due or not, so the last evaluation scores the final policy.
     """
 
     def __init__(
@@ -133,12 +146,6 @@ class SuccessEvalCallback(EveryEnvSteps):
             self._rows = [
                 row for row in read_evaluations(self.csv_path) if row["step"] <= self.num_timesteps
             ]
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_rollout_start(self) -> None:
-        self._call_if_due()
 
     def _on_due(self) -> None:
         self.evaluate()
@@ -202,7 +209,8 @@ class SuccessEvalCallback(EveryEnvSteps):
 
 class RolloutGifCallback(EveryEnvSteps):
     """Every ``freq`` env steps, one evaluation episode as a GIF in ``directory``
-    (``step_<n>.gif``; for DreamerKitchen-v0, current | subgoal side by side)."""
+    (``step_<n>.gif``; for DreamerKitchen-v0, current | subgoal side by side), played by
+    the policy of the checkpoint at step n (:class:`EveryEnvSteps`)."""
 
     def __init__(
         self,
@@ -231,24 +239,13 @@ class RolloutGifCallback(EveryEnvSteps):
 
 
 class CheckpointCallback(EveryEnvSteps):
-    """:func:`save_checkpoint` every ``freq`` env steps and when training ends.
-
-    Checked when a rollout starts, not at each step: that is after the update that used
-    the steps collected so far (SB3 trains between rollouts, PPO and SAC alike). Saved
-    at the rollout's last step instead, a checkpoint would hold the weights from before
-    that rollout's update, and a run resumed from it would never learn from the rollout.
-    """
+    """:func:`save_checkpoint` every ``freq`` env steps, after the update that used the
+    steps so far (:class:`EveryEnvSteps`), and when training ends."""
 
     def __init__(self, run_dir: Path, freq: int, clock: RunClock) -> None:
         super().__init__(freq)
         self.run_dir = Path(run_dir)
         self.clock = clock
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_rollout_start(self) -> None:
-        self._call_if_due()
 
     def _on_due(self) -> None:
         save_checkpoint(self.model, self.run_dir, self.clock.elapsed())

@@ -22,8 +22,7 @@ from pathlib import Path
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from src.rl.compare import find_runs, scalars_by_step
-from src.rl.evaluations import EVALUATIONS_CSV
+from src.rl.compare import find_runs, run_directory, scalars_by_step
 from src.utils.report import emit_report
 
 # SB3 PPO's logged update statistics: the KL between the policy before and after an
@@ -86,8 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     for variant, name, source in found:
         # A per-run CSV carries evaluations only; the training statistics are in the
         # run directory's event files.
-        run_dir = source.parent if source.name == EVALUATIONS_CSV else source
-        if not run_dir.is_dir():
+        run_dir = run_directory(source)
+        if run_dir is None:
             continue
         statistics = run_statistics(run_dir, args.since)
         if statistics is not None:

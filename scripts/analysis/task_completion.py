@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from src.rl.checkpoints import load_latest_checkpoint
-from src.rl.compare import find_runs
+from src.rl.compare import find_runs, run_directory
 from src.rl.config import parse_config
 from src.rl.evaluate import evaluate_policy
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
@@ -44,11 +44,9 @@ def replay_run(run_dir: Path) -> dict | None:
     config, _ = parse_config(["--config", str(run_dir / "config.yaml")])
     summary, _ = evaluate_policy(run_dir, config.eval.episodes, config.seed + EVAL_SEED_OFFSET)
     step = int(checkpoint["step"])
-    recorded = [
-        row["sparse_return"]
-        for row in read_evaluations(run_dir / EVALUATIONS_CSV)
-        if int(row["step"]) == step
-    ]
+    evaluations = run_dir / EVALUATIONS_CSV  # a run found by its event files may lack it
+    rows = read_evaluations(evaluations) if evaluations.is_file() else []
+    recorded = [row["sparse_return"] for row in rows if int(row["step"]) == step]
     training = recorded[-1] if recorded else math.nan
     return {
         "step": step,
@@ -69,9 +67,10 @@ def main(argv: list[str] | None = None) -> int:
         found = find_runs(args.paths)
         rows = []
         for variant, name, source in found:
-            if source.name != EVALUATIONS_CSV:  # a committed CSV: no checkpoint beside it
+            run_dir = run_directory(source)
+            if run_dir is None:  # a committed CSV: no checkpoint beside it
                 continue
-            replayed = replay_run(source.parent)
+            replayed = replay_run(run_dir)
             if replayed is not None:
                 rows.append({"variant": variant, "run": name, **replayed})
     except (FileNotFoundError, ValueError) as error:

@@ -271,14 +271,20 @@ def _latest_at(logged: dict[int, float], steps: list[int]) -> list[float]:
     return [values[index] if index >= 0 else math.nan for index in at]
 
 
+def run_directory(source: Path) -> Path | None:
+    """The directory of the run behind a :func:`find_runs` source, which holds its event
+    files (and a training run's checkpoints); None for a committed per-run CSV, which
+    stands alone."""
+    if source.is_file():  # a run's evaluations.csv, or a committed per-run CSV
+        return source.parent if source.name == EVALUATIONS_CSV else None
+    return source
+
+
 def load_run(variant: str, name: str, source: Path) -> Run | None:
     """A run's evaluations, or None when it has none yet. A training run's rollout
     success comes from its TensorBoard events; a committed CSV carries it as a column
     (NaN where a CSV from before the column has none)."""
-    if source.is_file():  # a run's evaluations.csv, or a committed per-run CSV
-        run_dir = source.parent if source.name == EVALUATIONS_CSV else None
-    else:
-        run_dir = source
+    run_dir = run_directory(source)
     accumulator, present = None, []
     if run_dir is not None:
         accumulator = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})

@@ -1,14 +1,39 @@
-"""Shared fixtures: CPU only, a private Minari store, a small kitchen dataset."""
+"""Shared fixtures: CPU only, a private Minari store, a small kitchen dataset; the
+analysis scripts' loader."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import pytest
 
 os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")  # tests run on the CPU, always
 
 import src  # noqa: E402,F401  (selects headless GL before any test module imports MuJoCo)
+
+ANALYSIS_SCRIPTS = Path(__file__).resolve().parents[1] / "scripts" / "analysis"
+
+
+def load_analysis_script(name: str) -> ModuleType:
+    """``scripts/analysis/<name>.py`` as a fresh module: the scripts are files to run, not
+    a package to import. It is in ``sys.modules`` while it executes, since dataclasses
+    look their module up there, and not after, so one test's copy reaches no other."""
+    spec = importlib.util.spec_from_file_location(name, ANALYSIS_SCRIPTS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    previous = sys.modules.get(name)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    finally:
+        if previous is None:
+            del sys.modules[name]
+        else:
+            sys.modules[name] = previous
+    return module
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -3,25 +3,16 @@ quote, run in small forms."""
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import sys
 from pathlib import Path
 
 import pytest
-
-ANALYSIS = Path(__file__).resolve().parents[1] / "scripts" / "analysis"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ANALYSIS / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from conftest import load_analysis_script
 
 
 def _run(name: str, argv: list[str], monkeypatch, capsys) -> str:
-    module = _load(name)
+    module = load_analysis_script(name)
     monkeypatch.setattr(sys, "argv", [f"{name}.py", *argv])
     module.main()
     return capsys.readouterr().out
@@ -82,7 +73,7 @@ def test_ppo_update_stats_summarises_each_runs_training_statistics(tmp_path, cap
     write_run(root / "small" / "seed1", {200: 4.0}, start=1)
     write_run(root / "large" / "seed0", {100: 10.0, 200: 20.0})
     (root / "empty" / "seed0").mkdir(parents=True)  # no events: not a run
-    module = _load("ppo_update_stats")
+    module = load_analysis_script("ppo_update_stats")
     out = tmp_path / "updates.json"
     assert module.main([str(root), "--out", str(out)]) == 0
     printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -1,21 +1,16 @@
 """scripts/analysis/early_success.py: the README's early-success table from a study's CSVs."""
 
 import csv
-import importlib.util
 import json
 import sys
 from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).parents[1] / "scripts" / "analysis" / "early_success.py"
+from conftest import load_analysis_script
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("early_success", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_analysis_script("early_success")
 
 
 def _write_run(results: Path, variant: str, seed: int, rollout: list[float]) -> None:

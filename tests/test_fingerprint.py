@@ -11,12 +11,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import load_analysis_script
 
 from src.rl import fingerprint
 from src.rl.config import parse_config
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "scripts" / "analysis" / "learning_code_versions.py"
 STATE = str(REPO / "configs" / "rl" / "ppo_state.yaml")
 
 
@@ -145,16 +145,7 @@ def test_a_damaged_fingerprint_file_is_an_error_naming_it(tmp_path):
         fingerprint.read_fingerprints(path)
 
 
-def _script(monkeypatch):
-    spec = importlib.util.spec_from_file_location("learning_code_versions", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    # Its dataclasses resolve their annotations through sys.modules.
-    monkeypatch.setitem(sys.modules, spec.name, module)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_code_versions_of_a_study_from_git(tmp_path, monkeypatch):
+def test_code_versions_of_a_study_from_git(tmp_path):
     repo = tmp_path / "repo"
     config = "# the variant\nvariant: v\nppo:\n  gamma: 0.99\n"
     _write(repo, {
@@ -195,7 +186,7 @@ def test_code_versions_of_a_study_from_git(tmp_path, monkeypatch):
             "unknown (the run did not record it)",
         ])),
     })  # fmt: skip
-    script = _script(monkeypatch)
+    script = load_analysis_script("learning_code_versions")
     analysis = script.analyse(results, repo)
     files = analysis["sources"][first]
     assert sorted(files) == [

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import load_analysis_script
 from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -814,12 +815,7 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
 def test_task_completion_replays_each_runs_final_evaluation(tiny_models, tmp_path, capsys):
     """scripts/analysis/task_completion.py: a study's runs, their last checkpoints on
     their own evaluation episodes, give back the figures training recorded, task by task."""
-    import importlib.util
-
-    script = Path(__file__).parents[1] / "scripts" / "analysis" / "task_completion.py"
-    spec = importlib.util.spec_from_file_location("task_completion", script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_analysis_script("task_completion")
 
     root = tmp_path / "runs" / "study"
     two_tasks = ["--env.tasks", "[microwave, kettle]", "--seed", "3"]
@@ -949,7 +945,6 @@ def test_evaluate_scores_a_saved_policy_and_writes_a_gif(tiny_models, tmp_path, 
 def test_reward_alignment_pays_every_policy_the_configs_reward(
     tiny_models, tmp_path, monkeypatch, capsys
 ):
-    import importlib.util
     import sys
 
     import yaml
@@ -967,13 +962,10 @@ def test_reward_alignment_pays_every_policy_the_configs_reward(
         path.write_text(yaml.safe_dump(changed))
         return str(path)
 
-    script = CONFIGS.parents[1] / "scripts" / "analysis" / "reward_alignment.py"
-    spec = importlib.util.spec_from_file_location("reward_alignment", script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_analysis_script("reward_alignment")
     args = ["--episodes", "1", "--seed", "3", "--policies", str(run_dir)]
     pixel = config_with(reward_type="pixel")
-    monkeypatch.setattr(sys, "argv", [str(script), "--config", pixel, *args])
+    monkeypatch.setattr(sys, "argv", ["reward_alignment.py", "--config", pixel, *args])
     module.main()
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     rows = {row["behaviour"]: row for row in report["rows"]}
@@ -985,7 +977,7 @@ def test_reward_alignment_pays_every_policy_the_configs_reward(
     # Anything else of the env differs (here the dream's interval): it would act on other
     # frames, so the script refuses in one line.
     other = config_with(reward_type="pixel", goal_interval=3)
-    monkeypatch.setattr(sys, "argv", [str(script), "--config", other, *args])
+    monkeypatch.setattr(sys, "argv", ["reward_alignment.py", "--config", other, *args])
     with pytest.raises(SystemExit, match="trained in another env"):
         module.main()
 

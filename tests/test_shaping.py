@@ -10,6 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import load_analysis_script
 
 import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
 
@@ -268,16 +269,12 @@ def test_her_refuses_the_shaped_reward_in_the_config(tiny_models):
 def test_reward_alignment_scores_the_same_episodes_by_either_reward(
     tiny_models, tmp_path, monkeypatch, capsys
 ):
-    import importlib.util
     import json
     import sys
 
     from src.rl.config import parse_config
 
-    script = CONFIGS.parents[1] / "scripts" / "analysis" / "reward_alignment.py"
-    spec = importlib.util.spec_from_file_location("reward_alignment", script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_analysis_script("reward_alignment")
     _, dumped = parse_config(
         [
             "--config",
@@ -296,7 +293,8 @@ def test_reward_alignment_scores_the_same_episodes_by_either_reward(
     for reward in ("pixel", "shaped"):
         out = tmp_path / f"{reward}.json"
         argv = ["--config", str(config), "--reward_type", reward, "--episodes", "2"]
-        monkeypatch.setattr(sys, "argv", [str(script), *argv, "--seed", "3", "--out", str(out)])
+        argv += ["--seed", "3", "--out", str(out)]
+        monkeypatch.setattr(sys, "argv", ["reward_alignment.py", *argv])
         module.main()
         printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert json.loads(out.read_text()) == printed
@@ -314,16 +312,6 @@ def test_reward_alignment_scores_the_same_episodes_by_either_reward(
         assert pixel["return"] < 0 and shaped["dense_abs_per_step"] > 0
 
 
-def _load_script(name: str):
-    import importlib.util
-
-    script = CONFIGS.parents[1] / "scripts" / "analysis" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_shaping_action_ranking_branches_each_step_from_the_same_state(
     tiny_models, tmp_path, monkeypatch, capsys
 ):
@@ -335,7 +323,7 @@ def test_shaping_action_ranking_branches_each_step_from_the_same_state(
 
     from src.rl.config import parse_config
 
-    module = _load_script("shaping_action_ranking")
+    module = load_analysis_script("shaping_action_ranking")
     _, dumped = parse_config(
         [
             "--config", str(CONFIGS / "ppo_dreamer_shaped.yaml"),
@@ -363,7 +351,7 @@ def test_shaping_action_ranking_branches_each_step_from_the_same_state(
 
 
 def test_shaping_action_ranking_counts_ties_half_and_leaves_out_the_last_step():
-    module = _load_script("shaping_action_ranking")
+    module = load_analysis_script("shaping_action_ranking")
     steps = [
         {"kind": "within an interval", "expert": 1.0, "still": 1.0, "random": [0.0, 1.0, 2.0, 1.0],
          "terminated": False},

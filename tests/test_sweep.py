@@ -319,15 +319,18 @@ def test_results_are_what_the_trials_hand_back_not_what_output_root_holds(
     assert "| ppo_state | 1    | finished |" in capsys.readouterr().out
 
 
-# This one starts a local Ray cluster on every core: ≈ 25 s with both cores busy.
-@pytest.mark.slow
-def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
+# On Ray, the sweep starts a local Ray cluster on every core: ≈ 25 s with both cores busy.
+# Serial, it starts one rl process.
+@pytest.mark.parametrize("runner", [pytest.param("ray", marks=pytest.mark.slow), "serial"])
+def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(runner, tmp_path, monkeypatch):
     assert rl_main(_smoke_rl_args(tmp_path, 0, 32)) == 0
     assert rl_main(_smoke_rl_args(tmp_path, 1, 16)) == 0  # as if stopped at its checkpoint
     finished = tmp_path / "runs" / "ppo_state" / "seed0"
     before = (finished / "checkpoints" / "latest.json").stat().st_mtime_ns
+    if runner == "serial":
+        monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
 
-    assert sweep.main(_sweep_args(tmp_path)) == 0
+    assert sweep.main(_sweep_args(tmp_path, "--runner", runner)) == 0
     assert (finished / "checkpoints" / "latest.json").stat().st_mtime_ns == before
     resumed = tmp_path / "runs" / "ppo_state" / "seed1"
     assert _checkpoint_step(resumed) == 32
@@ -335,8 +338,35 @@ def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(tmp_path):
     assert "resuming" in (resumed / sweep.TRIAL_LOG).read_text()
     assert (tmp_path / "results" / "smoke" / "learning_curves.png").is_file()
     # Ray Tune's own files stay in ray_storage, none among the runs.
-    assert (tmp_path / "ray" / "smoke").is_dir()
+    assert (tmp_path / "ray" / "smoke").is_dir() == (runner == "ray")
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["ppo_state"]
+
+
+def test_a_serial_trial_that_fails_is_named_and_the_others_still_run(tmp_path, monkeypatch, capsys):
+    ran = []
+
+    def rl_command(argv):
+        seed = int(argv[argv.index("--seed") + 1])
+        ran.append(seed)
+        return [sys.executable, "-c", f"import sys; print('seed {seed} ran'); sys.exit({3 - seed})"]
+
+    monkeypatch.setattr(sweep, "rl_command", rl_command)
+    monkeypatch.setattr(sweep, "run_results", lambda run_dir: pytest.fail("no run finished"))
+    assert sweep.main(_sweep_args(tmp_path, "--runner", "serial")) == 1
+    assert ran == [0, 1]
+    err = capsys.readouterr().err
+    for seed, code in ((0, 3), (1, 2)):
+        log = tmp_path / "runs" / "ppo_state" / f"seed{seed}" / sweep.TRIAL_LOG
+        assert f"error: trial ppo_state_seed{seed} failed: rl exited with status {code}" in err
+        assert f"its output is in {log}" in err
+        assert log.read_text() == f"seed {seed} ran\n"
+
+
+def test_serial_and_a_ray_address_are_refused_together(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(sweep, "run_serially", lambda *_: pytest.fail("trials started"))
+    args = _sweep_args(tmp_path, "--runner", "serial", "--address", "127.0.0.1:6379")
+    assert sweep.main(args) == 2
+    assert "--runner serial runs without Ray" in capsys.readouterr().err
 
 
 # The sweep's driver in a process of its own (to kill), reporting on stderr every file it

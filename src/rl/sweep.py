@@ -1,5 +1,5 @@
-"""``python -m src.cli sweep --config configs/sweeps/<name>.yaml [--address ADDR] [--status]``:
-a study of (variant × seed) training runs on Ray Tune, then ``compare``.
+"""``python -m src.cli sweep --config configs/sweeps/<name>.yaml [--address ADDR | --runner serial]
+[--status]``: a study of (variant × seed) training runs on Ray Tune, then ``compare``.
 
 Read :func:`main` top to bottom. One YAML names the study, its variants (``rl`` configs)
 and seeds, the step budget and the overrides. Each (variant, seed) is one Tune trial that
@@ -18,8 +18,11 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   existing cluster instead: ``ray start --head`` on one host, ``ray start --address
   HOST:6379`` on the others, then ``sweep --address HOST:6379`` on any of them;
   ``resources_per_trial`` keeps trials to the nodes started with that custom resource
-  (``ray start --resources '{"kitchen": 1}'``). Every host needs this checkout at the
-  same path with the same venv, and the files the variant configs name (subgoal
+  (``ray start --resources '{"kitchen": 1}'``). ``--runner serial`` runs the trials here
+  without Ray instead, one after another, each an ``rl`` process of its own
+  (:func:`run_serially`): on a 2-core machine, which one trial fills, a trial ran at 0.79
+  of its serial speed as a Ray trial (docs/sweeps.md). On a cluster, every host needs
+  this checkout at the same path with the same venv, and the files the variant configs name (subgoal
   models). No filesystem needs to be shared: a trial trains into ``output_root`` on
   the disk of the host that runs it and hands its results back in its Tune result
   (:func:`run_results`: the per-run CSV, the rollout success from its TensorBoard
@@ -69,13 +72,15 @@ import io
 import json
 import os
 import re
+import signal
+import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentParser, set_dumper
@@ -209,6 +214,14 @@ def build_parser() -> ArgumentParser:
     parser.add_class_arguments(SweepConfig)
     parser.add_argument(
         "--address", type=str | None, default=None, help="an existing Ray cluster to join"
+    )
+    parser.add_argument(
+        "--runner",
+        type=Literal["ray", "serial"],
+        default="ray",
+        help="ray: trials as Ray Tune trials (here, or on --address); serial: here without "
+        "Ray, one trial after another, each an rl process of its own (faster on a machine "
+        "whose cores one trial fills)",
     )
     parser.add_argument(
         "--status",
@@ -584,6 +597,54 @@ def run_on_ray(
     }
 
 
+def rl_command(argv: list[str]) -> list[str]:
+    """The ``rl`` command of a trial with options ``argv``, in this interpreter."""
+    return [sys.executable, "-m", "src.cli", "rl", *argv]
+
+
+def run_serially(
+    trials: list[Trial], on_trial_done: Callable[[str, dict[str, Any]], None] | None = None
+) -> dict[str, str]:
+    """Run ``trials`` here, one after another, each as an ``rl`` process of its own (as a
+    Tune trial gets a fresh worker: no torch thread count or module state carries over),
+    its output appended to ``rl.log`` in its run directory; returns the error of each
+    failed one by name, and calls ``on_trial_done`` as :func:`run_on_ray` does.
+
+    Ctrl-C (or SIGINT to this process alone, which is passed on to the running trial)
+    stops the trial where it is, to resume from its last checkpoint, and starts no other."""
+    errors = {}
+    # A driver started in the background (nohup … &) inherits SIGINT ignored, and so
+    # would its trials: with a handler of its own here, kill -INT stops it, and each
+    # trial starts with SIGINT's default (exec resets a handler, not an ignore).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        for trial in trials:
+            name = f"{trial.variant}_seed{trial.seed}"
+            trial.run_dir.mkdir(parents=True, exist_ok=True)
+            log = trial.run_dir / TRIAL_LOG
+            with log.open("a") as handle:
+                process = subprocess.Popen(rl_command(trial.argv), stdout=handle, stderr=handle)
+                try:
+                    code = process.wait()
+                except KeyboardInterrupt:
+                    # A terminal's Ctrl-C reached the trial too; a kill -INT of the
+                    # driver did not.
+                    try:
+                        process.wait(timeout=2)
+                    except subprocess.TimeoutExpired:
+                        process.send_signal(signal.SIGINT)
+                    process.wait()
+                    print(f"stopped during {name}; the next sweep resumes it", file=sys.stderr)
+                    return errors
+            if code != 0:
+                errors[name] = f"rl exited with status {code}; its output is in {log}"
+            elif on_trial_done is not None:
+                on_trial_done(name, run_results(trial.run_dir))
+        return errors
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _trial_name(trial) -> str:
     return trial.config["trial"]["name"]
 
@@ -604,11 +665,12 @@ def _print_trials(trials: list[Trial], total: int) -> None:
 
 def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
     """(the sweep config, its YAML for ``sweep.yaml``, and the command's own options:
-    ``address``, ``status`` and ``allow_mixed``); ``ArgumentError`` on a bad key."""
+    ``address``, ``runner``, ``status`` and ``allow_mixed``); ``ArgumentError`` on a bad
+    key."""
     parser = build_parser()
     namespace = parser.parse_args(argv)
     namespace.pop("config", None)
-    options = {key: namespace.pop(key) for key in ("address", "status", "allow_mixed")}
+    options = {key: namespace.pop(key) for key in ("address", "runner", "status", "allow_mixed")}
     config = SweepConfig(**vars(parser.instantiate(namespace)))
     set_dumper(SWEEP_YAML_FORMAT, _dump_sweep_yaml)
     return config, parser.dump(namespace, format=SWEEP_YAML_FORMAT), options
@@ -618,6 +680,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config, sweep_yaml, options = parse(argv)
         address, status_only = options["address"], options["status"]
+        serial = options["runner"] == "serial"
+        if serial and address is not None:
+            raise ValueError("--address joins a Ray cluster; --runner serial runs without Ray")
         cores = os.cpu_count() or 1
         # Tune would wait forever for a trial that the local Ray cannot hold.
         if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
@@ -673,7 +738,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{name} finished; results updated in {written[0].parent}", flush=True)
 
     try:
-        errors = run_on_ray(pending, config, address, trial_done) if pending else {}
+        if not pending:
+            errors = {}
+        elif serial:
+            errors = run_serially(pending, trial_done)
+        else:
+            errors = run_on_ray(pending, config, address, trial_done)
     except ValueError as error:  # the cluster cannot hold a trial
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -22,9 +22,10 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   without Ray instead, one after another, each an ``rl`` process of its own
   (:func:`run_serially`): on a 2-core machine, which one trial fills, a trial ran at 0.79
   of its serial speed as a Ray trial (docs/sweeps.md). On a cluster, every host needs
-  this checkout at the same path with the same venv, and the files the variant configs name (subgoal
-  models). No filesystem needs to be shared: a trial trains into ``output_root`` on
-  the disk of the host that runs it and hands its results back in its Tune result
+  this checkout at the same path with the same venv, and the files the variant configs
+  name (subgoal models). No filesystem needs to be shared: a trial trains into
+  ``output_root`` on the disk of the host that runs it and hands its results back in its
+  Tune result
   (:func:`run_results`: the per-run CSV, the rollout success from its TensorBoard
   events included, its fingerprints and its commit line); the driver writes
   ``<results_dir>/<study>/`` from those alone. Shared storage still serves two things:

@@ -8,16 +8,18 @@
 #   (configs/rl/*_four_tasks.yaml: 600-step episodes, from the scripted expert's 360.5
 #   mean and 407 largest steps on the sequence; evaluation on 10 episodes every 32,768
 #   steps). 3 seeds each first (stage 0), then seeds 3 and 4 where time allows (stage 1).
-# - total_timesteps 491,520 (15 x 32,768) is the budget rule's answer: the largest common
-#   budget a run of the slowest variant (ppo_dreamer_shaped_four_tasks) finishes in <= 2.5 h,
-#   from its 32,768-step timing on the study's machine (55.4 env steps/s on the AMD EPYC,
-#   alone); the timing and its command are in results/four_tasks/PLAN.md.
+# - total_timesteps 294,912 (9 x 32,768): the budget rule's answer as amended on 2026-12-22
+#   (results/four_tasks/PLAN.md, "Added 2026-12-22"): 2.5 h at ~36 env steps/s, the speed
+#   of the one long dreaming run measured (2.6 h, evaluations and slowdown included),
+#   rounded down to the evaluation grid. The first budget, 491,520, came from one 32,768-step
+#   timing on one machine. No dreaming run finished at it in four sessions. The state runs
+#   trained 491,520 steps; compare cuts every run at the steps all runs reached.
 # - Every run comes from one commit, into its own output_root (runs/four_tasks/).
 # - Each PPO trial steps 2 envs in 2 worker processes, so on a 2-core machine one trial
 #   runs at a time. Rerun the command to continue after an interruption.
 # - Results: results/four_tasks/; full runs and checkpoints stay in runs/four_tasks/.
 study: four_tasks
-total_timesteps: 491520
+total_timesteps: 294912
 variants:
   - config: configs/rl/ppo_state_four_tasks.yaml
     seeds: [0, 1, 2]

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 from stable_baselines3.common.save_util import load_from_zip_file
+from test_rl import TINY_SAC_THREADS
 
 from src.rl.checkpoints import load_latest_checkpoint
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
@@ -168,6 +169,7 @@ def test_sac_split_at_a_checkpoint_is_the_uninterrupted_run(variant, tiny_models
             "--eval.freq", "32", "--eval.episodes", "1", "--eval.gif_freq", "0",
             "--checkpoint_freq", "32", "--progress_bar", "false",
             "--sac.learning_starts", "24", "--sac.buffer_size", "400", "--sac.batch_size", "16",
+            *TINY_SAC_THREADS,
             "--output_dir", str(run_dir),
         ]  # fmt: skip
 

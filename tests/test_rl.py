@@ -48,10 +48,18 @@ TINY = [
     "--checkpoint_freq", "16",
     "--progress_bar", "false",
 ]  # fmt: skip
+# SAC's configs run torch on 2 threads, which pays at their batch of 256. At a test's
+# tiny batch, with another job on the cores, the two threads wait on each other at every
+# op: test_exact_resume's sac_state case took 237 s so beside a training run at nice 19,
+# and 10 s on one thread. What the tests check does not depend on the thread count.
+TINY_SAC_THREADS = ["--torch_threads", "1"]
 TINY_ALGO = {
     "ppo": ["--ppo.n_steps", "16", "--ppo.batch_size", "16", "--ppo.n_epochs", "1"],
-    "sac": ["--sac.learning_starts", "8", "--sac.buffer_size", "200", "--sac.batch_size", "8"],
-}
+    "sac": [
+        "--sac.learning_starts", "8", "--sac.buffer_size", "200", "--sac.batch_size", "8",
+        *TINY_SAC_THREADS,
+    ],
+}  # fmt: skip
 
 
 def _overrides(variant: str, tiny_models: dict[int, Path]) -> list[str]:

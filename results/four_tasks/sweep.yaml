@@ -39,7 +39,7 @@ variants:
   - 4
   overrides: {}
   stage: 1
-total_timesteps: 491520
+total_timesteps: 294912
 overrides: {}
 cpus_per_trial: 2.0
 resources_per_trial: {}

@@ -4,6 +4,7 @@ settings each refuses."""
 from __future__ import annotations
 
 import json
+import tempfile
 
 import pytest
 
@@ -36,7 +37,8 @@ def test_bench_precision_times_both_precisions_and_measures_their_drift(tiny_mod
         assert 0 < drift[key] < 0.05, key
 
 
-def test_bench_sac_update_times_each_setting_against_the_first(capsys):
+def test_bench_sac_update_times_each_setting_against_the_first(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # SB3's default logger's folder
     settings = [ONE_ENV, f"{ONE_ENV} --policy.lean_actor_update false"]
     argv = ["bench", "sac_update", "--config", "configs/rl/sac_state.yaml", "--fill", "40"]
     argv += ["--steps", "2", "--repeats", "1"]
@@ -47,6 +49,7 @@ def test_bench_sac_update_times_each_setting_against_the_first(capsys):
     assert first["of_the_first"] == 1.0 and first["ms_per_update"] > 0
     ratio = second["ms_per_update"] / first["ms_per_update"]
     assert second["of_the_first"] == pytest.approx(ratio, rel=0.01)
+    assert not list(tmp_path.glob("SB3-*"))  # no empty logger folder left behind
 
 
 def test_bench_sac_update_refuses_what_it_cannot_time(capsys):

@@ -294,6 +294,7 @@ def test_her_replay_buffer_round_trips_its_episodes_and_infos(tiny_models, tmp_p
     config, _ = parse_config(args)
     venv = make_env(config, 1, seed=0, evaluation=False)
     model = build_model(config, venv)
+    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
     model.learn(20)  # 2 whole 8-step episodes, and 4 steps of a third
     saved = model.replay_buffer
     path = tmp_path / "buffer.npz"
@@ -804,7 +805,9 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     from src.rl import bench_train
 
     args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
-    args += ["--imagination", "batched", "in_env", "--runtime", "torch"]
+    # In this process: worker processes' start-up was most of this test's time, and
+    # test_bench_train_compares_env_layouts runs the shipped subproc layout.
+    args += ["--vec_env", "dummy", "--imagination", "batched", "in_env", "--runtime", "torch"]
     assert bench_train.main([*args, "--checkpoint", str(tiny_models[32])]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     rows = report["rows"]
@@ -812,6 +815,7 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     assert variants == ["ppo_state", "ppo_image", "ppo_dreamer", "ppo_dreamer"]
     assert report["imagination"] == ["", "", "batched", "in_env"]
     assert [row["runtime"] for row in rows] == ["", "", "torch", "torch"]
+    assert report["vec_env"] == ["dummy"] * 4
     # 2 rollouts of 16 steps per env, with the configs' own env count.
     assert all(row["env_steps"] == 2 * 16 * row["n_envs"] for row in rows)
     assert all(row["env_steps_per_s"] > 0 for row in rows)

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 import yaml
 from conftest import load_analysis_script
-from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -19,7 +18,7 @@ from src.kitchen.state import OBS_DIM
 from src.rl.checkpoints import save_normalization
 from src.rl.config import PAPER_TASKS, parse_config
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
-from src.rl.train import build_model, main, make_env
+from src.rl.train import build_model, main, make_env, silent_logger
 from src.utils.frames import frames_to_unit_range
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "rl"
@@ -294,7 +293,7 @@ def test_her_replay_buffer_round_trips_its_episodes_and_infos(tiny_models, tmp_p
     config, _ = parse_config(args)
     venv = make_env(config, 1, seed=0, evaluation=False)
     model = build_model(config, venv)
-    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
+    model.set_logger(silent_logger())  # no SB3-* folder in /tmp
     model.learn(20)  # 2 whole 8-step episodes, and 4 steps of a third
     saved = model.replay_buffer
     path = tmp_path / "buffer.npz"
@@ -590,7 +589,7 @@ def test_her_relabelled_rewards_keep_the_sparse_term(tiny_models, monkeypatch):
     )
     venv = make_env(config, 1, seed=0, evaluation=False)
     model = build_model(config, venv)
-    model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
+    model.set_logger(silent_logger())  # no SB3-* folder in /tmp
     model.learn(64)
     buffer = model.replay_buffer
     assert buffer.copy_info_dict
@@ -736,13 +735,13 @@ def test_lean_actor_update_gives_sb3s_update_without_the_unused_gradients(tiny_m
     plain.policy.load_state_dict(lean.policy.state_dict())
     plain.log_ent_coef.data.copy_(lean.log_ent_coef.data)
     plain.learning_starts = 10**9  # collect without updating
-    plain.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in /tmp
+    plain.set_logger(silent_logger())  # no SB3-* folder in /tmp
     plain.learn(40)
     with tempfile.TemporaryDirectory() as directory:
         path = Path(directory) / "buffer.npz"
         save_replay_buffer(plain.replay_buffer, path)
         load_replay_buffer(lean.replay_buffer, path)
-    lean.set_logger(Logger(folder=None, output_formats=[]))  # train() records its losses
+    lean.set_logger(silent_logger())  # train() records its losses
     for model in (lean, plain):
         model._current_progress_remaining = 1.0
         np.random.seed(0)  # the buffer's samples

@@ -27,10 +27,9 @@ import time
 
 import torch
 from jsonargparse import ArgumentParser
-from stable_baselines3.common.logger import Logger
 
 from src.rl.config import parse_config
-from src.rl.train import build_model, configure_torch, make_env
+from src.rl.train import build_model, configure_torch, make_env, silent_logger
 from src.utils.report import emit_report
 
 DEFAULT_SETTINGS = ["--torch_threads 1", "--torch_threads 2"]
@@ -78,10 +77,8 @@ def main(argv: list[str] | None = None) -> int:
                 venv = make_env(config, config.env.n_envs, config.seed, evaluation=False)
                 venvs.append(venv)
                 model = build_model(config, venv)
-                # A logger that writes nothing: without one, learn() makes SB3's default
-                # logger, which leaves an empty SB3-<time> folder in the temp directory.
                 model.verbose = 0
-                model.set_logger(Logger(folder=None, output_formats=[]))
+                model.set_logger(silent_logger())  # no SB3-<time> folder in the temp dir
                 model.learn(total_timesteps=args.fill)  # stores the steps, trains nothing yet
                 models.append(model)
                 configs.append(config)

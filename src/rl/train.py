@@ -75,6 +75,13 @@ ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
 EVAL_SEED_OFFSET = 10_000
 
 
+def silent_logger() -> Logger:
+    """An SB3 logger that writes nothing. A model's ``learn()`` without a logger set
+    builds SB3's default one, which leaves an empty ``SB3-<time>`` folder in the temp
+    directory even when it writes nothing."""
+    return Logger(folder=None, output_formats=[])
+
+
 def make_env(
     config: ExperimentConfig,
     n_envs: int,
@@ -385,7 +392,7 @@ def main(argv: list[str] | None = None) -> int:
             # Put back now too, to refuse a run state that does not fit before anything
             # is written (the logger: one that writes nothing, for the pending values).
             run_state = load_run_state(checkpoint)
-            model.set_logger(Logger(folder=None, output_formats=[]))
+            model.set_logger(silent_logger())
             resume_run_state(model, checkpoint, run_state)
         except ValueError as error:  # a damaged checkpoint, or one of another config
             train_env.close()

@@ -233,9 +233,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--collect_config", type=str, default="configs/data/quickstart.yaml")
     parser.add_argument("--cache_dir", type=str, default=".cache/frame_pairs")
     parser.add_argument("--out", type=str, default="outputs/quickstart")
-    parser.add_argument(
-        "--agent", type=str, default="policy", choices=AGENTS, help="who acts in the rollout"
-    )
+    parser.add_argument("--agent", default="policy", choices=AGENTS, help="who acts in the rollout")
     parser.add_argument(
         "--policy", type=str | None, default=None, help="--agent policy: default shipped"
     )

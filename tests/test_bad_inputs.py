@@ -23,7 +23,7 @@ from test_rl import CONFIGS, TINY, TINY_ALGO
 from test_sweep import _config as sweep_config
 
 import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
-from src.cli import DEBUG_ENV
+from src.cli import BENCHMARKS, COMMANDS, DEBUG_ENV
 from src.cli import main as cli_main
 from src.diffusion.predictor import SubgoalPredictor
 from src.kitchen.collect import CollectConfig, collect_dataset
@@ -408,6 +408,21 @@ def test_cli_prints_errors_raised_on_purpose_without_a_traceback(
     monkeypatch.setenv(DEBUG_ENV, "1")
     with pytest.raises(ValueError, match="k must be"):
         cli_main(["pairs", "--pairs.k", "0"])
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [[name] for name in COMMANDS] + [["bench", name] for name in BENCHMARKS],
+    ids=" ".join,
+)
+def test_every_help_names_its_options_types_in_words(argv, capsys):
+    # jsonargparse prints "type: <function <locals>.<lambda> at 0x...>" for an option
+    # given both type= and choices=; the choices alone are what a user needs to read.
+    with pytest.raises(SystemExit) as exit_:
+        cli_main([*argv, "--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: ") and "<function" not in out and " at 0x" not in out
 
 
 def test_cli_keeps_the_traceback_of_a_library_error(monkeypatch):

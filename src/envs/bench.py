@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sampler_steps", type=int, default=DEFAULT_SAMPLER_STEPS)
     parser.add_argument("--precision", type=str, default=DEFAULT_PRECISION)
     parser.add_argument("--guidance_scale", type=float, default=DEFAULT_GUIDANCE_SCALE)
-    parser.add_argument("--runtime", type=str, default=DEFAULT_RUNTIME, choices=RUNTIMES)
+    parser.add_argument("--runtime", default=DEFAULT_RUNTIME, choices=RUNTIMES)
     parser.add_argument("--seed", type=int, default=0)
     # One thread, as the RL runs use: on 2 shared cores, a second torch thread that waits
     # on a busy core made single predictions up to 30x slower here.

@@ -95,7 +95,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=120, help="frame height = width (px)")
     parser.add_argument(
         "--preset",
-        type=str,
         default=DEFAULT_RENDER_PRESET,
         choices=list(RENDER_PRESETS),
         help="the preset reported as ours_fps and ratio",

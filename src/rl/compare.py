@@ -829,7 +829,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reps", type=int, default=2000, help="bootstrap resamples")
     parser.add_argument(
         "--metric",
-        type=str,
         default="success_rate",
         choices=list(SUCCESS_METRICS),
         help="success_rate: the evaluations; rollout_success_rate: the training rollouts; "

@@ -275,6 +275,64 @@ def test_a_sparse_return_headline_compares_the_success_rates_beside_it(
         assert "success" in (results / metric / "summary.md").read_text()
 
 
+def test_a_seed_is_held_back_from_the_tables_until_every_variant_of_its_stage_has_it(
+    tmp_path, capsys
+):
+    # The four-task study's order: a cheap baseline finishes its seeds first. Compared as
+    # they finish, it would enter the tables with more seeds than the dreaming variants.
+    variants = [
+        {"config": str(REPO / "configs/rl/ppo_state.yaml"), "seeds": [0, 1]},
+        {"config": str(REPO / "configs/rl/ppo_image.yaml"), "seeds": [0, 1]},
+        {"config": str(REPO / "configs/rl/ppo_state.yaml"), "seeds": [2], "stage": 1},
+    ]
+    config = _config(tmp_path, "--variants", json.dumps(variants))
+    results = tmp_path / "results" / "smoke"
+
+    def finish(variant: str, seed: int, success: float) -> None:
+        # A run as its trial hands it back: the per-run CSV, every evaluation to the end.
+        path = sweep.committed_run_csv(config, variant, seed)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rows = ["16,0.0,0.0,8,1.0,0.0", f"32,{success},{success},8,2.0,{success}"]
+        path.write_text("step,success_rate,sparse_return,episode_length,wall_clock_s,"
+                        "rollout_success_rate\n" + "\n".join(rows) + "\n")  # fmt: skip
+
+    def seeds(name: str = "summary.csv") -> dict[str, str]:
+        with (results / name).open() as handle:
+            return {row["variant"]: row["seeds"] for row in csv.DictReader(handle)}
+
+    finish("ppo_state", 0, 1.0)
+    finish("ppo_state", 1, 0.0)
+    written = sweep.write_results(sweep.plan(config), config, "study: smoke\n")
+    assert written == [results / "sweep.yaml", results / "commit.txt"]
+    assert not (results / "summary.md").exists()
+    assert "no comparison yet" in capsys.readouterr().err
+
+    finish("ppo_image", 0, 0.5)
+    finish("ppo_state", 2, 1.0)  # stage 1's seed: the stage's only variant has it
+    trials = sweep.plan(config)
+    assert [f"{t.variant}/seed{t.seed}" for t in sweep.held_back(trials, 32)] == ["ppo_state/seed1"]
+    sweep.write_results(trials, config, "study: smoke\n")
+    assert seeds() == {"ppo_state": "2", "ppo_image": "1"}
+    assert seeds("rollout_success_rate/summary.csv") == {"ppo_state": "2", "ppo_image": "1"}
+    with (results / "summary.csv").open() as handle:
+        auc = {row["variant"]: float(row["auc_mean"]) for row in csv.DictReader(handle)}
+    assert auc["ppo_state"] == pytest.approx(0.5)  # seeds 0 and 2: (0 + 1) / 2 each
+    note = "held back from this comparison so that its variants are compared over the same"
+    assert note in (results / "summary.md").read_text()
+    assert "ppo_state/seed1" in (results / "summary.md").read_text()
+    assert "seed1" not in (results / "per_run.md").read_text()
+    # Held back from the tables only: its CSV stays, and TensorBoard shows it.
+    assert read_evaluations(results / "runs" / "ppo_state" / "seed1.csv")[-1]["step"] == 32
+    boards = {path.parent.relative_to(results / "tensorboard") for path in
+              (results / "tensorboard").rglob("events.out.tfevents.*")}  # fmt: skip
+    assert Path("ppo_state/seed1") in boards and len(boards) == 4
+
+    finish("ppo_image", 1, 0.5)
+    sweep.write_results(sweep.plan(config), config, "study: smoke\n")
+    assert seeds() == {"ppo_state": "3", "ppo_image": "2"}
+    assert "held back" not in (results / "summary.md").read_text()
+
+
 def test_results_are_what_the_trials_hand_back_not_what_output_root_holds(
     tmp_path, monkeypatch, capsys
 ):

@@ -70,6 +70,7 @@ import csv
 import math
 import re
 import warnings
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -574,6 +575,7 @@ def write_tables(
     markdown_path: Path,
     csv_path: Path,
     metric: str = "success_rate",
+    held_back: list[str] | None = None,
 ) -> None:
     with atomic_path(csv_path) as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
@@ -611,6 +613,11 @@ def write_tables(
         "figure is then a lower bound). IQM: interquartile mean over seeds; intervals: 95 % "
         "stratified bootstrap (rliable)."
     )
+    if held_back:
+        notes += (
+            " Finished, but held back from this comparison so that its variants are "
+            f"compared over the same seeds: {', '.join(held_back)}."
+        )
     with atomic_path(markdown_path) as tmp:
         tmp.write_text(format_table(readable, list(readable[0])) + "\n\n" + notes + "\n")
 
@@ -725,12 +732,16 @@ def compare(
     metric: str = "success_rate",
     write_runs: bool = True,
     strict: bool = False,
+    held_back: Collection[str] = (),
 ) -> list[Path]:
     """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
     there is nothing to compare, a run lacks ``metric`` or a setting is out of range
     (``threshold`` None: a success rate's default, none for the sparse return:
     :func:`check_threshold`). ``write_runs`` False leaves the per-run CSVs and their
-    TensorBoard export out (a second comparison of runs whose CSVs are written already)."""
+    TensorBoard export out (a second comparison of runs whose CSVs are written already).
+    ``held_back`` names runs (``variant/seedN``) that are written as per-run CSVs and to
+    TensorBoard but left out of the curves and tables, and named under ``summary.md``:
+    the sweep's finished runs of a seed that not every variant of their stage has yet."""
     from src.rl.fingerprint import describe_variant, fingerprint_path, read_fingerprints
     from src.rl.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
 
@@ -741,17 +752,26 @@ def compare(
         raise ValueError(f"--reps {reps}: at least 1 bootstrap resample")
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a directory")
-    variants: dict[str, list[Run]] = {}
+    every_run: list[Run] = []
     for variant, name, source in find_runs(paths):
         run = load_run(variant, name, source)
         if run is not None:
             run.metric = metric
             run.fingerprints = read_fingerprints(fingerprint_path(source))
-            variants.setdefault(variant, []).append(run)
-    if not variants:
+            every_run.append(run)
+    if not every_run:
         raise ValueError(f"no runs with evaluations under {' '.join(map(str, paths))}")
-    every_run = [run for runs in variants.values() for run in runs]
-    lacking = [f"{run.variant}/{run.name}" for run in every_run if np.isnan(run.success).any()]
+    unknown = set(held_back) - {f"{run.variant}/{run.name}" for run in every_run}
+    if unknown:
+        raise ValueError(f"held back, but not among the runs: {', '.join(sorted(unknown))}")
+    variants: dict[str, list[Run]] = {}
+    for run in every_run:
+        if f"{run.variant}/{run.name}" not in held_back:
+            variants.setdefault(run.variant, []).append(run)
+    if not variants:
+        raise ValueError(f"every run is held back: {', '.join(sorted(held_back))}")
+    compared = [run for runs in variants.values() for run in runs]
+    lacking = [f"{run.variant}/{run.name}" for run in compared if np.isnan(run.success).any()]
     if lacking:
         tag = {**TAGS, ROLLOUT_SUCCESS: ROLLOUT_SUCCESS_TAG}[metric]
         raise ValueError(
@@ -771,7 +791,7 @@ def compare(
                 f"--strict: not one fingerprint per variant: {'; '.join(refused)}; compare "
                 "without --strict to see them marked"
             )
-    budget = common_budget(every_run)
+    budget = common_budget(compared)
     reference = None
     if baseline in variants:
         reference = (baseline, run_scores(variants[baseline], threshold, budget)["auc"])
@@ -789,7 +809,9 @@ def compare(
         metric,
         baseline if reference else None,
     )
-    write_tables(rows, baseline if reference else None, written[1], written[2], metric)
+    write_tables(
+        rows, baseline if reference else None, written[1], written[2], metric, sorted(held_back)
+    )
     write_run_table(variants, threshold, budget, out / PER_RUN_TABLE)
     written.append(out / PER_RUN_TABLE)
     if write_runs:

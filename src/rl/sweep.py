@@ -442,13 +442,28 @@ def store_run_results(config: SweepConfig, trial: Trial, handed: dict[str, Any])
     trial.source, trial.step = path, handed["step"]
 
 
+def held_back(trials: list[Trial], total_timesteps: int) -> list[Trial]:
+    """The finished trials left out of the comparison: those of a stage's seed (a rank,
+    the n-th seed of each variant of the stage) that not every variant has finished.
+    So the variants are compared over the same seeds while a study runs, and a variant
+    whose trials ran first (a cheap baseline) does not enter with more seeds."""
+    unfinished = {(trial.stage, trial.rank) for trial in trials if trial.step < total_timesteps}
+    return [
+        trial
+        for trial in trials
+        if trial.step >= total_timesteps and (trial.stage, trial.rank) in unfinished
+    ]
+
+
 def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> list[Path]:
     """``compare`` over the finished trials' per-run CSVs into ``<results_dir>/<study>/``,
     beside the sweep config and the commits each run was trained from (``commit.txt``:
     one line per run, each start of a resumed run in turn; a run committed as a CSV
     keeps its line). A run that finished in this host's ``output_root`` before the sweep
-    looked is first stored as its trial would hand it back. Raises ValueError when no
-    trial has finished."""
+    looked is first stored as its trial would hand it back. The runs of a seed that not
+    every variant of its stage has finished are stored but held back from the tables
+    (:func:`held_back`); while every finished run is held back, no comparison is
+    written and a note says so. Raises ValueError when no trial has finished."""
     from src.rl.compare import RATE_METRICS, compare
 
     finished = [trial for trial in trials if trial.step >= config.total_timesteps]
@@ -462,6 +477,16 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
         if trial.source != committed_run_csv(config, trial.variant, trial.seed):
             store_run_results(config, trial, run_results(trial.run_dir))
     sources = [trial.source for trial in finished]
+    held = [
+        f"{trial.variant}/seed{trial.seed}" for trial in held_back(trials, config.total_timesteps)
+    ]
+    if len(held) == len(finished):
+        print(
+            "note: no comparison yet: no seed is finished by every variant of its stage "
+            f"(finished: {', '.join(held)})",
+            file=sys.stderr,
+        )
+        return [out / "sweep.yaml", out / COMMITS]
     # None: compare's default for a success rate.
     rate_threshold = config.threshold if config.metric in RATE_METRICS else None
     with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
@@ -472,6 +497,7 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
             config.baseline,
             config.bootstrap_reps,
             metric=config.metric,
+            held_back=held,
         )
         # The same runs by the other measures (the training rollouts' success, sampled
         # actions; the evaluations' success under a headline sparse return), each in a
@@ -488,6 +514,7 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
                     config.bootstrap_reps,
                     metric=metric,
                     write_runs=False,
+                    held_back=held,
                 )
             except ValueError as error:
                 print(f"note: no {metric} comparison: {error}", file=sys.stderr)

@@ -313,6 +313,14 @@ def test_a_seed_is_held_back_from_the_tables_until_every_variant_of_its_stage_ha
     assert [f"{t.variant}/seed{t.seed}" for t in sweep.held_back(trials, 32)] == ["ppo_state/seed1"]
     sweep.write_results(trials, config, "study: smoke\n")
     assert seeds() == {"ppo_state": "2", "ppo_image": "1"}
+    capsys.readouterr()
+    assert sweep.main(_sweep_args(tmp_path, "--variants", json.dumps(variants), "--status")) == 0
+    cells = [line.split("|") for line in capsys.readouterr().out.splitlines()]
+    in_tables = {f"{row[1].strip()}/{row[2].strip()}": row[5].strip() for row in cells[2:]}
+    assert in_tables == {
+        "ppo_state/0": "yes", "ppo_image/0": "yes", "ppo_state/1": "waits", "ppo_image/1": "",
+        "ppo_state/2": "yes",
+    }  # fmt: skip
     assert seeds("rollout_success_rate/summary.csv") == {"ppo_state": "2", "ppo_image": "1"}
     with (results / "summary.csv").open() as handle:
         auc = {row["variant"]: float(row["auc_mean"]) for row in csv.DictReader(handle)}

@@ -678,17 +678,23 @@ def _trial_name(trial) -> str:
 
 
 def _print_trials(trials: list[Trial], total: int) -> None:
+    waiting = [(trial.variant, trial.seed) for trial in held_back(trials, total)]
     rows = [
         {
             "variant": trial.variant,
             "seed": trial.seed,
             "status": trial.status,
             "env_steps": f"{trial.step}/{total}",
+            # A finished run waits outside the tables until every variant of its stage
+            # has its seed (held_back).
+            "in tables": ""
+            if trial.step < total
+            else ("waits" if (trial.variant, trial.seed) in waiting else "yes"),
             "run": trial.run_dir,
         }
         for trial in trials
     ]
-    print(format_table(rows, ["variant", "seed", "status", "env_steps", "run"]), flush=True)
+    print(format_table(rows, list(rows[0])), flush=True)
 
 
 def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:

@@ -18,6 +18,7 @@ import pytest
 import yaml
 
 from src.rl import sweep
+from src.rl.compare import RUN_CSV_COLUMNS
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.rl.train import main as rl_main
 
@@ -293,8 +294,7 @@ def test_a_seed_is_held_back_from_the_tables_until_every_variant_of_its_stage_ha
         path = sweep.committed_run_csv(config, variant, seed)
         path.parent.mkdir(parents=True, exist_ok=True)
         rows = ["16,0.0,0.0,8,1.0,0.0", f"32,{success},{success},8,2.0,{success}"]
-        path.write_text("step,success_rate,sparse_return,episode_length,wall_clock_s,"
-                        "rollout_success_rate\n" + "\n".join(rows) + "\n")  # fmt: skip
+        path.write_text("\n".join([",".join(RUN_CSV_COLUMNS), *rows]) + "\n")
 
     def seeds(name: str = "summary.csv") -> dict[str, str]:
         with (results / name).open() as handle:

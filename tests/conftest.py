@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -16,6 +17,15 @@ os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")  # tests run on the CPU, alway
 import src  # noqa: E402,F401  (selects headless GL before any test module imports MuJoCo)
 
 ANALYSIS_SCRIPTS = Path(__file__).resolve().parents[1] / "scripts" / "analysis"
+# A process that takes a run directory's lock as a training run does, until stdin closes.
+HOLDER = """
+import sys
+from pathlib import Path
+from src.rl.run_lock import hold_run_directory
+with hold_run_directory(Path(sys.argv[1])):
+    print("held", flush=True)
+    sys.stdin.read()
+"""
 
 
 def load_analysis_script(name: str) -> ModuleType:
@@ -129,3 +139,26 @@ def tiny_models(tmp_path_factory):
         size: untrained_predictor(size, steps=1).save_weights(directory / f"tiny{size}.safetensors")
         for size in (32, 64)
     }
+
+
+@pytest.fixture
+def hold_elsewhere():
+    """``hold(run_dir)``: another process holds ``run_dir``'s lock (src.rl.run_lock) from
+    when it returns that process until the test ends, or the test kills it."""
+    processes = []
+
+    def hold(run_dir: Path) -> subprocess.Popen:
+        process = subprocess.Popen(
+            [sys.executable, "-c", HOLDER, str(run_dir)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        processes.append(process)
+        assert process.stdout.readline() == "held\n"
+        return process
+
+    yield hold
+    for process in processes:
+        process.kill()
+        process.wait()

@@ -27,7 +27,8 @@ from src.cli import BENCHMARKS, COMMANDS, DEBUG_ENV
 from src.cli import main as cli_main
 from src.diffusion.predictor import SubgoalPredictor
 from src.kitchen.collect import CollectConfig, collect_dataset
-from src.rl import sweep
+from src.rl import sweep, train
+from src.rl.run_lock import RUN_LOCK
 from src.rl.train import main as rl_main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -163,10 +164,12 @@ def test_resume_refuses_other_hyperparameters(tmp_path, capsys):
 
 
 def _files(run_dir: Path) -> dict[str, bytes]:
+    """The run's files by name, less rl.lock: who took the directory last, which every
+    start writes, not a record of the run."""
     return {
         path.relative_to(run_dir).as_posix(): path.read_bytes()
         for path in sorted(run_dir.rglob("*"))
-        if path.is_file()
+        if path.is_file() and path.name != RUN_LOCK
     }
 
 
@@ -196,6 +199,62 @@ def test_a_refused_resume_changes_none_of_the_runs_files(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err
         assert _files(run_dir) == before, message
+
+
+def test_a_run_directory_that_another_process_trains_in_is_refused(
+    tmp_path, capsys, hold_elsewhere
+):
+    """Two processes training into one directory would interleave their evaluation rows
+    and replace each other's checkpoints: the second is refused before it builds its envs
+    and writes nothing; once the first is gone (SIGKILL: the kernel drops its lock), the
+    run resumes."""
+    run_dir = tmp_path / "run"
+    args = [*STATE_RUN, "--output_dir", str(run_dir)]
+    assert rl_main(args) == 0
+    holder = hold_elsewhere(run_dir)
+    before = {**_files(run_dir), RUN_LOCK: (run_dir / RUN_LOCK).read_bytes()}
+    resume = [*args, "--total_timesteps", "48", "--resume", "true"]
+    capsys.readouterr()
+    assert rl_main(resume) == 2
+    err = capsys.readouterr().err
+    assert f"error: {run_dir} is in use: another rl process trains there" in err
+    assert f"(pid {holder.pid} on host {socket.gethostname()}, since " in err
+    assert "continue the run with --resume true" in err and "Traceback" not in err
+    assert {**_files(run_dir), RUN_LOCK: (run_dir / RUN_LOCK).read_bytes()} == before
+    # A run being started (no checkpoint yet) is guarded as well.
+    starting = tmp_path / "starting"
+    starting.mkdir()
+    hold_elsewhere(starting)
+    assert rl_main([*STATE_RUN, "--output_dir", str(starting)]) == 2
+    assert f"{starting} is in use" in capsys.readouterr().err
+    assert [path.name for path in starting.iterdir()] == [RUN_LOCK]
+
+    holder.kill()
+    holder.wait()
+    assert rl_main(resume) == 0
+    assert json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"] == 48
+
+
+def test_a_run_that_another_process_saved_into_while_it_started_is_refused(
+    tmp_path, capsys, monkeypatch
+):
+    """The lock is taken once the envs are built; a run that another process saved into
+    the directory meanwhile is not overwritten by a new one."""
+    other, run_dir = tmp_path / "other", tmp_path / "run"
+    assert rl_main([*STATE_RUN, "--output_dir", str(other)]) == 0
+    build = train.make_env
+
+    def make_env(config, *args, evaluation, **kwargs):
+        if evaluation:  # the other process's run lands while this one starts
+            shutil.copytree(other, run_dir)
+        return build(config, *args, evaluation=evaluation, **kwargs)
+
+    monkeypatch.setattr(train, "make_env", make_env)
+    capsys.readouterr()
+    assert rl_main([*STATE_RUN, "--output_dir", str(run_dir)]) == 2
+    err = capsys.readouterr().err
+    assert f"{run_dir} changed while this run was starting" in err and "Traceback" not in err
+    assert _files(run_dir) == _files(other)
 
 
 @pytest.mark.parametrize("native", [True, False])

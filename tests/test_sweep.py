@@ -20,6 +20,7 @@ import yaml
 from src.rl import sweep
 from src.rl.compare import RUN_CSV_COLUMNS
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
+from src.rl.run_lock import run_directory_holder
 from src.rl.train import main as rl_main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -428,6 +429,35 @@ def test_a_serial_trial_that_fails_is_named_and_the_others_still_run(tmp_path, m
         assert log.read_text() == f"seed {seed} ran\n"
 
 
+def test_a_trial_that_another_process_trains_is_running_and_not_started(
+    tmp_path, monkeypatch, capsys, hold_elsewhere
+):
+    """A trial whose run directory another process holds (a sweep started twice, an rl
+    resumed by hand) is shown as running, with that process named, and is not started."""
+    run_dir = tmp_path / "runs" / "ppo_state" / "seed0"
+    run_dir.mkdir(parents=True)
+    holder = hold_elsewhere(run_dir)
+    assert sweep.main(_sweep_args(tmp_path, "--status")) == 0
+    out, err = capsys.readouterr()
+    rows = [line for line in out.splitlines() if "| ppo_state" in line]
+    assert [row.split("|")[3] for row in rows] == [" running ", " new     "]
+    note = f"note: ppo_state/seed0: another process trains in {run_dir} (pid {holder.pid} on host"
+    assert note in err
+
+    ran = []
+
+    def rl_command(argv):
+        ran.append(int(argv[argv.index("--seed") + 1]))
+        return [sys.executable, "-c", "import sys; sys.exit(3)"]
+
+    monkeypatch.setattr(sweep, "rl_command", rl_command)
+    assert sweep.main(_sweep_args(tmp_path, "--runner", "serial")) == 1
+    assert ran == [1]
+    out, err = capsys.readouterr()
+    assert note in err and "| ppo_state | 0    | running |" in out
+    assert not (run_dir / sweep.TRIAL_LOG).exists()  # its own process's log, untouched
+
+
 def test_serial_and_a_ray_address_are_refused_together(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(sweep, "run_serially", lambda *_: pytest.fail("trials started"))
     args = _sweep_args(tmp_path, "--runner", "serial", "--address", "127.0.0.1:6379")
@@ -533,6 +563,14 @@ def test_a_sweep_on_a_real_ray_cluster_continues_after_its_driver_is_killed(tmp_
             time.sleep(0.2)
         drivers[0].kill()
         drivers[0].wait()
+        # Ray ends the dead driver's trials (a trial's actor shares its owner's fate), and
+        # with them their run directories' locks: until then, the next driver would find
+        # the second trial running and leave it.
+        second = tmp_path / "runs" / "ppo_state" / "seed1"
+        deadline = time.monotonic() + 60
+        while run_directory_holder(second) is not None:
+            assert time.monotonic() < deadline, "the killed driver's trial still runs"
+            time.sleep(0.2)
         finished = tmp_path / "runs" / "ppo_state" / "seed0" / "checkpoints" / "latest.json"
         before = finished.stat().st_mtime_ns
 

@@ -11,8 +11,10 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   (``rl --resume true``). A sweep can so span several sessions or machines.
 - **Where it stands.** ``--status`` prints each trial's status (``finished``, ``resume``
   from the step of its last checkpoint, or ``new``) and exits before Ray starts, writing
-  nothing: a sweep that spans sessions can be read without running it, or beside it
-  (a trial in progress shows as ``resume`` at its last checkpoint).
+  nothing: a sweep that spans sessions can be read without running it, or beside it.
+  A trial that another process trains now (its run directory's lock is held:
+  :mod:`src.rl.run_lock`) is ``running``, at its last checkpoint; a sweep does not
+  start it, and names the process.
 - **Where it runs.** By default the command starts a local Ray with one CPU per core and
   runs as many trials at once as ``cpus_per_trial`` allows. ``--address`` joins an
   existing cluster instead: ``ray start --head`` on one host, ``ray start --address
@@ -96,6 +98,7 @@ from src.rl.fingerprint import (
     fingerprint_path,
     read_fingerprints,
 )
+from src.rl.run_lock import run_directory_holder
 from src.rl.run_provenance import describe_run_starts, read_run_starts
 from src.utils.io import atomic_path
 from src.utils.report import format_table
@@ -189,8 +192,9 @@ class Trial:
     seed: int
     run_dir: Path
     argv: list[str]
-    # "finished" (skipped), "resume" or "new"; after the sweep "finished", "unfinished"
-    # (the sweep stopped before the trial ended) or "failed".
+    # "finished" (skipped), "resume", "new" or "running" (another process trains in its
+    # run directory: not started); after the sweep "finished", "unfinished" (the sweep
+    # stopped before the trial ended), "failed" or "running".
     status: str
     step: int = 0
     # Position of the seed in its variant's list: within a stage, trials run in order
@@ -202,6 +206,8 @@ class Trial:
     source: Path | None = None
     # The variant's stage: trials run stage by stage, 0 first.
     stage: int = 0
+    # The process that trains in its run directory (status "running"): pid, host, since.
+    holder: str | None = None
 
 
 def build_parser() -> ArgumentParser:
@@ -301,6 +307,9 @@ def plan(config: SweepConfig) -> list[Trial]:
                 status, step = "new", 0
             else:
                 status = "finished" if step >= config.total_timesteps else "resume"
+            holder = run_directory_holder(run_dir) if status != "finished" else None
+            if holder is not None:
+                status = "running"
             # Resume exactly what was found: a run that appears or vanishes between plan
             # and trial is an error of that trial, not a silent restart or overwrite.
             argv += [
@@ -310,7 +319,7 @@ def plan(config: SweepConfig) -> list[Trial]:
                 "--progress_bar", "false",
             ]  # fmt: skip
             trials.append(
-                Trial(variant, seed, run_dir, argv, status, step, rank, source, spec.stage)
+                Trial(variant, seed, run_dir, argv, status, step, rank, source, spec.stage, holder)
             )
     # Stable: within a stage and rank, variants keep the YAML's order.
     trials.sort(key=lambda trial: (trial.stage, trial.rank))
@@ -360,7 +369,7 @@ def fingerprint_conflicts(trials: list[Trial]) -> list[str]:
         )
     conflicts = []
     for trial in trials:
-        if trial.status == "finished":
+        if trial.status in ("finished", "running"):  # not to be started
             continue
         against = dict(references.get(trial.variant, {}))
         own = _recorded(trial) if trial.status == "resume" else None
@@ -754,10 +763,18 @@ def main(argv: list[str] | None = None) -> int:
     for conflict in conflicts:
         print(f"note: --allow_mixed: {conflict}", file=sys.stderr)
     _print_trials(trials, config.total_timesteps)
+    for trial in trials:
+        if trial.status == "running":
+            print(
+                f"note: {trial.variant}/seed{trial.seed}: another process trains in "
+                f"{trial.run_dir} ({trial.holder}); the sweep leaves it alone: run the sweep "
+                "again once that process has ended",
+                file=sys.stderr,
+            )
     if status_only:
         return 0
 
-    pending = [trial for trial in trials if trial.status != "finished"]
+    pending = [trial for trial in trials if trial.status not in ("finished", "running")]
     by_name = {f"{trial.variant}_seed{trial.seed}": trial for trial in pending}
 
     def trial_done(name: str, handed: dict[str, Any]) -> None:

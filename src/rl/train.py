@@ -1,12 +1,13 @@
 """``python -m src.cli rl --config configs/rl/<variant>.yaml``: one training run.
 
-Read :func:`main` top to bottom: parse and check the config, build the training and
-evaluation envs, build (or resume) the agent, attach the callbacks, learn. A run lands in
-``runs/<variant>/seed<k>/``: TensorBoard events, ``config.yaml``, ``evaluations.csv``
-(one row per evaluation), ``commits.txt`` (the code of each start), ``fingerprint.json``
-(what decides its learning: :mod:`src.rl.fingerprint`), ``checkpoints/`` and
-``gifs/``, so ``tensorboard --logdir runs``
-shows the variants side by side.
+Read :func:`train` top to bottom: parse and check the config, build the training and
+evaluation envs, build (or resume) the agent, take the run directory, attach the
+callbacks, learn. A run lands in ``runs/<variant>/seed<k>/``: TensorBoard events,
+``config.yaml``, ``evaluations.csv`` (one row per evaluation), ``commits.txt`` (the code
+of each start), ``fingerprint.json`` (what decides its learning:
+:mod:`src.rl.fingerprint`), ``checkpoints/``, ``gifs/`` and ``rl.lock`` (one training
+process at a time: :mod:`src.rl.run_lock`), so ``tensorboard --logdir runs`` shows the
+variants side by side.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import dataclasses
 import inspect
 import sys
 from collections.abc import Mapping
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +66,7 @@ from src.rl.fingerprint import record_run_fingerprint
 from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16, lean_actor_update
 from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
 from src.rl.resume_state import restore_run_state
+from src.rl.run_lock import hold_run_directory, in_use_error, run_directory_holder
 from src.rl.run_provenance import RunClock, record_run_commit
 from src.utils.io import atomic_path
 from src.utils.precision import bfloat16_is_native
@@ -336,6 +339,12 @@ def goal_interval_of(config: ExperimentConfig) -> int | None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``rl`` command: its exit status (2: refused, with the reason on stderr)."""
+    with ExitStack() as held:  # the run directory's lock, once taken, until the end
+        return train(argv, held)
+
+
+def train(argv: list[str] | None, held: ExitStack) -> int:
     try:
         config, config_yaml = parse_config(argv)
     except ValueError as error:
@@ -343,6 +352,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     configure_torch(config.torch_threads)
     run_dir = config.run_dir
+    # Refused at once, before the envs are built; the lock itself is taken below.
+    holder = run_directory_holder(run_dir)
+    if holder is not None:
+        print(f"error: {in_use_error(run_dir, holder)}", file=sys.stderr)
+        return 2
     try:
         checkpoint = load_latest_checkpoint(run_dir)
     except ValueError as error:
@@ -410,6 +424,13 @@ def main(argv: list[str] | None = None) -> int:
     # is loaded.
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
+        held.enter_context(hold_run_directory(run_dir))
+        # Another process may have trained here while this one built its envs.
+        if load_latest_checkpoint(run_dir) != checkpoint:
+            raise ValueError(
+                f"{run_dir} changed while this run was starting (another process saved a "
+                "checkpoint there); run the command again"
+            )
         start = record_run_fingerprint(
             run_dir, config, model.first_layer_dtype, model.num_timesteps
         )

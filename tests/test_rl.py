@@ -845,6 +845,14 @@ def test_task_completion_replays_each_runs_final_evaluation(tiny_models, tmp_pat
     for variant in summary["variants"].values():
         assert variant["runs"] == 1 and set(variant) == {"runs", "microwave", "kettle"}
     assert sum(" True " in line for line in lines) == 2  # each run's row: replayed
+    # Every run's row too, to keep beside the study's results.
+    assert [(run["variant"], run["run"], run["replayed"]) for run in summary["runs"]] == [
+        ("ppo_dreamer", "seed3", True),
+        ("ppo_state", "seed3", True),
+    ]
+    for run in summary["runs"]:
+        assert run["sparse_return"] == run["microwave"] + run["kettle"]
+        assert run["step"] == 32 and run["episodes"] == 1  # TINY's budget and evaluation
 
     # A run's recorded evaluation that its checkpoint does not give back is reported so.
     csv = root / "ppo_state" / "seed3" / EVALUATIONS_CSV

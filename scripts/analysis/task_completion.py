@@ -15,7 +15,9 @@ before training evaluated after each update (docs/rl.md, "Resuming") recorded th
 evaluation at the last step one update before the checkpoint there, so for them a
 difference is expected and ``training_sparse_return`` is that earlier policy's. Per
 variant: each task's mean rate over its runs. Prints a table of runs, then the
-per-variant summary as one JSON line (and writes it to ``--out``).
+per-variant summary with every run's row as one JSON line (and writes it to ``--out``:
+the replays kept beside a study's results, since the checkpoints they come from stay
+on the machine that trained them).
 """
 
 from __future__ import annotations
@@ -104,6 +106,14 @@ def main(argv: list[str] | None = None) -> int:
             for variant in sorted({row["variant"] for row in rows})
             for runs in [[row for row in rows if row["variant"] == variant]]
         },
+        # A run without a recorded evaluation at its checkpoint's step: null, not NaN.
+        "runs": [
+            {
+                key: None if isinstance(value, float) and math.isnan(value) else value
+                for key, value in row.items()
+            }
+            for row in rows
+        ],
     }
     emit_report(summary, rows, [*fixed, "replayed", *tasks], out=args.out)
     return 0

@@ -38,22 +38,22 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
         "PNG: dreams toward each task from a held-out state, or along a task sequence",
     ),
     "rl": ("src.rl.train", "main", "train an SB3 agent from configs/rl/<variant>.yaml"),
-    "compare": ("src.rl.compare", "main", "IQM learning curves and a table at a common budget"),
-    "sweep": ("src.rl.sweep", "main", "(variant × seed) rl runs on Ray Tune, then compare"),
-    "replicate": ("src.rl.replicate", "main", "rerun a study's run to N steps: same evaluations?"),
+    "compare": ("src.study.compare", "main", "IQM learning curves and a table at a common budget"),
+    "sweep": ("src.study.sweep", "main", "(variant × seed) rl runs on Ray Tune, then compare"),
+    "replicate": ("src.study.replicate", "main", "rerun a study's run to N steps: same evaluations?"),
     "evaluate": ("src.rl.evaluate", "main", "score a saved policy on seeded episodes, a GIF"),
     "export_policy": ("src.rl.export_policy", "main", "a run's policy alone, small, to ship"),
 }
 
 BENCHMARKS: dict[str, tuple[str, str, str]] = {
-    "render": ("src.kitchen.bench_render", "main", "our renderer vs FrankaKitchen-v1 rgb_array"),
-    "expert": ("src.kitchen.bench_expert", "main", "scripted expert success per task"),
-    "sampler": ("src.diffusion.bench_sampler", "main", "diffusion samplers vs copy-current"),
-    "subgoal_nets": ("src.diffusion.bench_nets", "main", "GFLOP and ms of cheaper subgoal nets"),
-    "env": ("src.envs.bench", "main", "DreamerKitchen-v0 vs rendered FrankaKitchen-v1 steps/s"),
-    "train": ("src.rl.bench_train", "main", "PPO training steps/s: state, image, dreamer"),
-    "precision": ("src.rl.bench_precision", "main", "bfloat16 vs float32: dreams, SAC layers"),
-    "sac_update": ("src.rl.bench_sac_update", "main", "ms per SAC update under settings"),
+    "render": ("src.bench.render", "main", "our renderer vs FrankaKitchen-v1 rgb_array"),
+    "expert": ("src.bench.expert", "main", "scripted expert success per task"),
+    "sampler": ("src.bench.sampler", "main", "diffusion samplers vs copy-current"),
+    "subgoal_nets": ("src.bench.subgoal_nets", "main", "GFLOP and ms of cheaper subgoal nets"),
+    "env": ("src.bench.env", "main", "DreamerKitchen-v0 vs rendered FrankaKitchen-v1 steps/s"),
+    "train": ("src.bench.train", "main", "PPO training steps/s: state, image, dreamer"),
+    "precision": ("src.bench.precision", "main", "bfloat16 vs float32: dreams, SAC layers"),
+    "sac_update": ("src.bench.sac_update", "main", "ms per SAC update under settings"),
 }
 
 

@@ -21,7 +21,7 @@ ANALYSIS_SCRIPTS = Path(__file__).resolve().parents[1] / "scripts" / "analysis"
 HOLDER = """
 import sys
 from pathlib import Path
-from src.rl.run_lock import hold_run_directory
+from src.rl.runs.lock import hold_run_directory
 with hold_run_directory(Path(sys.argv[1])):
     print("held", flush=True)
     sys.stdin.read()
@@ -143,7 +143,7 @@ def tiny_models(tmp_path_factory):
 
 @pytest.fixture
 def hold_elsewhere():
-    """``hold(run_dir)``: another process holds ``run_dir``'s lock (src.rl.run_lock) from
+    """``hold(run_dir)``: another process holds ``run_dir``'s lock (src.rl.runs.lock) from
     when it returns that process until the test ends, or the test kills it."""
     processes = []
 

@@ -27,8 +27,9 @@ from src.cli import BENCHMARKS, COMMANDS, DEBUG_ENV
 from src.cli import main as cli_main
 from src.diffusion.predictor import SubgoalPredictor
 from src.kitchen.collect import CollectConfig, collect_dataset
-from src.rl import sweep, train
-from src.rl.run_lock import RUN_LOCK
+from src.rl import train
+from src.study import sweep
+from src.rl.runs.lock import RUN_LOCK
 from src.rl.train import main as rl_main
 
 REPO = Path(__file__).resolve().parents[1]

@@ -12,7 +12,7 @@ import pytest
 from torch.utils.tensorboard import SummaryWriter
 
 from src.cli import main as cli_main
-from src.rl.compare import RUN_CSV_COLUMNS, main
+from src.study.compare import RUN_CSV_COLUMNS, main
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV
 
 REPO = Path(__file__).resolve().parents[1]
@@ -259,7 +259,7 @@ def test_a_users_error_is_an_error_line_and_status_2(message, tmp_path, capsys):
 def test_intervals_do_not_depend_on_numpys_global_generator():
     import numpy as np
 
-    from src.rl.compare import _interval_estimates, _iqm
+    from src.study.compare import _interval_estimates, _iqm
 
     scores = np.array([0.5, 0.24, 0.75, 0.0, 0.31, 0.9, 0.62, 0.13])[:, None]
     np.random.seed(1)
@@ -274,7 +274,7 @@ def test_the_figure_shows_every_seed_beside_the_iqm_and_the_baseline_first(runs)
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from src.rl.compare import find_runs, learning_curves_figure, load_run
+    from src.study.compare import find_runs, learning_curves_figure, load_run
 
     variants: dict = {}
     for variant, name, source in find_runs([runs]):
@@ -401,8 +401,8 @@ def test_tensorboard_holds_every_runs_points_and_hparams(tmp_path):
 def test_the_figure4_study_is_in_tensorboard_as_its_committed_csvs_say(tmp_path):
     """``tensorboard --logdir results/figure4/tensorboard`` lists all 26 runs, and the
     committed event files are what compare writes from the committed CSVs today."""
-    from src.rl.compare import find_runs, load_run, tensorboard_run
-    from src.rl.tensorboard_export import write_tensorboard
+    from src.study.compare import find_runs, load_run, tensorboard_run
+    from src.study.tensorboard_export import write_tensorboard
 
     study = Path(__file__).resolve().parents[1] / "results" / "figure4"
     csvs = sorted((study / "runs").rglob("seed*.csv"))
@@ -434,7 +434,7 @@ FOUR_TASKS = {
 def test_tasks_completed_is_a_metric_with_a_threshold_above_1(tmp_path, capsys):
     import matplotlib.pyplot as plt
 
-    from src.rl.compare import find_runs, learning_curves_figure, load_run
+    from src.study.compare import find_runs, learning_curves_figure, load_run
 
     csvs = {
         variant: {
@@ -524,5 +524,5 @@ def test_tasks_completed_is_a_metric_with_a_threshold_above_1(tmp_path, capsys):
 def test_importing_compare_does_not_import_torch():
     # Comparing curves needs no torch; its fingerprint and TensorBoard-export modules
     # (which import it) are imported where compare uses them.
-    code = "import src.rl.compare, sys; assert 'torch' not in sys.modules, 'torch imported'"
+    code = "import src.study.compare, sys; assert 'torch' not in sys.modules, 'torch imported'"
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=120)

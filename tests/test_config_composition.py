@@ -168,11 +168,11 @@ def test_diffusion_preset_prints_its_recorded_settings(preset, capsys):
 
 
 def test_code_versions_read_a_variant_over_its_bases(tmp_path):
-    """src/rl/code_versions.py compares a variant's learning settings between commits: a
+    """src/study/code_versions.py compares a variant's learning settings between commits: a
     change in its base is a change of the variant."""
     import subprocess
 
-    from src.rl import code_versions as module
+    from src.study import code_versions as module
 
     def commit(files: dict[str, str]) -> str:
         for name, text in files.items():

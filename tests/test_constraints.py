@@ -11,7 +11,7 @@ from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 from packaging.version import Version
 
-from src.rl import fingerprint
+from src.rl.records import fingerprint
 
 tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
 

@@ -17,7 +17,7 @@ from conftest import TINY_NET
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 from torch.utils.data import DataLoader, TensorDataset
 
-from src.diffusion.bench_sampler import main as bench_main
+from src.bench.sampler import main as bench_main
 from src.diffusion.cli import main as cli_main
 from src.diffusion.cli import make_cli
 from src.diffusion.module import SubgoalDDPM
@@ -448,7 +448,7 @@ def test_bench_sampler_prints_table_then_json(tiny_run, capsys):
 
 
 def test_bench_sampler_defaults_and_no_ddpm(tiny_run, capsys):
-    from src.diffusion.bench_sampler import _parser
+    from src.bench.sampler import _parser
     from src.diffusion.predictor import SHIPPED_CHECKPOINT
 
     assert _parser().parse_args([]).checkpoint == [str(SHIPPED_CHECKPOINT)]
@@ -574,7 +574,7 @@ def test_sample_prediction_type_trains_on_x0_and_travels_to_the_predictor(tmp_pa
 def test_bench_sampler_flags_take_underscores_and_the_old_dashed_spelling():
     # One flag style across commands (--total_timesteps, --trainer.max_steps); the dashed
     # spellings that older READMEs used still parse, to the same options.
-    from src.diffusion.bench_sampler import _parser
+    from src.bench.sampler import _parser
 
     parser = _parser()
     new = parser.parse_args(["--default_steps", "2", "--ddpm_pairs", "0", "--cache_dir", "c"])

@@ -10,8 +10,8 @@ import torch
 from conftest import TINY_NET
 from test_diffusion import DATA
 
-from src.diffusion.bench_sampler import _parser as sampler_parser
-from src.diffusion.bench_sampler import main as bench_sampler
+from src.bench.sampler import _parser as sampler_parser
+from src.bench.sampler import main as bench_sampler
 from src.diffusion.cost import dream_gflop, forward_gflop, interleaved_ms
 from src.diffusion.predictor import INFERENCE_DEFAULTS, SubgoalPredictor
 from src.diffusion.sampling import make_training_scheduler
@@ -117,8 +117,8 @@ def test_bench_sampler_refuses_models_of_different_sizes(tiny_models):
 
 @pytest.mark.slow
 def test_bench_subgoal_nets_reports_each_candidate_against_the_shipped_network(capsys):
-    from src.diffusion.bench_nets import CANDIDATES
-    from src.diffusion.bench_nets import main as bench_nets
+    from src.bench.subgoal_nets import CANDIDATES
+    from src.bench.subgoal_nets import main as bench_nets
 
     assert bench_nets(["--rounds", "1"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -403,7 +403,7 @@ def test_module_syntax_makes_the_env_without_an_import():
 def test_bench_env_runs_in_a_tiny_form(tiny_models, capsys):
     import json
 
-    from src.envs.bench import main as bench_env
+    from src.bench.env import main as bench_env
 
     assert bench_env(["--checkpoint", str(tiny_models[32]), "--steps", "6", "--n_envs", "2"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

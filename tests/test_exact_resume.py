@@ -17,7 +17,7 @@ import torch
 from stable_baselines3.common.save_util import load_from_zip_file
 from test_rl import TINY_SAC_THREADS
 
-from src.rl.checkpoints import load_latest_checkpoint
+from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.rl.train import main
 from src.utils.state_file import load_state, save_state
@@ -238,7 +238,7 @@ def test_a_saved_state_of_other_layers_is_refused_before_anything_is_put_back():
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from src.envs.env_state import set_env_state
-    from src.rl.resume_state import restore_vec_env_state
+    from src.rl.runs.resume_state import restore_vec_env_state
 
     env = gym.make("CartPole-v1")
     saved = [{"type": "TimeLimit", "state": {}}, {"type": "CartPoleEnv", "state": {}}]
@@ -257,7 +257,7 @@ def test_refresh_charges_of_another_env_count_are_refused(tiny_predictor):
     env.n_envs; one from before the charges were kept resumes with none owed."""
     from src.envs.env_state import ResumableEnv
     from src.envs.wrappers import make_dreamer_vec_env
-    from src.rl.resume_state import restore_vec_env_state, vec_env_state
+    from src.rl.runs.resume_state import restore_vec_env_state, vec_env_state
 
     kwargs = {"predictor": tiny_predictor, "image_size": 32, "reward_type": "shaped"}
     venv = make_dreamer_vec_env(

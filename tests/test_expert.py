@@ -86,7 +86,7 @@ def test_expert_solves_the_multitask_sequence():
 def test_bench_expert_plays_a_sequence_as_one_episode(capsys):
     import json
 
-    from src.kitchen.bench_expert import main
+    from src.bench.expert import main
 
     tasks = ["microwave", "kettle"]
     argv = ["--tasks", *tasks, "--sequence", "--seeds", "2", "--max_steps", "300"]

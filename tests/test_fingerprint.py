@@ -1,4 +1,4 @@
-"""A run's fingerprint (src/rl/fingerprint.py), and which runs of a study shared their
+"""A run's fingerprint (src/rl/records/fingerprint.py), and which runs of a study shared their
 learning code from git alone (scripts/analysis/learning_code_versions.py)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from conftest import load_analysis_script
 
-from src.rl import fingerprint
+from src.rl.records import fingerprint
 from src.rl.config import parse_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -154,14 +154,14 @@ def test_code_versions_of_a_study_from_git(tmp_path):
         # Imported at the top, and inside a function, relatively.
         "src/rl/train.py": "from src.utils import helper\ndef main():\n    from .config import x\n",
         "src/rl/config.py": "x = 1\n",
-        "src/rl/compare.py": "from src.rl import train\n",
+        "src/study/compare.py": "from src.rl import train\n",
         "src/utils/__init__.py": "",
         "src/utils/helper.py": "def f():\n    return 1\n",
         "src/utils/unused.py": "z = 1\n",
         "configs/rl/v.yaml": config,
     })  # fmt: skip
     first = _commit(repo)
-    _write(repo, {"src/utils/unused.py": "z = 2\n", "src/rl/compare.py": "w = 1\n"})
+    _write(repo, {"src/utils/unused.py": "z = 2\n", "src/study/compare.py": "w = 1\n"})
     not_imported = _commit(repo)
     _write(repo, {"src/utils/helper.py": 'def f():\n    """Say why."""\n    return 1  # one\n',
                   "configs/rl/v.yaml": config.replace("# the variant", "# a comment")})  # fmt: skip
@@ -217,7 +217,7 @@ def test_code_versions_of_a_study_from_git(tmp_path):
 def _committed_run(results: Path, variant: str, seed: int, parts: dict | None, dirty=False):
     """A per-run CSV as compare commits it, its fingerprint beside it unless ``parts`` is
     None."""
-    from src.rl.compare import RUN_CSV_COLUMNS
+    from src.study.compare import RUN_CSV_COLUMNS
 
     path = results / "runs" / variant / f"seed{seed}.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -233,7 +233,7 @@ def _committed_run(results: Path, variant: str, seed: int, parts: dict | None, d
 
 def test_compare_marks_mixed_and_unknown_variants_and_strict_refuses_them(tmp_path, capsys):
     from src.cli import main as cli_main
-    from src.rl.compare import compare
+    from src.study.compare import compare
 
     same = fingerprint.fingerprint_parts(_config(), "float32", [])
     other = fingerprint.fingerprint_parts(_config("--ppo.gamma", "0.98"), "float32", [])

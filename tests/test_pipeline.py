@@ -110,7 +110,7 @@ def test_bench_sampler_scores_tasks_on_held_out_expert_episodes(
 ):
     import json
 
-    from src.diffusion.bench_sampler import main as bench_main
+    from src.bench.sampler import main as bench_main
 
     path = conditioned_model
     args = ["--checkpoint", str(path), "--cache_dir", str(tmp_path / "cache"), "--pairs", "16"]

@@ -2,7 +2,7 @@
 
 import subprocess
 
-from src.utils.provenance import git_commit, uncommitted_files
+from src.rl.records.git import git_commit, uncommitted_files
 
 
 def _git(repo, *args):

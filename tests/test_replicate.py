@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from src import cli
-from src.rl import replicate, sweep
+from src.study import replicate, sweep
 from src.rl.train import main as rl_main
 
 REPO = Path(__file__).resolve().parents[1]

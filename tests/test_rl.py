@@ -15,7 +15,7 @@ from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from src.kitchen.state import OBS_DIM
-from src.rl.checkpoints import save_normalization
+from src.rl.runs.checkpoints import save_normalization
 from src.rl.config import PAPER_TASKS, parse_config
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
 from src.rl.train import build_model, main, make_env, silent_logger
@@ -135,7 +135,7 @@ def test_evaluations_and_gifs_at_a_step_play_the_checkpoint_of_that_step(
     are taken: the weights each evaluation scored and each GIF played are those of the
     checkpoint at its step, and the last ones the final policy's."""
     from src.rl import callbacks
-    from src.rl.checkpoints import load_model_checkpoint
+    from src.rl.runs.checkpoints import load_model_checkpoint
 
     played: dict[str, dict[int, list[np.ndarray]]] = {"evaluation": {}, "gif": {}}
 
@@ -198,13 +198,13 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
         "run_state_000000064.npz",
     ]
     # The code of each start, from the step it started at; the refused start left none.
-    from src.rl.run_provenance import (
+    from src.rl.records.commits import (
         RUN_COMMITS,
         describe_run_starts,
         read_run_commits,
         read_run_starts,
     )
-    from src.utils.provenance import git_commit
+    from src.rl.records.git import git_commit
 
     starts = (run_dir / RUN_COMMITS).read_text().splitlines()
     assert [line.split(" ", 1) for line in starts] == [["0", git_commit()], ["32", git_commit()]]
@@ -246,7 +246,7 @@ def test_checkpoint_holds_the_update_of_the_rollout_it_ends(tiny_models, tmp_pat
 
 
 def _replay_checkpoint(run_dir: Path) -> dict:
-    from src.rl.checkpoints import load_latest_checkpoint
+    from src.rl.runs.checkpoints import load_latest_checkpoint
 
     return load_latest_checkpoint(run_dir)
 
@@ -287,7 +287,7 @@ def test_sac_resumes_with_its_replay_buffer(tiny_models, tmp_path, capsys):
 
 @pytest.mark.parametrize("reward_type", ["pixel", "pixel+sparse"])
 def test_her_replay_buffer_round_trips_its_episodes_and_infos(tiny_models, tmp_path, reward_type):
-    from src.rl.replay_buffer import load_replay_buffer, save_replay_buffer
+    from src.rl.runs.replay_buffer import load_replay_buffer, save_replay_buffer
 
     args = [*_overrides("sac_her_dreamer", tiny_models), "--env.kwargs.reward_type", reward_type]
     config, _ = parse_config(args)
@@ -362,7 +362,7 @@ def test_sac_checkpoint_without_a_replay_buffer_is_not_resumed(tiny_models, tmp_
 
 
 def test_run_commits_leave_out_starts_that_a_later_start_replaced(tmp_path):
-    from src.rl.run_provenance import (
+    from src.rl.records.commits import (
         RUN_COMMITS,
         describe_run_starts,
         read_run_commits,
@@ -713,7 +713,7 @@ def test_lean_actor_update_gives_sb3s_update_without_the_unused_gradients(tiny_m
     import torch
 
     from src.rl.policies import InputLinear
-    from src.rl.replay_buffer import load_replay_buffer, save_replay_buffer
+    from src.rl.runs.replay_buffer import load_replay_buffer, save_replay_buffer
 
     args = _overrides("sac_her_dreamer", tiny_models)
     models = {}
@@ -801,7 +801,7 @@ def test_training_flushes_denormals_in_every_torch_thread():
 
 
 def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
-    from src.rl import bench_train
+    from src.bench import train as bench_train
 
     args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
     # In this process: worker processes' start-up was most of this test's time, and
@@ -1068,7 +1068,7 @@ def test_the_shipped_agent_fits_its_config_and_acts():
 def test_a_policy_missing_weights_is_refused_not_loaded_half(tiny_models, tmp_path):
     from stable_baselines3.common.save_util import save_to_zip_file
 
-    from src.rl.checkpoints import load_model_checkpoint
+    from src.rl.runs.checkpoints import load_model_checkpoint
 
     config, _ = parse_config(["--config", str(CONFIGS / "ppo_state.yaml"), *TINY])
     env = make_env(config, 1, 0, evaluation=True)
@@ -1087,7 +1087,7 @@ def test_a_policy_missing_weights_is_refused_not_loaded_half(tiny_models, tmp_pa
 
 
 def test_bench_train_compares_env_layouts(tiny_models, capsys):
-    from src.rl import bench_train
+    from src.bench import train as bench_train
 
     args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
     models = [str(tiny_models[32]), str(tiny_models[64])]

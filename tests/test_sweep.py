@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from src.rl import sweep
-from src.rl.compare import RUN_CSV_COLUMNS
+from src.study import sweep
+from src.study.compare import RUN_CSV_COLUMNS
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
-from src.rl.run_lock import run_directory_holder
+from src.rl.runs.lock import run_directory_holder
 from src.rl.train import main as rl_main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -219,13 +219,13 @@ def test_rerun_skips_finished_runs_and_writes_the_results(tmp_path, monkeypatch,
 
     # A sweep killed while compare writes (a session's end) has named the commits first.
 
-    import src.rl.compare
+    import src.study.compare
 
     def killed(*args, **kwargs):
         raise KeyboardInterrupt
 
     shutil.rmtree(results)
-    monkeypatch.setattr(src.rl.compare, "compare", killed)
+    monkeypatch.setattr(src.study.compare, "compare", killed)
     with pytest.raises(KeyboardInterrupt):
         sweep.main(_sweep_args(tmp_path))
     assert (results / "commit.txt").read_text().splitlines() == lines
@@ -470,7 +470,7 @@ def test_serial_and_a_ray_address_are_refused_together(tmp_path, monkeypatch, ca
 # trials' results reach it through Tune alone.
 DRIVER = """
 import os, sys
-from src.rl import sweep
+from src.study import sweep
 output_root, armed = os.path.abspath(sys.argv[1]), []
 def audit(event, args):
     if armed and event in ("open", "os.listdir", "os.scandir") and args:

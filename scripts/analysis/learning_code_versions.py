@@ -6,7 +6,7 @@ only their commits (``results/<study>/commit.txt``, as Figure 4's do), not a fin
 
 A run's code, at each commit it trained from (a resumed run may have several), is its
 learning source, its variant's config (with the study's overrides, ``sweep.yaml``) and
-its subgoal model, as ``src/rl/code_versions.py`` reads them from git.
+its subgoal model, as ``src/study/code_versions.py`` reads them from git.
 
 Two commits ran the same learning code for a variant exactly when all three are the
 same blobs. A start "with uncommitted changes" ran code that git does not hold: its
@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from src.rl.code_versions import (
+from src.study.code_versions import (
     Git,
     changed_files,
     learning_source,
@@ -32,7 +32,7 @@ from src.rl.code_versions import (
     parse_commits,
     variant_config,
 )
-from src.rl.fingerprint import digest, flat_differences
+from src.rl.records.fingerprint import digest, flat_differences
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from src.rl.compare import find_runs, run_directory, scalars_by_step
+from src.study.compare import find_runs, run_directory, scalars_by_step
 from src.utils.report import emit_report
 
 # SB3 PPO's logged update statistics: the KL between the policy before and after an

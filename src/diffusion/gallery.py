@@ -231,7 +231,7 @@ def sequence_dreams(
 def sequence_scores(gallery: SequenceGallery, sequence: list[str]) -> list[dict]:
     """Per task of ``sequence``, over its columns: the mean PSNR (dB) against I_{t+k} of
     the dream, of copy-current (I_t) and of the chain, as ``bench sampler`` scores them."""
-    from src.diffusion.bench_sampler import per_pair_scores
+    from src.bench.sampler import per_pair_scores
     from src.utils.frames import frames_to_unit_range
 
     def unit(frames: np.ndarray) -> torch.Tensor:

@@ -27,9 +27,9 @@ from pathlib import Path
 import yaml
 from jsonargparse import ArgumentParser
 
-from src.rl.checkpoints import save_policy
+from src.rl.runs.checkpoints import save_policy
 from src.rl.evaluate import RUN_MODEL, load_policy, policy_files
-from src.rl.run_provenance import read_run_commits
+from src.rl.records.commits import read_run_commits
 from src.utils.io import atomic_path
 
 

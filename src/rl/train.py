@@ -5,8 +5,8 @@ evaluation envs, build (or resume) the agent, take the run directory, attach the
 callbacks, learn. A run lands in ``runs/<variant>/seed<k>/``: TensorBoard events,
 ``config.yaml``, ``evaluations.csv`` (one row per evaluation), ``commits.txt`` (the code
 of each start), ``fingerprint.json`` (what decides its learning:
-:mod:`src.rl.fingerprint`), ``checkpoints/``, ``gifs/`` and ``rl.lock`` (one training
-process at a time: :mod:`src.rl.run_lock`), so ``tensorboard --logdir runs`` shows the
+:mod:`src.rl.records.fingerprint`), ``checkpoints/``, ``gifs/`` and ``rl.lock`` (one training
+process at a time: :mod:`src.rl.runs.lock`), so ``tensorboard --logdir runs`` shows the
 variants side by side.
 """
 
@@ -50,7 +50,7 @@ from src.rl.callbacks import (
     RolloutGifCallback,
     SuccessEvalCallback,
 )
-from src.rl.checkpoints import (
+from src.rl.runs.checkpoints import (
     CHECKPOINT_DIR,
     LATEST_CHECKPOINT,
     UNREADABLE_FILE_ERRORS,
@@ -62,12 +62,12 @@ from src.rl.checkpoints import (
 )
 from src.rl.config import ExperimentConfig, parse_config
 from src.rl.evaluations import EVALUATIONS_CSV
-from src.rl.fingerprint import record_run_fingerprint
+from src.rl.records.fingerprint import record_run_fingerprint
 from src.rl.policies import FlattenDictExtractor, first_layers_in_bfloat16, lean_actor_update
-from src.rl.replay_buffer import ReplayBufferMismatch, load_replay_buffer
-from src.rl.resume_state import restore_run_state
-from src.rl.run_lock import hold_run_directory, in_use_error, run_directory_holder
-from src.rl.run_provenance import RunClock, record_run_commit
+from src.rl.runs.replay_buffer import ReplayBufferMismatch, load_replay_buffer
+from src.rl.runs.resume_state import restore_run_state
+from src.rl.runs.lock import hold_run_directory, in_use_error, run_directory_holder
+from src.rl.records.commits import RunClock, record_run_commit
 from src.utils.io import atomic_path
 from src.utils.precision import bfloat16_is_native
 from src.utils.state_file import load_state
@@ -102,7 +102,7 @@ def make_env(
     statistics (:func:`load_normalization`). The evaluation env renders frames (for its
     image and GIFs), is never a subprocess env, and leaves its statistics to the
     training env's. Training envs are wrapped last in :class:`ResumableEnv`, through which
-    a checkpoint reads their exact state (:mod:`src.rl.resume_state`)."""
+    a checkpoint reads their exact state (:mod:`src.rl.runs.resume_state`)."""
     env = config.env
     vec_env_cls = SubprocVecEnv if env.vec_env == "subproc" and not evaluation else DummyVecEnv
     wrapper_class = None if evaluation else ResumableEnv

@@ -2,7 +2,7 @@
 read back without unpickling anything: the arrays as themselves, everything else as JSON
 text in the entry ``__json__``, where each array stands as ``{"__array__": name}``.
 
-What a resumed run needs of its envs, generators and SB3 model (:mod:`src.rl.resume_state`)
+What a resumed run needs of its envs, generators and SB3 model (:mod:`src.rl.runs.resume_state`)
 is made of these; ``np.savez`` of the raw objects would pickle the nested ones, and a
 checkpoint a user was handed must never run code when it is read.
 """

@@ -6,7 +6,7 @@
 # - No VecNormalize: the replay buffer would hold observations normalised by statistics
 #   that keep moving.
 # - Checkpoints (every 8,192 steps, as the PPO configs: common.yaml) also hold the replay
-#   buffer's filled rows (npz, src/rl/replay_buffer.py), so a resumed run keeps learning
+#   buffer's filled rows (npz, src/rl/runs/replay_buffer.py), so a resumed run keeps learning
 #   from what it stored; each variant says what that costs.
 # - torch_threads 2: the single env steps in the training process, so of the 2 CPUs a
 #   sweep trial holds the second would idle; torch uses it for the updates (each variant

@@ -39,7 +39,6 @@ two, and ``compare`` marks it.
 from __future__ import annotations
 
 import dataclasses
-import fnmatch
 import hashlib
 import importlib.metadata
 import inspect
@@ -57,7 +56,7 @@ from src.rl.config import _RESERVED_ENV_KWARGS, DREAMER_KITCHEN_ID, ExperimentCo
 from src.rl.evaluations import EVALUATIONS_CSV
 from src.utils.io import atomic_path
 from src.utils.precision import bfloat16_is_native
-from src.utils.provenance import git_commit, uncommitted_files
+from src.rl.records.git import git_commit, uncommitted_files
 
 FINGERPRINT_FILE = "fingerprint.json"
 # Beside a committed per-run CSV seed<k>.csv: seed<k>.fingerprint.json.
@@ -73,29 +72,36 @@ CONFIG_NOT_LEARNING = (
     "resume",
     "progress_bar",
 )
-# Modules under src/ that a run may have loaded but that do not train: command lines
-# that hand their arguments on, benchmarks, the sweep's launcher, what reads results or
-# saved policies afterwards, tables for people, and the recording of provenance itself.
-NOT_LEARNING = (
-    "src/cli.py",
-    "src/*/cli.py",
-    "src/quickstart.py",
-    "src/*/bench*.py",
-    "src/rl/sweep.py",
-    "src/rl/compare.py",
-    "src/rl/evaluate.py",
-    "src/rl/export_policy.py",
-    "src/rl/replicate.py",
-    "src/rl/code_versions.py",
-    "src/diffusion/export.py",
-    "src/diffusion/gallery.py",
-    "src/data/preview.py",
-    "src/kitchen/collect.py",
-    "src/utils/report.py",
-    "src/rl/fingerprint.py",
-    "src/rl/run_provenance.py",
-    "src/utils/provenance.py",
-)
+# What cannot change learning follows from the layout: the entry point that hands its
+# arguments on, the studies over runs, the benchmarks, and this package, which records a
+# run without being read by it. Everything else under src/ that a run loads is learning
+# code; tests over the import graph keep the learning stages from importing these.
+NOT_LEARNING = ("src/cli.py", "src/quickstart.py", "src/study/", "src/bench/", "src/rl/records/")
+# Where the restructuring of 2026-12-23 moved files: runs recorded before it name the
+# old paths. A recorded file that moved is "code moved since", not a file that vanished,
+# and the code of commits before the move is judged by where each file now lives.
+MOVED = {
+    "src/rl/checkpoints.py": "src/rl/runs/checkpoints.py",
+    "src/rl/resume_state.py": "src/rl/runs/resume_state.py",
+    "src/rl/replay_buffer.py": "src/rl/runs/replay_buffer.py",
+    "src/rl/run_lock.py": "src/rl/runs/lock.py",
+    "src/rl/fingerprint.py": "src/rl/records/fingerprint.py",
+    "src/rl/run_provenance.py": "src/rl/records/commits.py",
+    "src/utils/provenance.py": "src/rl/records/git.py",
+    "src/rl/sweep.py": "src/study/sweep.py",
+    "src/rl/compare.py": "src/study/compare.py",
+    "src/rl/replicate.py": "src/study/replicate.py",
+    "src/rl/code_versions.py": "src/study/code_versions.py",
+    "src/rl/tensorboard_export.py": "src/study/tensorboard_export.py",
+    "src/kitchen/bench_render.py": "src/bench/render.py",
+    "src/kitchen/bench_expert.py": "src/bench/expert.py",
+    "src/diffusion/bench_sampler.py": "src/bench/sampler.py",
+    "src/diffusion/bench_nets.py": "src/bench/subgoal_nets.py",
+    "src/envs/bench.py": "src/bench/env.py",
+    "src/rl/bench_train.py": "src/bench/train.py",
+    "src/rl/bench_precision.py": "src/bench/precision.py",
+    "src/rl/bench_sac_update.py": "src/bench/sac_update.py",
+}
 # onnx and onnxruntime trace and run the subgoal network under runtime "onnx" (the
 # env's default for float32 dreams on the CPU).
 PACKAGES = (
@@ -129,9 +135,12 @@ def file_sha256(path: Path) -> str | None:
 
 
 def is_learning_source(relative: str) -> bool:
-    """Whether ``src/…`` (a path relative to the repository) counts as learning code."""
+    """Whether ``src/…`` (a path relative to the repository, today's or one from before
+    a move: :data:`MOVED`) counts as learning code."""
+    relative = MOVED.get(relative, relative)
     return relative.startswith("src/") and not any(
-        fnmatch.fnmatchcase(relative, pattern) for pattern in NOT_LEARNING
+        relative == place or (place.endswith("/") and relative.startswith(place))
+        for place in NOT_LEARNING
     )
 
 
@@ -269,10 +278,17 @@ def differing_parts(recorded: Mapping[str, Any], current: Mapping[str, Any]) -> 
             continue
         if part == "source":
             old, new = old or {}, new or {}
-            changes = [
+            moved = {
+                path: MOVED[path]
+                for path in old
+                if path in MOVED and new.get(path) is None and new.get(MOVED[path]) is not None
+            }
+            changes = [f"code moved since: {path} → {moved[path]}" for path in sorted(moved)]
+            changes += [
                 f"{path} {_change(old, new, path)}"
                 for path in sorted(set(old) | set(new))
-                if old.get(path) != new.get(path)
+                if old.get(path) != new.get(path) and path not in moved
+                and path not in moved.values()
             ]
         else:
             changes = [

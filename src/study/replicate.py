@@ -4,7 +4,7 @@ whether its evaluations come back row for row.
 
 - **The run's config** is what the study recorded: its ``sweep.yaml`` (the sweep as it
   ran, overrides included) names the variant's ``rl`` config and seeds; the trial's
-  options are built by the sweep's own code (:func:`src.rl.sweep.trial_options`), then
+  options are built by the sweep's own code (:func:`src.study.sweep.trial_options`), then
   ``--total_timesteps N`` and a run directory of the rerun's own,
   ``<output_root>/replicate/<study>/<variant>_seed<k>/`` (replaced by the next rerun of
   that run; not ``<variant>/seed<k>``, which ``compare runs/*/*`` would take for the run
@@ -19,9 +19,9 @@ whether its evaluations come back row for row.
 - **Whether the code is the run's**: a mismatch is expected, not a bug, when the
   current code is not the code the run trained with. A run that records a fingerprint
   (``seed<k>.fingerprint.json`` beside its CSV) is checked part by part against the
-  rerun's own (:mod:`src.rl.fingerprint`: config, subgoal model, source bytes, library
+  rerun's own (:mod:`src.rl.records.fingerprint`: config, subgoal model, source bytes, library
   versions, precisions). A run from before fingerprints (Figure 4's) is checked from
-  git with ``src/rl/code_versions.py``: the learning files, the
+  git with ``src/study/code_versions.py``: the learning files, the
   variant's config and the subgoal model at each commit it trained from (``commit.txt``)
   against HEAD, and the files the rerun read with uncommitted changes; its library
   versions and precisions were not recorded. A start with uncommitted changes ran code
@@ -49,19 +49,19 @@ from typing import Any
 
 from jsonargparse import ArgumentError, ArgumentParser
 
-from src.rl.checkpoints import load_latest_checkpoint
-from src.rl.compare import ROLLOUT_SUCCESS, load_run, write_run_csv
+from src.rl.runs.checkpoints import load_latest_checkpoint
+from src.study.compare import ROLLOUT_SUCCESS, load_run, write_run_csv
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
-from src.rl.fingerprint import (
+from src.rl.records.fingerprint import (
     FINGERPRINT_FILE,
     SOURCE_ROOT,
     differing_parts,
     fingerprint_path,
     read_fingerprints,
 )
-from src.rl.sweep import COMMITS, TRIAL_LOG, SweepConfig, VariantSpec, trial_options
-from src.rl.sweep import parse as parse_sweep
-from src.utils.provenance import git_commit
+from src.study.sweep import COMMITS, TRIAL_LOG, SweepConfig, VariantSpec, trial_options
+from src.study.sweep import parse as parse_sweep
+from src.rl.records.git import git_commit
 from src.utils.report import emit_report
 
 REPO = SOURCE_ROOT.parent
@@ -215,7 +215,7 @@ def code_by_fingerprint(recorded, rerun_parts: dict, steps: int) -> dict[str, An
 def code_by_git(run: CommittedRun, uncommitted: list[str] | None, steps: int) -> dict[str, Any]:
     """The run's commits (``commit.txt``, the starts before ``steps``) against HEAD, and
     the files the rerun read that HEAD does not hold (``uncommitted``)."""
-    from src.rl import code_versions as versions
+    from src.study import code_versions as versions
 
     line = f"{run.variant}/seed{run.seed}"
     commits_file = run.csv.parents[2] / COMMITS

@@ -114,7 +114,7 @@ def vec_env_state(venv: VecEnv) -> list[dict[str, Any]]:
         else:
             raise TypeError(
                 f"cannot read the state of {type(layer).__name__}: add what it carries "
-                "between steps to src/rl/resume_state.py"
+                "between steps to src/rl/runs/resume_state.py"
             )
         states.append({"type": type(layer).__name__, "state": state})
     return states

@@ -33,7 +33,7 @@ from src.diffusion.predictor import (
     resolve_device,
     resolve_runtime,
 )
-from src.rl.checkpoints import CHECKPOINT_DIR, LATEST_CHECKPOINT
+from src.rl.runs.checkpoints import CHECKPOINT_DIR, LATEST_CHECKPOINT
 from src.rl.config import parse_config
 from src.rl.train import main as rl_main
 from src.utils.report import emit_report
@@ -93,7 +93,7 @@ def variant_args(
 def _runtime(config) -> str:
     """The runtime the config's env ran its subgoal network with, "auto" resolved as
     the predictor resolves it (ONNX Runtime for float32 on the CPU)."""
-    from src.rl.fingerprint import imagination_precision
+    from src.rl.records.fingerprint import imagination_precision
 
     runtime = config.env.kwargs.get("sampler_runtime", INFERENCE_DEFAULTS["runtime"])
     device = resolve_device(config.env.kwargs.get("device", "cpu"))

@@ -74,7 +74,7 @@ def load_replay_buffer(buffer: ReplayBuffer, path: Path) -> None:
     errors propagate, for the caller to report as a damaged checkpoint.
 
     A HerReplayBuffer's episode in progress stays open, as the env's episode does (the
-    run's state file restores it, :mod:`src.rl.resume_state`): the resumed run goes on
+    run's state file restores it, :mod:`src.rl.runs.resume_state`): the resumed run goes on
     filling it, and HER samples it once it ends, as the uninterrupted run would.
     (SB3's own loader closes it as a truncation, for a run whose env starts afresh.)"""
     with np.load(path, allow_pickle=False) as saved:

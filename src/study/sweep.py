@@ -13,7 +13,7 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   from the step of its last checkpoint, or ``new``) and exits before Ray starts, writing
   nothing: a sweep that spans sessions can be read without running it, or beside it.
   A trial that another process trains now (its run directory's lock is held:
-  :mod:`src.rl.run_lock`) is ``running``, at its last checkpoint; a sweep does not
+  :mod:`src.rl.runs.lock`) is ``running``, at its last checkpoint; a sweep does not
   start it, and names the process.
 - **Where it runs.** By default the command starts a local Ray with one CPU per core and
   runs as many trials at once as ``cpus_per_trial`` allows. ``--address`` joins an
@@ -55,7 +55,7 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   finished, with or without its run directory, so neither a fresh clone nor a driver
   on another host trains it again.
 - **One code per variant.** Before Ray starts, each trial to start or resume is checked
-  against the fingerprints (:mod:`src.rl.fingerprint`) of its variant's finished runs
+  against the fingerprints (:mod:`src.rl.records.fingerprint`) of its variant's finished runs
   and of its own earlier starts: its config, subgoal model, library versions and
   precisions as they would be here, and the bytes of each source file those runs
   trained with as they are in this checkout. A difference is an error naming the runs
@@ -88,18 +88,18 @@ from typing import Any, Literal
 import yaml
 from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentParser, set_dumper
 
-from src.rl.checkpoints import load_latest_checkpoint
+from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.rl.config import parse_config
 from src.rl.evaluations import read_evaluations
-from src.rl.fingerprint import (
+from src.rl.records.fingerprint import (
     RunFingerprints,
     differing_parts,
     fingerprint_parts,
     fingerprint_path,
     read_fingerprints,
 )
-from src.rl.run_lock import run_directory_holder
-from src.rl.run_provenance import describe_run_starts, read_run_starts
+from src.rl.runs.lock import run_directory_holder
+from src.rl.records.commits import describe_run_starts, read_run_starts
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
@@ -393,7 +393,7 @@ def fingerprint_conflicts(trials: list[Trial]) -> list[str]:
 
 def committed_run_csv(config: SweepConfig, variant: str, seed: int) -> Path:
     """The per-run CSV that ``compare`` writes for a run, under the study's results."""
-    from src.rl.compare import run_csv_path
+    from src.study.compare import run_csv_path
 
     return run_csv_path(Path(config.results_dir) / config.study, variant, f"seed{seed}")
 
@@ -404,7 +404,7 @@ def run_results(run_dir: Path) -> dict[str, Any]:
     TensorBoard events), its fingerprints (None for a run from before them), the line
     of ``commit.txt`` for it, and the step of its last checkpoint. Read where the run
     trained, so the driver needs no filesystem in common with the trial's host."""
-    from src.rl.compare import find_runs, load_run, write_run_csv
+    from src.study.compare import find_runs, load_run, write_run_csv
 
     ((variant, name, source),) = find_runs([run_dir])
     run = load_run(variant, name, source)
@@ -473,7 +473,7 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
     every variant of its stage has finished are stored but held back from the tables
     (:func:`held_back`); while every finished run is held back, no comparison is
     written and a note says so. Raises ValueError when no trial has finished."""
-    from src.rl.compare import RATE_METRICS, compare
+    from src.study.compare import RATE_METRICS, compare
 
     finished = [trial for trial in trials if trial.step >= config.total_timesteps]
     if not finished:
@@ -736,7 +736,7 @@ def main(argv: list[str] | None = None) -> int:
                     f"resources_per_trial: {key}: {amount:g}: custom resources only (CPUs "
                     "are cpus_per_trial), each a positive amount"
                 )
-        from src.rl.compare import SUCCESS_METRICS, check_threshold
+        from src.study.compare import SUCCESS_METRICS, check_threshold
 
         if config.metric not in SUCCESS_METRICS:
             raise ValueError(

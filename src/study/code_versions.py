@@ -8,7 +8,7 @@ A run's code at a commit is:
   that commit, followed through every import statement of every file reached (those
   inside functions too, and module names written as strings: Gymnasium's entry points,
   a package's lazy ``_EXPORTS``), less the modules that do not train
-  (``src.rl.fingerprint.NOT_LEARNING``). Read statically, so a file counts when the run
+  (``src.rl.records.fingerprint.NOT_LEARNING``). Read statically, so a file counts when the run
   could import it. Compared as code: each top-level function and class by its syntax
   tree, the rest of a module as one, so comments, docstrings and layout do not count, nor
   the functions that only record a run's commits (:data:`PROVENANCE_UNITS`);
@@ -31,7 +31,7 @@ from typing import Any
 import yaml
 
 from src.rl.config import BASE_KEY, merge_configs
-from src.rl.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_source
+from src.rl.records.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_source
 
 ENTRY = "src/rl/train.py"
 SHIPPED_MODEL = "checkpoints/subgoal_cpu.safetensors"
@@ -39,7 +39,7 @@ DREAMER_ID = "DreamerKitchen-v0"
 DIRTY = " (with uncommitted changes)"
 MODULE_STRING = re.compile(r"src(\.\w+)+(:\w+)?")
 # Functions that only write and read a run's commits.txt, in callbacks.py before they
-# moved to src/rl/run_provenance.py (a NOT_LEARNING module): not learning code either.
+# moved to src/rl/records/commits.py (a NOT_LEARNING module): not learning code either.
 PROVENANCE_UNITS = (
     "record_run_commit",
     "read_run_commits",

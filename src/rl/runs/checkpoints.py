@@ -1,5 +1,5 @@
 """A run's checkpoints (``checkpoints/``: model, VecNormalize statistics, replay buffer,
-the run's state for an exact resume (:mod:`src.rl.resume_state`), episode window, and
+the run's state for an exact resume (:mod:`src.rl.runs.resume_state`), episode window, and
 ``latest.json``/``previous.json`` pointing at them) and a shipped policy's zip: written
 atomically, read without unpickling anything."""
 
@@ -25,8 +25,8 @@ from stable_baselines3.common.save_util import (
 )
 from stable_baselines3.common.vec_env import VecNormalize
 
-from src.rl.replay_buffer import save_replay_buffer
-from src.rl.resume_state import run_state
+from src.rl.runs.replay_buffer import save_replay_buffer
+from src.rl.runs.resume_state import run_state
 from src.utils.io import atomic_path
 from src.utils.state_file import save_state
 
@@ -165,7 +165,7 @@ def restore_episode_window(model: BaseAlgorithm, window: Any, pointer: Path) -> 
 
 def save_checkpoint(model: BaseAlgorithm, run_dir: Path, elapsed_s: float) -> Path:
     """Model, VecNormalize statistics, an off-policy model's replay buffer
-    (:mod:`src.rl.replay_buffer`) and the run's state (:func:`run_state`: envs, random
+    (:mod:`src.rl.runs.replay_buffer`) and the run's state (:func:`run_state`: envs, random
     generators, next observation) at the current step, then ``latest.json``
     pointing at them and holding :func:`episode_window`: every file is written atomically
     and the pointer last, so a run killed at any moment leaves a complete previous

@@ -47,10 +47,10 @@ interval. Written to ``--out``:
   return, episode length, wall-clock, and the training-rollout success at that step),
   small enough to commit and to compare again;
 - ``tensorboard/<variant>/<run>/``: the same evaluations as TensorBoard event files, with
-  the variant and seed as hparams (:mod:`src.rl.tensorboard_export`), small enough to
+  the variant and seed as hparams (:mod:`src.study.tensorboard_export`), small enough to
   commit: ``tensorboard --logdir DIR/tensorboard`` shows every run at once.
 
-Each run's fingerprint (what decided its learning, :mod:`src.rl.fingerprint`: its
+Each run's fingerprint (what decided its learning, :mod:`src.rl.records.fingerprint`: its
 run directory's ``fingerprint.json``, or ``runs/<variant>/<run>.fingerprint.json``
 beside a committed CSV, where compare writes it too) groups the runs: every table marks
 each variant as one fingerprint, ``MIXED`` where its seeds (or a resumed seed's starts)
@@ -83,13 +83,13 @@ from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluat
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 
-# src.rl.fingerprint (through src.utils.precision) and src.rl.tensorboard_export (through
+# src.rl.records.fingerprint (through src.utils.precision) and src.study.tensorboard_export (through
 # torch.utils.tensorboard) import torch, which reading curves does not need: they are
 # imported where they are used, so that importing this module (the sweep's planning,
 # scripts that want its constants) does not pay for torch.
 if TYPE_CHECKING:
-    from src.rl.fingerprint import RunFingerprints
-    from src.rl.tensorboard_export import RunScalars
+    from src.rl.records.fingerprint import RunFingerprints
+    from src.study.tensorboard_export import RunScalars
 
 # TensorBoard tag of each per-run CSV column (compare reads runs that predate the CSV).
 TAGS = {
@@ -214,7 +214,7 @@ def find_runs(paths: list[Path]) -> list[tuple[str, str, Path]]:
     compare's own TensorBoard export of a run holds the evaluations of its per-run CSV:
     it is read only where that CSV is not among the runs (the export given alone), so a
     study's folder (``runs/`` beside ``tensorboard/``) compares as its CSVs."""
-    from src.rl.tensorboard_export import EVENT_FILE
+    from src.study.tensorboard_export import EVENT_FILE
 
     sources: dict[Path, Path] = {}  # run directory or CSV → the file to read
     exports: dict[Path, Path] = {}
@@ -386,7 +386,7 @@ def summarise(
     reps: int,
     seed: int = 0,
 ) -> dict:
-    from src.rl.fingerprint import describe_variant
+    from src.rl.records.fingerprint import describe_variant
 
     scores = run_scores(runs, threshold, budget)
     row: dict = {
@@ -658,7 +658,7 @@ def write_run_table(
 def write_run_csv(run: Run, path: Path) -> None:
     """The run's evaluations at ``path``, and its fingerprint beside them (none left
     there when the run records none)."""
-    from src.rl.fingerprint import fingerprint_path, write_fingerprints
+    from src.rl.records.fingerprint import fingerprint_path, write_fingerprints
 
     with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=RUN_CSV_COLUMNS)
@@ -679,7 +679,7 @@ def write_run_csv(run: Run, path: Path) -> None:
 def print_fingerprints(variants: dict[str, list[Run]]) -> None:
     """Each run's fingerprints; for a variant that mixes them, what differs from the
     first."""
-    from src.rl.fingerprint import differing_parts
+    from src.rl.records.fingerprint import differing_parts
 
     print("\nfingerprints (what decided each run's learning):")
     for variant, runs in variants.items():
@@ -695,11 +695,11 @@ def print_fingerprints(variants: dict[str, list[Run]]) -> None:
 
 
 def tensorboard_run(run: Run) -> RunScalars:
-    """A run as :mod:`src.rl.tensorboard_export` writes it: ``<variant>/<run>``, every
+    """A run as :mod:`src.study.tensorboard_export` writes it: ``<variant>/<run>``, every
     column under the tag training logs it with, its variant and its seed (from its name
     ``seed<k>``) as hparams. Values as its per-run CSV holds them, so the export is the
     same whether compare read the run's directory or its CSV."""
-    from src.rl.tensorboard_export import RunScalars
+    from src.study.tensorboard_export import RunScalars
 
     hyperparameters: dict[str, str | int] = {"variant": run.variant}
     if SEED_DIR.fullmatch(run.name):
@@ -742,8 +742,8 @@ def compare(
     ``held_back`` names runs (``variant/seedN``) that are written as per-run CSVs and to
     TensorBoard but left out of the curves and tables, and named under ``summary.md``:
     the sweep's finished runs of a seed that not every variant of their stage has yet."""
-    from src.rl.fingerprint import describe_variant, fingerprint_path, read_fingerprints
-    from src.rl.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
+    from src.rl.records.fingerprint import describe_variant, fingerprint_path, read_fingerprints
+    from src.study.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
 
     if metric not in SUCCESS_METRICS:
         raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
@@ -827,7 +827,7 @@ def compare(
 
 
 def main(argv: list[str] | None = None) -> int:
-    from src.rl.tensorboard_export import TENSORBOARD_DIR
+    from src.study.tensorboard_export import TENSORBOARD_DIR
 
     parser = ArgumentParser(
         prog="python -m src.cli compare",

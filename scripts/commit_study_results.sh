@@ -1,24 +1,50 @@
 #!/usr/bin/env bash
-# Commits results/<study> each time a running sweep rewrites it (a run finished), so a
-# session that stops mid-study loses no finished run's small results:
+# Commits results/<study> while a sweep runs, so a session or a machine that stops
+# mid-study loses neither a finished run's small results nor a running one's evaluations:
 #   nohup bash scripts/commit_study_results.sh shaping > runs/logs/commit_watch.log 2>&1 &
-# It commits only what the sweep writes there, every 2 minutes at most: the folder's
-# hand-written README.md and PLAN.md are left for their author to commit under a message
-# of their own (a PLAN.md addition is a decision, not a finished run).
+# Every 2 minutes it first keeps each started run's evaluation rows and fingerprint in
+# results/<study>/attempts/ (`sweep --snapshot`: a run directory lost with its machine
+# leaves its rows there), then commits what the sweep and the snapshot wrote there, and
+# nothing else: the folder's hand-written README.md and PLAN.md are left for their author
+# to commit under a message of their own (a PLAN.md addition is a decision, not a run).
+#
+# The second argument is the study's sweep config, where it is not
+# configs/sweeps/<study>.yaml (a study run from a pinned checkout). The environment:
+# PYTHON (default .venv/bin/python), WATCH_INTERVAL_S (120), WATCH_SETTLE_S (15: the wait
+# before committing, for the sweep to finish writing), WATCH_ONCE=1 (one pass, no wait).
 set -u
-study=${1:?usage: scripts/commit_study_results.sh STUDY (a folder of results/)}
+study=${1:?usage: scripts/commit_study_results.sh STUDY [SWEEP_CONFIG] (a folder of results/)}
+config=${2:-configs/sweeps/${study}.yaml}
 cd "$(dirname "$0")/.."
 folder="results/${study}"
 [ -d "$folder" ] || { echo "error: no $folder; name a study of configs/sweeps/" >&2; exit 2; }
+[ -f "$config" ] || { echo "error: no sweep config $config; give its path second" >&2; exit 2; }
+python=${PYTHON:-.venv/bin/python}
+[ -x "$python" ] || command -v "$python" > /dev/null || python=python
 written=("$folder" ":(exclude)$folder/README.md" ":(exclude)$folder/PLAN.md")
-while true; do
-  sleep 120
+
+pass() {
+  # At the lowest priority: the training beside it comes first.
+  if ! nice -n 19 "$python" -m src.cli sweep --config "$config" --snapshot > /dev/null; then
+    echo "warning: $(date -u +%FT%TZ) the snapshot of $folder's attempts failed" >&2
+  fi
   if [ -n "$(git status --porcelain -- "${written[@]}")" ]; then
-    sleep 15  # the sweep writes several files: let it finish
+    sleep "${WATCH_SETTLE_S:-15}"  # the sweep writes several files: let it finish
     runs=$(ls "$folder"/runs/*/seed*.csv 2>/dev/null | sed "s|$folder/runs/||; s|\.csv||" | tr '\n' ' ')
+    attempts=$(ls "$folder"/attempts/*/seed*/attempt*.csv 2>/dev/null | wc -l)
+    message="$folder: finished runs so far: ${runs}(attempts kept: ${attempts})"
     for try in 1 2 3; do
-      git add -- "${written[@]}" && git commit -q -m "$folder: finished runs so far: ${runs}" -- "${written[@]}" && break
+      git add -- "${written[@]}" && git commit -q -m "$message" -- "${written[@]}" && break
       sleep 5
     done
   fi
+}
+
+if [ -n "${WATCH_ONCE:-}" ]; then
+  pass
+  exit 0
+fi
+while true; do
+  sleep "${WATCH_INTERVAL_S:-120}"
+  pass
 done

@@ -1,27 +1,28 @@
 """One entry point: ``python -m src.cli <command> ...``.
 
-``fit``/``validate``/``test``/``predict`` go to LightningCLI (the diffusion stage);
+``fit``/``validate``/``test``/``predict`` go to LightningCLI (the subgoal model's, or the
+frame encoder's for a FrameEncoder config);
 the other commands are the project's own. Each command's module is imported only when
 it runs, so ``collect`` does not pay for importing torch's training stack and a
 broken optional stage cannot break the others.
 
 An error the project raises on purpose (a missing dataset or model, a size that does not
 fit, a bad value) is printed as ``error: ...`` with exit status 2, without a traceback;
-``python -m src.cli --debug <command> ...`` or ``DREAMER_DEBUG=1`` shows it.
+``python -m src.cli --debug <command> ...`` or ``DREAMER_DEBUG=1`` shows it. The mapping
+is :func:`src.utils.errors.exit_status`, which ``rl``'s own entry point (a sweep's trial)
+shares.
 """
 
 from __future__ import annotations
 
 import importlib
-import os
 import sys
-import traceback
-from pathlib import Path
+from contextlib import nullcontext
 
 import yaml
 from jsonargparse import set_loader
 
-from src.kitchen.gl import GLUnavailableError
+from src.utils.errors import debug_mode, exit_status
 from src.utils.yaml_files import load_yaml_naming_the_file
 
 LIGHTNING_SUBCOMMANDS = ("fit", "validate", "test", "predict")
@@ -40,9 +41,18 @@ COMMANDS: dict[str, tuple[str, str, str]] = {
     "rl": ("src.rl.train", "main", "train an SB3 agent from configs/rl/<variant>.yaml"),
     "compare": ("src.study.compare", "main", "IQM learning curves and a table at a common budget"),
     "sweep": ("src.study.sweep", "main", "(variant × seed) rl runs on Ray Tune, then compare"),
-    "replicate": ("src.study.replicate", "main", "rerun a study's run to N steps: same evaluations?"),
+    "replicate": (
+        "src.study.replicate",
+        "main",
+        "rerun a study's run to N steps: same evaluations?",
+    ),
     "evaluate": ("src.rl.evaluate", "main", "score a saved policy on seeded episodes, a GIF"),
     "export_policy": ("src.rl.export_policy", "main", "a run's policy alone, small, to ship"),
+    "export_encoder": (
+        "src.encoder.export",
+        "main",
+        "a frame encoder as .safetensors: from fit's .ckpt, or UNet-pooled from its preset",
+    ),
 }
 
 BENCHMARKS: dict[str, tuple[str, str, str]] = {
@@ -54,22 +64,18 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "train": ("src.bench.train", "main", "PPO training steps/s: state, image, dreamer"),
     "precision": ("src.bench.precision", "main", "bfloat16 vs float32: dreams, SAC layers"),
     "sac_update": ("src.bench.sac_update", "main", "ms per SAC update under settings"),
+    "encoder": (
+        "src.bench.encoder",
+        "main",
+        "frame encoders vs pixel distance: ranking, progress, probe, cost",
+    ),
 }
-
-
-# What a user can fix: a bad value, a missing or occupied path. Raised by the project's
-# own code these carry a message written for the user; raised inside a library they may
-# be a bug, and keep their traceback.
-# A machine without a working OpenGL library is one too: the message names the package.
-USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, GLUnavailableError)
-PACKAGE_DIR = Path(__file__).resolve().parent
-DEBUG_ENV = "DREAMER_DEBUG"
 
 
 def _usage() -> str:
     lines = ["usage: python -m src.cli [--debug] <command> [options]", "", "commands:"]
     for name in LIGHTNING_SUBCOMMANDS:
-        lines.append(f"  {name:<14} LightningCLI {name} of the subgoal diffusion model")
+        lines.append(f"  {name:<14} LightningCLI {name}: the subgoal model, or a frame encoder")
     for name, (_, _, text) in COMMANDS.items():
         lines.append(f"  {name:<14} {text}")
     lines.append(f"  {'bench':<14} benchmarks: " + ", ".join(BENCHMARKS))
@@ -85,26 +91,17 @@ def _run(target: tuple[str, str, str], argv: list[str]) -> int:
     return int(result or 0)
 
 
-def _raised_by_project(error: BaseException) -> bool:
-    frames = traceback.extract_tb(error.__traceback__)
-    return bool(frames) and Path(frames[-1].filename).resolve().is_relative_to(PACKAGE_DIR)
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    debug = os.environ.get(DEBUG_ENV, "") not in ("", "0")
-    if argv[:1] == ["--debug"]:
-        debug, argv = True, argv[1:]
+    debug = argv[:1] == ["--debug"]
+    if debug:
+        argv = argv[1:]
     # Every command reads its --config through jsonargparse.
     set_loader("yaml", load_yaml_naming_the_file, exceptions=(yaml.YAMLError,))
-    try:
-        return _dispatch(argv)
-    except USER_ERRORS as error:
-        if debug or not _raised_by_project(error):
-            raise
-        print(f"error: {error}", file=sys.stderr)
-        print(f"(the traceback: python -m src.cli --debug ... or {DEBUG_ENV}=1)", file=sys.stderr)
-        return 2
+    # --debug as DREAMER_DEBUG for this command only: the commands that map their own
+    # errors (rl, for a sweep's trials) and the processes they start see it too.
+    with debug_mode() if debug else nullcontext():
+        return exit_status(lambda: _dispatch(argv))
 
 
 def _dispatch(argv: list[str]) -> int:
@@ -113,7 +110,11 @@ def _dispatch(argv: list[str]) -> int:
         return 0 if argv else 2
     command, rest = argv[0], argv[1:]
     if command in LIGHTNING_SUBCOMMANDS:
-        return _run(("src.diffusion.cli", "main", ""), argv)
+        # The subgoal model's LightningCLI, or the frame encoder's for a config whose
+        # model is a FrameEncoder (src/encoder/routing.py reads the config to decide).
+        from src.encoder.routing import lightning_cli_module
+
+        return _run((lightning_cli_module(rest), "main", ""), argv)
     if command in COMMANDS:
         return _run(COMMANDS[command], rest)
     if command == "bench":

@@ -32,6 +32,7 @@ import torch
 from jsonargparse import ArgumentParser
 
 from src.data.frame_pairs import FramePairs, FramePairSpec, load_or_build_frame_pairs
+from src.diffusion.metrics import frame_psnr
 from src.kitchen.collect import CollectConfig, collect_dataset
 from src.kitchen.collect import build_parser as build_collect_parser
 from src.kitchen.expert import KitchenExpert
@@ -56,7 +57,7 @@ DREAM_SEED = 0
 def subgoal_model(env_kwargs: dict[str, Any]):
     """The subgoal model DreamerKitchen-v0 imagines with under ``env_kwargs`` (its make()
     kwargs), loaded with the same sampler settings."""
-    from src.envs.dreamer_kitchen import (
+    from src.envs.frame_models import (
         DEFAULT_GUIDANCE_SCALE,
         DEFAULT_PRECISION,
         DEFAULT_RUNTIME,
@@ -90,11 +91,13 @@ def model_pair_spec(predictor, dataset_id: str) -> FramePairSpec:
 
 
 def psnr(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """Per-frame PSNR (dB) of uint8 (B, H, W) ``frames`` against ``reference``, capped at
-    100 dB for an exact copy."""
-    error = (frames.astype(np.float64) - reference.astype(np.float64)) / 255.0
-    mse = np.maximum(np.square(error).mean(axis=(1, 2)), 1e-10)
-    return -10.0 * np.log10(mse)
+    """Per-frame PSNR (dB) of uint8 (B, H, W) ``frames`` against ``reference``, as
+    ``bench sampler`` scores it (capped at 100 dB for an exact copy), in float64."""
+
+    def unit(images: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(images.astype(np.float64) / 255.0)
+
+    return frame_psnr(unit(frames), unit(reference)).numpy()
 
 
 def dream_pairs(predictor, pairs: FramePairs, seed: int = DREAM_SEED) -> np.ndarray:

@@ -23,14 +23,15 @@ from test_rl import CONFIGS, TINY, TINY_ALGO
 from test_sweep import _config as sweep_config
 
 import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
-from src.cli import BENCHMARKS, COMMANDS, DEBUG_ENV
+from src.cli import BENCHMARKS, COMMANDS
 from src.cli import main as cli_main
 from src.diffusion.predictor import SubgoalPredictor
 from src.kitchen.collect import CollectConfig, collect_dataset
 from src.rl import train
-from src.study import sweep
 from src.rl.runs.lock import RUN_LOCK
 from src.rl.train import main as rl_main
+from src.study import sweep
+from src.utils.errors import DEBUG_ENV
 
 REPO = Path(__file__).resolve().parents[1]
 TINY_DIFFUSION = str(REPO / "configs" / "diffusion" / "tiny.yaml")
@@ -52,6 +53,20 @@ def _exit_code(argv: list[str]) -> int:
 
 
 # -- resume that finds nothing ---------------------------------------------------------
+
+
+def test_rl_refuses_a_run_alike_on_the_command_line_and_in_a_sweep_trial(tmp_path, capsys):
+    """A sweep's Ray trial calls src.rl.train.main with its output in the trial's log:
+    a refused run gives it the status and the lines `python -m src.cli rl` gives."""
+    argv = [*STATE_RUN, "--output_dir", str(tmp_path / "typo"), "--resume", "true"]
+    assert cli_main(["rl", *argv]) == 2
+    from_cli = capsys.readouterr()
+    assert rl_main(argv) == 2
+    from_trial = capsys.readouterr()
+    assert (from_trial.out, from_trial.err) == (from_cli.out, from_cli.err)
+    lines = from_cli.err.splitlines()
+    assert lines[0].startswith("error: --resume true, but ") and len(lines) == 2
+    assert f"{DEBUG_ENV}=1" in lines[1] and "Traceback" not in from_cli.err
 
 
 def test_rl_resume_true_without_a_checkpoint_names_the_directory(tmp_path, capsys):
@@ -485,6 +500,17 @@ def test_every_help_names_its_options_types_in_words(argv, capsys):
     assert out.startswith("usage: ") and "<function" not in out and " at 0x" not in out
 
 
+def test_a_machine_without_opengl_is_an_error_the_user_can_fix():
+    """The CLI's mapping (src/utils/errors.py) sits below src/kitchen/, so it names no
+    GL error of its own: GLUnavailableError is one of its errors by its base class."""
+    from src.kitchen.gl import gl_error
+    from src.utils.errors import USER_ERRORS
+
+    error = gl_error(OSError("no EGL display"))
+    assert isinstance(error, USER_ERRORS) and isinstance(error, RuntimeError)
+    assert "OSError: no EGL display" in str(error)
+
+
 def test_cli_keeps_the_traceback_of_a_library_error(monkeypatch):
     from src import cli
 
@@ -508,14 +534,18 @@ def test_an_eval_env_that_cannot_be_built_is_an_error_and_closes_the_train_env(
 ):
     """The eval env is built with the training env's checks: a ValueError there (e.g. a
     subgoal model that does not fit it) is exit 2 with the message, the training env
-    (its worker processes) is closed, and no run directory is written."""
+    (its worker processes) is closed once, and no run directory is written."""
     from src.rl import train
 
     closed, real_make_env = [], train.make_env
+    # Statistics that cannot be read: the project's own ValueError, raised while the
+    # eval env is built (a test's own raise would be a traceback: not the project's).
+    damaged = tmp_path / "normalization.npz"
+    damaged.write_bytes(b"not an npz")
 
     def make_env(config, n_envs, seed, evaluation, **kwargs):
         if evaluation:
-            raise ValueError("eval env refused on purpose")
+            kwargs["normalization_path"] = damaged
         venv = real_make_env(config, n_envs, seed, evaluation, **kwargs)
         real_close = venv.close
         venv.close = lambda: (closed.append(venv), real_close())
@@ -524,6 +554,7 @@ def test_an_eval_env_that_cannot_be_built_is_an_error_and_closes_the_train_env(
     monkeypatch.setattr(train, "make_env", make_env)
     run_dir = tmp_path / "run"
     assert rl_main([*STATE_RUN, "--output_dir", str(run_dir)]) == 2
-    assert "eval env refused on purpose" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {damaged}") and "Traceback" not in err
     assert len(closed) == 1
     assert not run_dir.exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import shutil
 import subprocess
 import sys
@@ -12,8 +13,8 @@ import pytest
 from torch.utils.tensorboard import SummaryWriter
 
 from src.cli import main as cli_main
-from src.study.compare import RUN_CSV_COLUMNS, main
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV
+from src.study.compare import RUN_CSV_COLUMNS, main
 
 REPO = Path(__file__).resolve().parents[1]
 STEPS = [1000, 2000, 3000, 4000]
@@ -73,10 +74,11 @@ def test_compare_at_the_common_budget_with_iqm_and_intervals(runs, tmp_path, cap
         for cells in ([cell.strip() for cell in line.strip("|").split("|")] for line in table[2:8])
     }
     # first ≥ 0.9, AUC, final success, max success, last step, wall-clock s, fingerprint
-    # (these runs record none).
-    assert per_run[("fast", "seed2")] == ["2000", "0.750", "0.90", "1.00", "4000", "40", "unknown"]
-    assert per_run[("fast", "seed3")] == ["never", "0.000", "0.00", "0.50", "4000", "40", "unknown"]
-    assert per_run[("slow", "seed1")] == ["never", "0.100", "0.20", "0.20", "3000", "60", "unknown"]
+    # and CPU (these runs record none).
+    unknown = ["unknown", "unknown"]
+    assert per_run[("fast", "seed2")] == ["2000", "0.750", "0.90", "1.00", "4000", "40", *unknown]
+    assert per_run[("fast", "seed3")] == ["never", "0.000", "0.00", "0.50", "4000", "40", *unknown]
+    assert per_run[("slow", "seed1")] == ["never", "0.100", "0.20", "0.20", "3000", "60", *unknown]
     assert len(per_run) == 6 and table[8] == ""
 
     rows = _rows(out / "summary.csv")
@@ -256,25 +258,29 @@ def test_a_users_error_is_an_error_line_and_status_2(message, tmp_path, capsys):
     assert err.startswith("error: ") and message in err and "Traceback" not in err
 
 
-def test_intervals_do_not_depend_on_numpys_global_generator():
+def test_intervals_do_not_depend_on_numpys_global_generator(monkeypatch):
     import numpy as np
 
-    from src.study.compare import _interval_estimates, _iqm
+    from src.study import stats
 
-    scores = np.array([0.5, 0.24, 0.75, 0.0, 0.31, 0.9, 0.62, 0.13])[:, None]
+    scores = np.array([0.5, 0.24, 0.75, 0.0, 0.31, 0.9, 0.62, 0.13])
+    # Monte Carlo (nothing enumerated): drawn from a generator of its own, seeded.
+    monkeypatch.setattr(stats, "EXACT_RESAMPLES", 0)
     np.random.seed(1)
-    first = _interval_estimates(scores, _iqm, 200, 0)[1]
-    np.random.seed(2)  # rliable resamples from the global generator
+    first = stats.iqm_interval(scores, 200, seed=0)
+    np.random.seed(2)
     state = np.random.get_state()
-    assert np.array_equal(_interval_estimates(scores, _iqm, 200, 0)[1], first)
-    assert np.array_equal(np.random.get_state()[1], state[1])  # and it is put back
+    assert stats.iqm_interval(scores, 200, seed=0) == first
+    assert np.array_equal(np.random.get_state()[1], state[1])  # and left untouched
+    assert first.method == stats.MONTE_CARLO and first.mc_se < stats.MC_STANDARD_ERROR
 
 
 def test_the_figure_shows_every_seed_beside_the_iqm_and_the_baseline_first(runs):
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from src.study.compare import find_runs, learning_curves_figure, load_run
+    from src.study.compare import find_runs, load_run
+    from src.study.figure import learning_curves_figure
 
     variants: dict = {}
     for variant, name, source in find_runs([runs]):
@@ -434,7 +440,8 @@ FOUR_TASKS = {
 def test_tasks_completed_is_a_metric_with_a_threshold_above_1(tmp_path, capsys):
     import matplotlib.pyplot as plt
 
-    from src.study.compare import find_runs, learning_curves_figure, load_run
+    from src.study.compare import find_runs, load_run
+    from src.study.figure import learning_curves_figure
 
     csvs = {
         variant: {
@@ -526,3 +533,250 @@ def test_importing_compare_does_not_import_torch():
     # (which import it) are imported where compare uses them.
     code = "import src.study.compare, sys; assert 'torch' not in sys.modules, 'torch imported'"
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True, timeout=120)
+
+
+# The exact bootstrap (src/study/stats.py): every distinct resample, weighted.
+
+
+def _brute_force_bounds(statistics):
+    """The 2.5 % and 97.5 % quantiles of equally likely draws, by the module's definition
+    (the least value whose distribution function reaches q)."""
+    import math
+
+    import numpy as np
+
+    ordered = np.sort(statistics)
+    count = len(ordered)
+    return ordered[math.ceil(count / 40) - 1], ordered[math.ceil(count * 39 / 40) - 1]
+
+
+@pytest.mark.parametrize(
+    "values", [[0.3, 0.3, 0.9], [0.1, 0.5, 0.5, 0.2], [0.0, 0.0, 0.2, 0.7, 0.1]]
+)
+def test_the_exact_iqm_interval_is_that_of_every_ordered_resample(values):
+    import itertools
+
+    import numpy as np
+    from scipy.stats import trim_mean
+
+    from src.study import stats
+
+    values = np.array(values)
+    n = len(values)
+    # Every one of the n^n ordered resamples, each equally likely: what the weights stand for.
+    drawn = [trim_mean(values[list(i)], 0.25) for i in itertools.product(range(n), repeat=n)]
+    interval = stats.iqm_interval(values)
+    assert (interval.low, interval.high) == pytest.approx(_brute_force_bounds(drawn))
+    assert interval.point == pytest.approx(trim_mean(values, 0.25))
+    assert (interval.method, interval.resamples, interval.mc_se) == (
+        "exact",
+        math.comb(2 * n - 1, n),
+        0,
+    )
+
+
+def test_the_exact_p_interval_is_that_of_every_pair_of_ordered_resamples():
+    import itertools
+
+    import numpy as np
+    from rliable import metrics
+
+    from src.study import stats
+
+    x, y = np.array([0.1, 0.5, 0.5, 0.9]), np.array([0.5, 0.2, 0.7])
+    drawn = [
+        stats.probability_of_improvement(x[list(i)], y[list(j)])
+        for i in itertools.product(range(4), repeat=4)
+        for j in itertools.product(range(3), repeat=3)
+    ]
+    interval = stats.improvement_interval(x, y)
+    assert (interval.low, interval.high) == pytest.approx(_brute_force_bounds(drawn))
+    # P is rliable's, ties counting half.
+    assert interval.point == pytest.approx(
+        metrics.probability_of_improvement(x[:, None], y[:, None])
+    )
+    assert interval.resamples == 35 * 10
+
+
+def test_where_the_distribution_reaches_a_quantile_exactly_the_bound_is_the_midpoint():
+    import numpy as np
+
+    from src.study import stats
+
+    # F(0) = 1/40 and F(1) = 39/40 exactly: the percentile of many resamples falls on
+    # either side half the time, and the bound is their mean.
+    assert stats._weighted_quantiles(np.array([0.0, 1.0, 2.0]), np.array([1, 38, 1])) == (0.5, 1.5)
+    assert stats._weighted_quantiles(np.array([0.0, 1.0, 2.0]), np.array([2, 37, 1])) == (0.0, 1.5)
+    assert stats._weighted_quantiles(np.array([0.0, 1.0, 2.0]), np.array([3, 37, 1])) == (0.0, 1.0)
+
+
+# rliable hands arch its RandomState through a keyword that arch has deprecated.
+@pytest.mark.filterwarnings("ignore:random_state is deprecated:FutureWarning")
+def test_the_exact_interval_is_what_rliables_resamples_converge_to():
+    import numpy as np
+    from rliable import library, metrics
+
+    from src.study import stats
+
+    values = np.array([0.05, 0.31, 0.62, 0.44, 0.9])
+    exact = stats.iqm_interval(values)
+    _, intervals = library.get_interval_estimates(
+        {"x": values[:, None]},
+        lambda scores: np.array([metrics.aggregate_iqm(scores)]),
+        reps=20000,
+        random_state=np.random.RandomState(0),
+    )
+    assert intervals["x"][:, 0] == pytest.approx([exact.low, exact.high], abs=0.01)
+
+
+# The four-task study's H1 (shaped against state, tasks completed, AUC over 32,768–294,912):
+# rliable's 2,000 resamples gave an upper bound of 0.52 at bootstrap seed 0 and 0.48 at
+# seeds 1, 2 and 5; the exact bound is 0.50.
+FOUR_TASKS_RUNS = REPO / "results" / "four_tasks" / "runs"
+
+
+def _four_task_h1(seed: int) -> dict:
+    from src.study.compare import common_budget, find_runs, load_run, run_scores
+    from src.study.summary import Baseline, summarise
+
+    variants: dict = {}
+    for variant, name, source in find_runs([FOUR_TASKS_RUNS]):
+        run = load_run(variant, name, source)
+        run.metric = "sparse_return"
+        variants.setdefault(variant, []).append(run)
+    budget = common_budget([run for runs in variants.values() for run in runs])
+    state = run_scores(variants["ppo_state_four_tasks"], 4, budget)["auc"]
+    baseline = Baseline("ppo_state_four_tasks", state)
+    shaped = variants["ppo_dreamer_shaped_four_tasks"]
+    return summarise("shaped", shaped, 4, budget, baseline, 2000, seed)
+
+
+def test_the_four_task_h1_bound_is_one_answer_at_every_bootstrap_seed(monkeypatch):
+    from src.study import stats
+
+    key = "p_improvement_vs_ppo_state_four_tasks"
+    rows = [_four_task_h1(seed) for seed in range(5)]
+    assert {(row[key], row[f"{key}_low"], row[f"{key}_high"]) for row in rows} == {(0.18, 0.0, 0.5)}
+    assert {row["bootstrap"] for row in rows} == {"exact"}
+    # Monte Carlo where it cannot enumerate: resamples enough for a standard error below
+    # 0.005 land on the same bound at every seed.
+    monkeypatch.setattr(stats, "EXACT_RESAMPLES", 0)
+    rows = [_four_task_h1(seed) for seed in range(5)]
+    assert {row[f"{key}_high"] for row in rows} == {0.5}
+    assert all(row["bootstrap"] == "monte carlo" for row in rows)
+    assert all(0 < row["bootstrap_mc_se"] < 0.005 for row in rows)
+    assert all(row["bootstrap_resamples"] > 2000 for row in rows)
+
+
+def _constant_runs(root, variants):
+    """Per-run CSVs whose success is one value throughout, so each run's AUC is that
+    value: variant → [(success, rollout success) per seed]."""
+    csvs = {
+        variant: {
+            seed: [(step, value, value, 280, step / 100, rollout) for step in STEPS]
+            for seed, (value, rollout) in enumerate(seeds)
+        }
+        for variant, seeds in variants.items()
+    }
+    _write_run_csvs(root, csvs)
+
+
+def test_compare_prints_the_verdict_of_the_studys_rule(tmp_path, capsys):
+    _constant_runs(
+        tmp_path / "csvs",
+        {
+            "base": [(0.2, 0.5), (0.3, 0.5), (0.4, 0.5)],
+            "good": [(0.6, 0.1), (0.7, 0.1), (0.8, 0.1)],  # above on evaluations, below on rollouts
+            "bad": [(0.0, 0.5), (0.05, 0.5), (0.1, 0.5)],
+            "either": [(0.1, 0.5), (0.35, 0.5), (0.9, 0.5)],
+        },
+    )
+    args = [str(tmp_path / "csvs"), "--baseline", "base", *FAST]
+    rule = ["--helps_above", "0.5", "--hurts_below", "0.5"]
+
+    def verdicts(out):
+        return {
+            variant: row["verdict_vs_base"] for variant, row in _rows(out / "summary.csv").items()
+        }
+
+    out = tmp_path / "plain"
+    assert main([*args, "--out", str(out)]) == 0
+    assert "verdict_vs_base" not in next(iter(_rows(out / "summary.csv").values()))
+    assert "verdict" not in (out / "summary.md").read_text().splitlines()[0]
+
+    out = tmp_path / "ruled"
+    assert main([*args, "--out", str(out), *rule, "--exploratory", "[either]"]) == 0
+    printed = capsys.readouterr().out
+    assert verdicts(out) == {
+        "base": "baseline",
+        "good": "helps",
+        "bad": "hurts",
+        "either": "no evidence either way (exploratory)",
+    }
+    rows = _rows(out / "summary.csv")
+    assert (
+        rows["good"]["p_improvement_vs_base_low"],
+        rows["bad"]["p_improvement_vs_base_high"],
+    ) == ("1.0", "0.0")
+    assert all(
+        row["bootstrap"] == "exact" and row["bootstrap_mc_se"] == "0.0" for row in rows.values()
+    )
+    for text in ((out / "summary.md").read_text(), printed):
+        assert "| helps " in text and "| hurts " in text
+        assert "Verdict, by the study's rule: helps when the lower bound of P(AUC > base)" in text
+        assert "intervals: 95 % stratified bootstrap, exact" in text
+
+    # The shaping study's rule: helps also needs the training rollouts to point the same way.
+    out = tmp_path / "confirmed"
+    assert main([*args, "--out", str(out), *rule, "--confirm_metric", "rollout_success_rate"]) == 0
+    assert verdicts(out)["good"] == "no evidence either way"
+    assert (
+        float(_rows(out / "summary.csv")["good"]["p_improvement_vs_base_rollout_success_rate"]) == 0
+    )
+    assert verdicts(out)["bad"] == "hurts"
+
+    capsys.readouterr()
+    assert (
+        cli_main(["compare", *args, "--out", str(tmp_path / "half"), "--helps_above", "0.5"]) == 2
+    )
+    assert "needs both --helps_above and --hurts_below" in capsys.readouterr().err
+    refused = ["--helps_above", "0.4", "--hurts_below", "0.6"]
+    assert cli_main(["compare", *args, "--out", str(tmp_path / "both"), *refused]) == 2
+    assert "could both help and hurt" in capsys.readouterr().err
+
+
+def test_a_bound_within_001_of_its_threshold_is_borderline():
+    from src.study.stats import Interval, VerdictRule, verdict
+
+    rule = VerdictRule(0.5, 0.5)
+    assert verdict(rule, Interval(0.7, 0.505, 0.9, "exact", 1)) == (
+        "helps",
+        ["lower bound 0.505 within 0.01 of 0.5"],
+    )
+    assert verdict(rule, Interval(0.2, 0.0, 0.49, "exact", 1))[0] == "hurts"
+    assert verdict(rule, Interval(0.2, 0.0, 0.5, "exact", 1)) == (
+        "no evidence either way",
+        ["upper bound 0.500 within 0.01 of 0.5"],
+    )
+    assert verdict(rule, Interval(0.5, 0.2, 0.8, "exact", 1)) == ("no evidence either way", [])
+
+
+@pytest.mark.slow
+def test_compare_on_the_four_task_study_prints_its_exact_h1_and_a_borderline_verdict(tmp_path):
+    out = tmp_path / "h1"
+    args = [
+        str(FOUR_TASKS_RUNS / "ppo_state_four_tasks"),
+        str(FOUR_TASKS_RUNS / "ppo_dreamer_shaped_four_tasks"),
+        "--out", str(out), "--baseline", "ppo_state_four_tasks", "--metric", "sparse_return",
+        "--threshold", "4", "--helps_above", "0.5", "--hurts_below", "0.5",
+    ]  # fmt: skip
+    completed = subprocess.run(
+        [sys.executable, "-m", "src.cli", "compare", *args],
+        cwd=REPO, capture_output=True, text=True, timeout=600, check=True,
+    )  # fmt: skip
+    lines = completed.stdout.splitlines()
+    (line,) = [line for line in lines if line.startswith("| ppo_dreamer_shaped")]
+    cells = [cell.strip() for cell in line.strip("|").split("|")]
+    assert cells[-2:] == ["0.18 [0.00, 0.50]", "no evidence either way (borderline)"]
+    note = "Borderline: ppo_dreamer_shaped_four_tasks, upper bound 0.500 within 0.01 of 0.5."
+    assert note in completed.stdout

@@ -1,6 +1,7 @@
-"""One source per setting: the RL variants composed from bases (``base:``) and the
-diffusion presets without their copies resolve to the settings they had as whole files,
-and a broken chain of bases fails naming the file."""
+"""One source per setting: the RL variants composed from bases (``base:``, one file or a
+list) and the diffusion presets without their copies resolve to the settings they had as
+whole files, a broken chain of bases fails naming the file, every shipped RL variant and
+sweep parses, and a run without a variant's file is refused."""
 
 from __future__ import annotations
 
@@ -10,12 +11,27 @@ from pathlib import Path
 import pytest
 import yaml
 
+from src.cli import main as cli_main
 from src.diffusion.cli import main as diffusion_cli
 from src.rl.config import build_parser, parse_config
+from src.rl.train import main as rl_main
+from src.study import sweep
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIGS = REPO / "configs" / "rl"
+OVERLAYS = CONFIGS / "overlays"
+SWEEPS = REPO / "configs" / "sweeps"
 DIFFUSION_CONFIGS = REPO / "configs" / "diffusion"
+# Every shipped variant and sweep, found by glob: a new file is covered without a list.
+RL_VARIANTS = sorted(CONFIGS.glob("*.yaml"))
+SWEEP_CONFIGS = sorted(SWEEPS.glob("*.yaml"))
+# What the four-task overlay changes in the kettle variant it is listed after (the
+# protocol of results/four_tasks/PLAN.md).
+FOUR_TASKS = {
+    "env.tasks": ["microwave", "kettle", "bottom burner", "light switch"],
+    "env.max_episode_steps": 600,
+    "eval.freq": 32768,
+}
 # Each RL variant's resolved config (parse_config's dump) when every variant was a whole
 # file, recorded before they were composed from configs/rl/base/.
 RESOLVED_BEFORE = REPO / "tests" / "data" / "rl_configs_resolved.json"
@@ -43,10 +59,35 @@ def resolved(path: Path, *overrides: str) -> dict:
     return yaml.safe_load(parse_config(["--config", str(path), *overrides])[1])
 
 
-def test_every_recorded_variant_is_still_a_config():
-    before = json.loads(RESOLVED_BEFORE.read_text())
-    assert len(before) == 9
-    assert {name for name in before if not (CONFIGS / f"{name}.yaml").is_file()} == set()
+@pytest.mark.parametrize("path", RL_VARIANTS, ids=lambda path: path.stem)
+def test_every_variant_parses_and_runs_under_its_own_name(path):
+    """Each configs/rl/*.yaml parses, and its runs go to runs/<its file name>/: a variant
+    that took another's name (from a base, or a copy) would resume that one's runs."""
+    config, dumped = parse_config(["--config", str(path)])
+    assert config.variant == path.stem
+    assert config.run_dir == Path("runs") / path.stem / f"seed{config.seed}"
+    assert "base" not in yaml.safe_load(dumped)
+
+
+@pytest.mark.parametrize("path", SWEEP_CONFIGS, ids=lambda path: path.stem)
+def test_every_sweep_plans_its_trials_and_writes_nothing(path, tmp_path, monkeypatch):
+    """Each configs/sweeps/*.yaml plans as ``sweep --status`` does, with every trial's
+    rl options parsed, and writes nothing: over empty directories every trial is new."""
+    monkeypatch.chdir(REPO)  # the variants' paths in a sweep are relative to the checkout
+    runs, results = tmp_path / "runs", tmp_path / "results"
+    config, _, _ = sweep.parse(
+        ["--config", str(path), "--output_root", str(runs), "--results_dir", str(results)]
+    )
+    trials = sweep.plan(config)
+    expected = sorted(
+        (parse_config(["--config", spec.config])[0].variant, seed)
+        for spec in config.variants
+        for seed in spec.seeds
+    )
+    assert sorted((trial.variant, trial.seed) for trial in trials) == expected
+    assert {trial.status for trial in trials} == {"new"}
+    assert all(trial.run_dir.is_relative_to(runs.resolve()) for trial in trials)
+    assert list(tmp_path.iterdir()) == []
 
 
 def flatten(values: dict, prefix: str = "") -> dict:
@@ -129,11 +170,92 @@ def test_cycle_of_bases_names_the_files(tmp_path):
     assert "a.yaml -> " in str(error.value) and "b.yaml -> " in str(error.value)
 
 
-def test_base_that_is_not_a_file_name_is_rejected(tmp_path):
+@pytest.mark.parametrize("base", ["{a: 1}", "[]", "[a.yaml, 3]", "''"])
+def test_base_that_is_not_a_file_name_is_rejected(tmp_path, base):
     variant = tmp_path / "variant.yaml"
-    variant.write_text("base: [a.yaml, b.yaml]\n")
-    with pytest.raises(ValueError, match=r"variant\.yaml: base must be a config file name"):
+    variant.write_text(f"base: {base}\nvariant: v\n")
+    with pytest.raises(
+        ValueError, match=r"variant\.yaml: base must be a config file name or a list of them"
+    ):
         parse_config(["--config", str(variant)])
+
+
+def test_a_list_of_bases_merges_in_order_under_the_variant(tmp_path):
+    (tmp_path / "a.yaml").write_text(
+        "seed: 1\neval: {freq: 100, episodes: 3}\n"
+        "env: {tasks: [kettle], kwargs: {goal_interval: 5}}\n"
+    )
+    (tmp_path / "b.yaml").write_text("eval: {freq: 200}\nenv: {kwargs: {image_size: 32}}\n")
+    (tmp_path / "variant.yaml").write_text(
+        "base: [a.yaml, b.yaml]\nvariant: v\nseed: 5\nenv: {kwargs: {goal_interval: 3}}\n"
+    )
+    values = resolved(tmp_path / "variant.yaml")
+    assert (values["variant"], values["seed"]) == ("v", 5)
+    assert values["eval"]["freq"] == 200 and values["eval"]["episodes"] == 3  # b over a
+    assert values["env"]["tasks"] == ["kettle"]
+    assert values["env"]["kwargs"] == {"goal_interval": 3, "image_size": 32}  # the variant last
+    (tmp_path / "variant.yaml").write_text("base: [b.yaml, a.yaml]\nvariant: v\n")
+    assert resolved(tmp_path / "variant.yaml")["eval"]["freq"] == 100  # now a over b
+
+
+def test_bases_that_share_a_base_are_no_cycle(tmp_path):
+    (tmp_path / "common.yaml").write_text("seed: 2\n")
+    (tmp_path / "x.yaml").write_text("base: common.yaml\neval: {freq: 100}\n")
+    (tmp_path / "y.yaml").write_text("base: common.yaml\neval: {episodes: 4}\n")
+    (tmp_path / "variant.yaml").write_text("base: [x.yaml, y.yaml]\nvariant: v\n")
+    values = resolved(tmp_path / "variant.yaml")
+    assert (values["seed"], values["eval"]["freq"], values["eval"]["episodes"]) == (2, 100, 4)
+
+
+def test_a_missing_or_circular_base_in_a_list_names_the_file(tmp_path):
+    (tmp_path / "ok.yaml").write_text("seed: 1\n")
+    variant = tmp_path / "variant.yaml"
+    variant.write_text("base: [ok.yaml, nothere.yaml]\nvariant: v\n")
+    with pytest.raises(ValueError, match=r"variant\.yaml: its base .*nothere\.yaml: cannot read"):
+        parse_config(["--config", str(variant)])
+    (tmp_path / "a.yaml").write_text("base: [ok.yaml, variant.yaml]\nseed: 1\n")
+    variant.write_text("base: [a.yaml]\nvariant: v\n")
+    with pytest.raises(ValueError, match=r"a\.yaml: its base .*variant\.yaml makes a cycle"):
+        parse_config(["--config", str(variant)])
+
+
+@pytest.mark.parametrize("variant", sorted(path.stem for path in CONFIGS.glob("*_four_tasks.yaml")))
+def test_a_four_task_variant_is_its_kettle_variant_with_the_overlay(variant):
+    """The four-task switch lives in one overlay: each *_four_tasks variant differs from
+    its kettle variant in the overlay's keys and its name, nothing else."""
+    kettle = variant.removesuffix("_four_tasks")
+    four = flatten(resolved(CONFIGS / f"{variant}.yaml"))
+    expected = flatten(resolved(CONFIGS / f"{kettle}.yaml"))
+    assert {key: expected[key] for key in FOUR_TASKS} != FOUR_TASKS  # the kettle's own
+    expected.update({"variant": variant, **FOUR_TASKS})
+    assert four == expected
+
+
+def test_an_overlay_is_no_variant(tmp_path, capsys):
+    """An overlay (or any config file) that names no variant is refused: its runs would
+    have no name of their own."""
+    with pytest.raises(ValueError, match=r"variant: the config names no variant"):
+        parse_config(["--config", str(OVERLAYS / "four_tasks.yaml")])
+    alone = tmp_path / "alone.yaml"
+    alone.write_text("env: {id: FrankaKitchen-v1}\n")
+    assert rl_main(["--config", str(alone), "--output_dir", str(tmp_path / "run")]) == 2
+    assert "error: variant: the config names no variant" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("argv", [["--print_config"], [], ["--seed", "3"]])
+def test_rl_without_a_config_is_refused_naming_it(argv, tmp_path, capsys, monkeypatch):
+    """A bare ``rl`` used to print (and train) the dataclass defaults as ``variant:
+    ppo_state`` on DreamerKitchen-v0: a dreaming agent under the state baseline's name.
+    Now it names the option it needs, prints no config and trains nothing."""
+    monkeypatch.chdir(tmp_path)  # a run on the defaults would land in ./runs/
+    assert cli_main(["rl", *argv]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "variant:" not in err
+    assert err.startswith("error: no --config: ") and "--config configs/rl/<variant>.yaml" in err
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="no --config"):
+        parse_config(argv)
 
 
 def test_variant_with_a_base_names_its_own_variant(tmp_path):

@@ -18,12 +18,14 @@ from lightning.pytorch.plugins.io import TorchCheckpointIO
 from torch.utils.data import DataLoader, TensorDataset
 
 from src.bench.sampler import main as bench_main
+from src.diffusion import sampling
 from src.diffusion.cli import main as cli_main
 from src.diffusion.cli import make_cli
 from src.diffusion.module import SubgoalDDPM
 from src.diffusion.predictor import SubgoalPredictor
 from src.diffusion.sampling import SAMPLERS, make_scheduler, make_training_scheduler, sample_subgoal
 from src.diffusion.unet import ConditionalUNet
+from src.utils.frames import frames_to_unit_range, unit_range_to_frames
 
 TINY_CONFIG = str(Path(__file__).resolve().parents[1] / "configs" / "diffusion" / "tiny.yaml")
 DATA = f"{__name__}.MovingSquaresDataModule"
@@ -131,7 +133,7 @@ def test_network_rejects_a_size_it_cannot_halve():
 
 
 @pytest.mark.parametrize("sampler", SAMPLERS)
-def test_samplers_are_deterministic_and_in_range(sampler):
+def test_samplers_are_deterministic_and_in_range(sampler, monkeypatch):
     torch.manual_seed(0)
     net = ConditionalUNet(**TINY_NET).eval()
     current = torch.rand(2, 1, 32, 32) * 2 - 1
@@ -143,10 +145,29 @@ def test_samplers_are_deterministic_and_in_range(sampler):
             return sample_subgoal(net, make_scheduler(sampler, config), current, 3, generator)
 
     first, again, other = draw(1), draw(1), draw(2)
-    assert first.shape == current.shape
-    assert torch.isfinite(first).all() and first.abs().max() <= 1.0
+    assert first.shape == current.shape and torch.isfinite(first).all()
     assert torch.equal(first, again)
     assert not torch.equal(first, other)
+    # The range comes from the schedulers (clip_sample; DPM-Solver's thresholding), which
+    # keep every x0 estimate in [-1, 1]: with frame_from_sample's final clamp taken out,
+    # the untrained network's sample still ends in range (without the clipping it ends
+    # tens to hundreds of units out), and at its bounds: the clipping is what held it.
+    monkeypatch.setattr(sampling, "frame_from_sample", lambda current, sample, target: sample)
+    raw = draw(1)
+    assert raw.abs().max() <= 1.0 and (raw.abs() > 0.999).any()
+    assert torch.equal(raw.clamp(-1.0, 1.0), first)
+
+
+def test_frame_from_sample_clamps_to_the_frame_range():
+    current = torch.tensor([-1.0, 0.0, 0.5, 1.0])
+    sample = torch.tensor([-3.0, 0.25, 0.375, 2.0])
+    frame = sampling.frame_from_sample(current, sample, "frame")
+    assert frame.tolist() == [-1.0, 0.25, 0.375, 1.0]  # out of range clamped, the rest kept
+    # residual: current + 2 · clamp(sample), then clamped to the frame range.
+    residual = sampling.frame_from_sample(current, sample, "residual")
+    assert residual.tolist() == pytest.approx([-1.0, 0.5, 1.0, 1.0])
+    back = sampling.frame_from_sample(current, torch.tensor([0.0, -0.25, -0.5, -0.25]), "residual")
+    assert back.tolist() == pytest.approx([-1.0, -0.5, -0.5, 0.5])
 
 
 # -- the LightningModule --------------------------------------------------------------
@@ -376,9 +397,16 @@ def test_predictor_float_in_float_out(predictor):
     frames = torch.rand(2, 1, 32, 32) * 2 - 1
     out = predictor.predict(frames, generator=torch.Generator().manual_seed(3))
     assert out.shape == (2, 1, 32, 32) and out.dtype == torch.float32
-    assert out.min() >= -1 and out.max() <= 1
     assert torch.equal(out, predictor.predict(frames, generator=torch.Generator().manual_seed(3)))
     assert not torch.equal(out, predictor.predict(frames, torch.Generator().manual_seed(4)))
+    # The float path dreams what the uint8 path dreams: the float dreams of uint8 frames'
+    # [-1, 1] form, rounded to uint8, are the uint8 dreams of the same noise.
+    uint8 = np.random.default_rng(1).integers(0, 256, (2, 32, 32), dtype=np.uint8)
+    as_uint8 = predictor.predict(uint8, generator=torch.Generator().manual_seed(5))
+    as_float = predictor.predict(
+        frames_to_unit_range(torch.from_numpy(uint8)), torch.Generator().manual_seed(5)
+    )
+    np.testing.assert_array_equal(unit_range_to_frames(as_float).numpy(), as_uint8)
 
 
 def test_predictor_rejects_wrong_frames(predictor):

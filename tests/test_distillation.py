@@ -70,7 +70,15 @@ def test_the_student_is_trained_toward_other_tasks_onto_the_teachers_prediction(
     other = student.net.tasks[-1]
     assert len(other) == int(with_task.sum()) == 5
     assert (other != true_ids[with_task]).all()
-    assert ((other >= 0) & (other < len(VOCABULARY))).all()
+    # Over more draws, each task is taught toward every other task of the vocabulary and
+    # toward nothing else: the draw reaches all of the rest, never one outside it.
+    drawn: dict[int, set[int]] = {i: set() for i in range(len(VOCABULARY))}
+    for seed in range(8):
+        student.distillation_step(batch, torch.Generator().manual_seed(100 + seed))
+        taught = student.net.tasks[-1].tolist()
+        for true, task in zip(true_ids[with_task].tolist(), taught, strict=True):
+            drawn[true].add(task)
+    assert drawn == {i: set(range(len(VOCABULARY))) - {i} for i in range(len(VOCABULARY))}
 
     # The loss is the MSE to what the teacher predicts for those tasks from the same input.
     generator = torch.Generator().manual_seed(3)

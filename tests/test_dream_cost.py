@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -12,6 +13,7 @@ from test_diffusion import DATA
 
 from src.bench.sampler import _parser as sampler_parser
 from src.bench.sampler import main as bench_sampler
+from src.diffusion import cost
 from src.diffusion.cost import dream_gflop, forward_gflop, interleaved_ms
 from src.diffusion.predictor import INFERENCE_DEFAULTS, SubgoalPredictor
 from src.diffusion.sampling import make_training_scheduler
@@ -66,10 +68,20 @@ def test_a_dream_counts_every_network_pass():
         assert dream_gflop(predictor) == pytest.approx(steps * one_pass, rel=0.02)
 
 
-def test_interleaved_ms_times_each_in_turn():
+def test_interleaved_ms_times_each_in_turn(monkeypatch):
+    # A clock that only the calls move, each by its own scripted seconds per round: the
+    # two warm-up rounds (9 s) must not count, and the median is not the mean.
+    clock = [0.0]
+    monkeypatch.setattr(cost, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    seconds = {"a": [9.0, 9.0, 0.004, 0.001, 0.002], "b": [9.0, 9.0, 0.010, 0.030, 0.020]}
     calls = []
-    ms = interleaved_ms({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, 3)
-    assert set(ms) == {"a", "b"} and all(v >= 0 for v in ms.values())
+
+    def call(name):
+        calls.append(name)
+        clock[0] += seconds[name][calls.count(name) - 1]
+
+    ms = interleaved_ms({"a": lambda: call("a"), "b": lambda: call("b")}, 3)
+    assert ms == pytest.approx({"a": 2.0, "b": 20.0})
     assert calls == ["a", "b"] * 5  # 2 warm-up rounds, then 3 timed ones, alternating
     with pytest.raises(ValueError, match="rounds must be ≥ 1"):
         interleaved_ms({"a": lambda: None}, 0)
@@ -130,7 +142,7 @@ def test_bench_subgoal_nets_reports_each_candidate_against_the_shipped_network(c
 
 
 def test_a_bare_shipped_model_name_pins_that_shipped_model(tmp_path, monkeypatch):
-    from src.envs.dreamer_kitchen import DEFAULT_CHECKPOINT, subgoal_checkpoint_path
+    from src.envs.frame_models import DEFAULT_CHECKPOINT, subgoal_checkpoint_path
     from src.utils.shipped import shipped_file
 
     monkeypatch.chdir(tmp_path)

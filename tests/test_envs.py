@@ -243,6 +243,74 @@ def test_task_condition_must_fit_the_model(tiny_predictor, conditioned_predictor
         _make(conditioned_predictor, subgoal_condition="always")
 
 
+def test_auto_condition_is_resolved_by_the_models_vocabulary(tiny_predictor, conditioned_predictor):
+    """One rule for "auto", used by the env, the fit checks and the batched wrapper."""
+    from src.envs.frame_models import resolve_condition
+    from src.envs.wrappers import make_dreamer_vec_env
+
+    assert resolve_condition("auto", conditioned_predictor) == "task"
+    assert resolve_condition("auto", tiny_predictor) == "none"
+    assert resolve_condition("auto", None) == "none"
+    assert resolve_condition("none", conditioned_predictor) == "none"
+    assert resolve_condition("task", tiny_predictor) == "task"  # the fit check refuses it
+    with pytest.raises(ValueError, match=r"subgoal_condition must be one of \('auto', "):
+        resolve_condition("always", conditioned_predictor)
+    for predictor, expected in ((conditioned_predictor, "task"), (tiny_predictor, "none")):
+        venv = make_dreamer_vec_env(env_kwargs={"predictor": predictor}, max_episode_steps=5)
+        assert venv.get_attr("subgoal_condition") == [expected]
+        venv.close()
+
+
+def test_a_model_without_the_contract_is_refused_by_name(tiny_predictor):
+    class SizeOnly:
+        image_size = SIZE
+
+        def predict(self, frames, generator=None, tasks=None):
+            return tiny_predictor.predict(frames, generator=generator, tasks=tasks)
+
+    with pytest.raises(TypeError, match=r"SizeOnly\) lacks task_vocabulary, data_config: "):
+        _make(SizeOnly())
+
+
+def test_bad_literal_values_are_refused_by_the_config_parser_and_by_the_env(tiny_predictor):
+    """The config parser refuses them by the env's annotations; gymnasium.make checks no
+    types, so the env refuses them itself, from the same Literal."""
+    from typing import get_args, get_type_hints
+
+    from src.envs.dreamer_kitchen import DreamerKitchenEnv
+    from src.rl.config import parse_config
+
+    hints = get_type_hints(DreamerKitchenEnv.__init__)
+    for key, bad, allowed in (
+        ("reward_type", "bogus", ("sparse", "pixel", "pixel+sparse", "shaped")),
+        ("goal_source", "dream", ("diffusion", "current", "none")),
+        ("subgoal_condition", "always", ("auto", "task", "none")),
+    ):
+        assert get_args(hints[key]) == allowed
+        argv = ["--config", "configs/rl/ppo_dreamer.yaml", f"--env.kwargs.{key}", bad]
+        with pytest.raises(ValueError, match=f"env.kwargs.{key} for DreamerKitchenEnv") as error:
+            parse_config(argv)
+        assert all(repr(value) in str(error.value) for value in allowed)
+        assert f"Got value: {bad}" in str(error.value)
+        with pytest.raises(ValueError, match=rf"{key} must be one of .*got '{bad}'"):
+            _make(tiny_predictor, **{key: bad})
+
+
+def test_imagination_settings_are_read_from_the_make_kwargs(tiny_models):
+    from src.envs.frame_models import ImaginationSettings
+
+    settings = ImaginationSettings.from_env_kwargs(
+        {"checkpoint": str(tiny_models[32]), "sampler_steps": 3, "sampler_precision": 32,
+         "sampler_runtime": "torch", "goal_interval": 2, "tasks_to_complete": ["kettle"]}
+    )  # fmt: skip
+    assert settings == ImaginationSettings(
+        checkpoint=str(tiny_models[32]), sampler_steps=3, precision=32, runtime="torch"
+    )
+    predictor = settings.load()
+    assert (predictor.steps, predictor.precision, predictor.runtime) == (3, "32", "torch")
+    assert predictor.device.type == "cpu"
+
+
 def test_batched_imagination_passes_each_envs_task(conditioned_predictor):
     from src.envs.wrappers import make_dreamer_vec_env
 
@@ -271,6 +339,8 @@ class CountingPredictor:
     def __init__(self, predictor):
         self.predictor = predictor
         self.image_size = predictor.image_size
+        self.task_vocabulary = predictor.task_vocabulary
+        self.data_config = predictor.data_config
         self.batches = []
 
     def predict(self, frames, generator=None, tasks=None):
@@ -372,7 +442,7 @@ def test_make_dreamer_vec_env_rejects_an_unknown_imagination_mode(tiny_predictor
 
 
 def test_make_with_no_kwargs_uses_the_shipped_model():
-    from src.envs.dreamer_kitchen import DEFAULT_CHECKPOINT
+    from src.envs.frame_models import DEFAULT_CHECKPOINT
 
     assert DEFAULT_CHECKPOINT.is_file(), "the default subgoal model must ship in checkpoints/"
     env = gym.make("DreamerKitchen-v0")
@@ -429,7 +499,7 @@ def test_env_frames_and_training_frames_come_from_the_same_preset(tiny_predictor
 def test_a_configs_precision_32_read_as_a_number_is_the_precision_32(tiny_models):
     """YAML and the command line read ``sampler_precision: 32`` as the number 32: the rl
     config accepts it, and the env's model then dreams in float32."""
-    from src.envs.dreamer_kitchen import load_subgoal_predictor
+    from src.envs.frame_models import load_subgoal_predictor
     from src.rl.config import parse_config
 
     config, _ = parse_config(

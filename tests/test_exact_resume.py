@@ -17,8 +17,8 @@ import torch
 from stable_baselines3.common.save_util import load_from_zip_file
 from test_rl import TINY_SAC_THREADS
 
-from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
+from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.rl.train import main
 from src.utils.state_file import load_state, save_state
 
@@ -273,3 +273,48 @@ def test_refresh_charges_of_another_env_count_are_refused(tiny_predictor):
     restore_vec_env_state(venv, states)
     assert np.array_equal(venv.charged, np.zeros(2))
     venv.close()
+
+
+def test_a_dreamer_envs_state_round_trips_to_the_same_next_steps(tiny_predictor, tmp_path):
+    """``get_state`` in the middle of an episode, through a state file, ``set_state`` into
+    another env of the same kwargs (after an episode of its own): the same observations,
+    rewards and ends as the env it came from, dreams and shaped-reward potentials too.
+    Its keys are those of the checkpoints written before the env owned its state."""
+    import gymnasium as gym
+
+    import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
+
+    kwargs = {
+        "predictor": tiny_predictor, "image_size": 32, "goal_interval": 3,
+        "reward_type": "shaped", "shaping_gamma": 0.9, "max_episode_steps": 30,
+    }  # fmt: skip
+    source, target = (
+        gym.make("DreamerKitchen-v0", **kwargs),
+        gym.make("DreamerKitchen-v0", **kwargs),
+    )
+    actions = np.random.default_rng(0).uniform(-1, 1, (12, *source.action_space.shape))
+    source.reset(seed=3)
+    for action in actions[:4].astype(np.float32):  # a resume lands between two dreams
+        source.step(action)
+    state = source.unwrapped.get_state()
+    assert set(state) == {
+        "_frame", "_goal", "_steps_since_goal", "_potential", "_refresh_owed", "_completed",
+        "np_random", "np_random_seed", "generator", "kitchen",
+    }  # fmt: skip
+    assert state["_steps_since_goal"] == 1 and state["_potential"] is not None
+    save_state(state, tmp_path / "env.npz")
+    target.reset(seed=99)
+    target.step(actions[-1].astype(np.float32))
+    target.unwrapped.set_state(load_state(tmp_path / "env.npz"))
+    for action in actions[4:].astype(np.float32):
+        expected, got = source.step(action), target.step(action)
+        for key in expected[0]:
+            np.testing.assert_array_equal(got[0][key], expected[0][key], err_msg=key)
+        assert got[1:4] == expected[1:4]
+        assert got[4] == expected[4]
+    # The next episode's seed comes from the restored generator too.
+    np.testing.assert_array_equal(
+        source.reset()[0]["desired_goal"], target.reset()[0]["desired_goal"]
+    )
+    source.close()
+    target.close()

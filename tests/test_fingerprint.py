@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from conftest import load_analysis_script
 
-from src.rl.records import fingerprint
 from src.rl.config import parse_config
+from src.rl.records import fingerprint
 
 REPO = Path(__file__).resolve().parents[1]
 STATE = str(REPO / "configs" / "rl" / "ppo_state.yaml")
@@ -269,3 +269,132 @@ def test_compare_marks_mixed_and_unknown_variants_and_strict_refuses_them(tmp_pa
     copied = fingerprint.read_fingerprints(out / "runs" / "mixed" / "seed1.fingerprint.json")
     assert copied.hashes == [hashes[1]]
     assert not (out / "runs" / "unknown" / "seed0.fingerprint.json").exists()
+
+
+X86 = """processor\t: 0
+vendor_id\t: AuthenticAMD
+model name\t: AMD EPYC 9B14
+flags\t\t: fpu sse2 avx fma avx2 avx512f avx512bw avx512_bf16
+
+processor\t: 1
+vendor_id\t: AuthenticAMD
+model name\t: AMD EPYC 9B14
+flags\t\t: fpu sse2 avx fma avx2 avx512f avx512bw avx512_bf16
+"""
+ARM = "processor\t: 0\nFeatures\t: fp asimd bf16\nCPU implementer\t: 0x41\n"
+
+
+def test_the_cpu_kind_is_read_from_cpuinfo(tmp_path):
+    from src.utils.cpu import CpuKind, describe_kind, read_cpu_kind
+
+    (tmp_path / "x86").write_text(X86)
+    (tmp_path / "arm").write_text(ARM)
+    x86 = read_cpu_kind(tmp_path / "x86")
+    assert x86 == CpuKind("AuthenticAMD", "AMD EPYC 9B14", ("avx2", "avx512f", "avx512_bf16"))
+    assert describe_kind(x86.vendor, x86.features) == "AuthenticAMD avx2+avx512f+avx512_bf16"
+    # ARM has none of the x86 features; a machine without cpuinfo has unknown ones.
+    assert read_cpu_kind(tmp_path / "arm").features == ()
+    assert describe_kind("0x41", ()) == "0x41 no avx2/avx512f"
+    assert read_cpu_kind(tmp_path / "missing").features is None
+    assert describe_kind("arm64", None) == "arm64 (features unknown)"
+
+
+def test_the_fingerprint_records_the_cpu_kind_and_each_start_its_model_and_time(
+    tmp_path, monkeypatch
+):
+    from src.utils.cpu import CpuKind
+
+    monkeypatch.setattr(fingerprint, "SOURCE_ROOT", tmp_path / "src")
+    _write(tmp_path, {"src/learn.py": "x = 1\n"})
+
+    def parts(*features):
+        kind = CpuKind("AuthenticAMD", "AMD EPYC", features)
+        monkeypatch.setattr(fingerprint, "read_cpu_kind", lambda: kind)
+        return fingerprint.fingerprint_parts(_config(), "float32", ["src/learn.py"])
+
+    avx2, avx512 = parts("avx2"), parts("avx2", "avx512f")
+    assert avx2["precision"]["cpu_features"] == ["avx2"]
+    assert fingerprint.cpu_kind_of(avx2) == "AuthenticAMD avx2"
+    assert fingerprint.digest(avx2) != fingerprint.digest(avx512)
+    assert fingerprint.differing_parts(avx2, avx512) == [
+        "precision (cpu_features ['avx2'] → ['avx2', 'avx512f'])"
+    ]
+    # A fingerprint from before kinds were recorded: unknown, not an error.
+    old = json.loads(json.dumps(avx2))
+    del old["precision"]["cpu_vendor"], old["precision"]["cpu_features"]
+    assert fingerprint.cpu_kind_of(old) is None
+
+    start = fingerprint.record_run_fingerprint(tmp_path / "run", _config(), "float32", 0)
+    assert start["cpu_model"] == "AMD EPYC"
+    assert start["started_at"].endswith("+00:00")  # UTC, microseconds: each attempt its own
+    again = fingerprint.record_run_fingerprint(tmp_path / "other", _config(), "float32", 0)
+    assert again["started_at"] != start["started_at"]
+
+
+def test_runs_that_differ_only_in_cpu_features_are_marked_mixed_and_old_ones_unknown(
+    tmp_path, capsys
+):
+    from src.study.compare import compare
+    from src.utils.cpu import describe_kind
+
+    base = fingerprint.fingerprint_parts(_config(), "float32", [])
+
+    def on(features):
+        parts = json.loads(json.dumps(base))
+        parts["precision"].update({"cpu_vendor": "AuthenticAMD", "cpu_features": features})
+        return parts
+
+    old = json.loads(json.dumps(base))
+    del old["precision"]["cpu_vendor"], old["precision"]["cpu_features"]
+    results = tmp_path / "committed"
+    _committed_run(results, "kinds", 0, on(["avx2"]))
+    _committed_run(results, "kinds", 1, on(["avx2", "avx512f", "avx512_bf16"]))
+    _committed_run(results, "one", 0, on(["avx2"]))
+    _committed_run(results, "one", 1, on(["avx2"]))
+    _committed_run(results, "old", 0, old)
+    _committed_run(results, "old", 1, old)
+    # From before kinds were kept, one run with bfloat16 units and one without: two kinds.
+    other = json.loads(json.dumps(old))
+    other["precision"]["cpu_bfloat16_native"] = not old["precision"]["cpu_bfloat16_native"]
+    _committed_run(results, "old_units", 0, old)
+    _committed_run(results, "old_units", 1, other)
+
+    compare([results], tmp_path / "out", reps=20)
+    printed = capsys.readouterr().out
+    with (tmp_path / "out" / "summary.csv").open() as handle:
+        rows = {row["variant"]: row for row in csv.DictReader(handle)}
+    avx2, avx512 = describe_kind("AuthenticAMD", ["avx2"]), "AuthenticAMD avx2+avx512f+avx512_bf16"
+    assert rows["kinds"]["fingerprint"].startswith("MIXED: ")
+    assert rows["kinds"]["cpu_kind"] == f"MIXED: {avx2} (1 runs), {avx512} (1 runs)"
+    assert rows["one"]["cpu_kind"] == avx2 and not rows["one"]["fingerprint"].startswith("MIXED")
+    assert rows["old"]["cpu_kind"] == "unknown: 2 of 2 runs record none"
+    assert rows["old_units"]["cpu_kind"].startswith("MIXED: ")
+    assert "bfloat16 units (1 runs)" in rows["old_units"]["cpu_kind"]
+    assert "no bfloat16 units (1 runs)" in rows["old_units"]["cpu_kind"]
+    assert f"MIXED CPU kinds: {avx2} (1 runs), {avx512} (1 runs)" in printed
+    assert "differs from" in printed and "in precision (cpu_features ['avx2'] → " in printed
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert f"The runs trained on 2 CPU kinds ({avx2}, {avx512}; the CPU kind column)" in summary
+
+
+def test_code_versions_follow_a_list_of_bases_as_parse_config_does(tmp_path):
+    """A variant over two bases at a commit reads as ``rl --config`` reads it today: each
+    base over the ones before it, the variant over all; a missing base is no config."""
+    from src.study.code_versions import Git, variant_config
+
+    repo = tmp_path / "repo"
+    _write(repo, {
+        "configs/rl/base.yaml": "algo: ppo\nppo:\n  gamma: 0.99\n  n_steps: 1024\nseed: 1\n",
+        "configs/rl/overlays/long.yaml": "ppo:\n  n_steps: 4096\nenv:\n  max_episode_steps: 600\n",
+        "configs/rl/v.yaml": "base: [base.yaml, overlays/long.yaml]\nvariant: v\nppo:\n  gamma: 0.9\n",
+        "configs/rl/broken.yaml": "base: [base.yaml, missing.yaml]\nvariant: b\n",
+    })  # fmt: skip
+    commit = _commit(repo)
+    git = Git(repo)
+    config = variant_config(git, commit, "configs/rl/v.yaml", {"env.n_envs": 2})
+    assert config == {
+        "algo": "ppo",
+        "ppo": {"gamma": 0.9, "n_steps": 4096},
+        "env": {"max_episode_steps": 600, "n_envs": 2},
+    }
+    assert variant_config(git, commit, "configs/rl/broken.yaml", {}) is None

@@ -76,3 +76,32 @@ def test_sequence_gallery_columns_follow_the_experts_completions(
         assert dream > 0 and copy > 0 and chained > 0
         assert gap == pytest.approx(dream - copy, abs=0.02)  # as printed
     assert printed[-1] == f"dreams → {out}"
+
+
+def test_sequence_scores_are_each_tasks_mean_psnr_of_dream_copy_and_chain():
+    import numpy as np
+
+    from src.diffusion.gallery import SequenceGallery, sequence_scores
+
+    futures = np.full((3, 8, 8), 100, dtype=np.uint8)
+    current = futures.copy()
+    current[:, :4] = 151  # copying I_t is off by 51 grey levels (0.2) on half the frame
+    dreams = futures.copy()
+    dreams[0] += 51  # off by 0.2 everywhere: 10 log10(1 / 0.04)
+    dreams[1] += 51
+    # dreams[2] is exact: the 100 dB cap
+    gallery = SequenceGallery(
+        times=[0, 5, 10], tasks=["microwave", "microwave", None], current=current,
+        dreams=dreams, futures=futures, chained=futures.copy(),
+    )  # fmt: skip
+    rows = {row["task"]: row for row in sequence_scores(gallery, TASKS)}
+    assert set(rows) == {"microwave", "kettle", "(all done)"}
+    off_everywhere, off_on_half = 10 * np.log10(1 / 0.04), 10 * np.log10(1 / 0.02)
+    microwave = rows["microwave"]
+    assert (microwave["columns"], microwave["steps"]) == (2, "0 5")
+    assert microwave["dream_psnr"] == pytest.approx(off_everywhere, abs=1e-4)
+    assert microwave["copy_psnr"] == pytest.approx(off_on_half, abs=1e-4)
+    assert microwave["dream_minus_copy"] == pytest.approx(off_everywhere - off_on_half, abs=1e-4)
+    assert microwave["chained_psnr"] == pytest.approx(100.0)
+    assert rows["(all done)"]["dream_psnr"] == pytest.approx(100.0)
+    assert rows["kettle"]["columns"] == 0 and np.isnan(rows["kettle"]["dream_psnr"])

@@ -18,6 +18,7 @@ STAGES = (
     "src/kitchen/",
     "src/data/",
     "src/diffusion/",
+    "src/encoder/",
     "src/envs/",
     "src/rl/",
     "src/study/",

@@ -1,7 +1,9 @@
 import mujoco
 import numpy as np
 import pytest
+import torch
 
+from src.diffusion.metrics import frame_psnr
 from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert
 from src.kitchen.gl import configure_headless_gl
@@ -54,9 +56,12 @@ def lite():
 
 
 def _psnr(frames: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """PSNR (dB) per frame of uint8 frames (N, H, W)."""
-    error = (frames.astype(float) - reference.astype(float)) ** 2
-    return 10 * np.log10(255.0**2 / error.mean(axis=(-2, -1)))
+    """PSNR (dB) per frame of uint8 frames (N, H, W), as the project scores frames."""
+
+    def unit(images: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(images.astype(np.float64) / 255.0)
+
+    return frame_psnr(unit(frames), unit(reference)).numpy()
 
 
 @pytest.fixture(scope="module")

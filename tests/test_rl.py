@@ -15,10 +15,11 @@ from stable_baselines3.common.vec_env import unwrap_vec_normalize
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from src.kitchen.state import OBS_DIM
-from src.rl.runs.checkpoints import save_normalization
 from src.rl.config import PAPER_TASKS, parse_config
 from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
-from src.rl.train import build_model, main, make_env, silent_logger
+from src.rl.factories import build_model, make_env, silent_logger
+from src.rl.runs.checkpoints import save_normalization
+from src.rl.train import main
 from src.utils.frames import frames_to_unit_range
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "rl"
@@ -254,7 +255,7 @@ def _replay_checkpoint(run_dir: Path) -> dict:
 def test_sac_resumes_with_its_replay_buffer(tiny_models, tmp_path, capsys):
     """A resumed SAC run keeps learning from the transitions it stored before, instead
     of refilling an empty buffer: the checkpoint holds them as plain arrays."""
-    from src.rl.train import resume_model
+    from src.rl.runs.resume import resume_model
 
     run_dir = tmp_path / "run"
     args = [*_overrides("sac_state", tiny_models), "--output_dir", str(run_dir)]
@@ -775,7 +776,7 @@ def test_training_flushes_denormals_in_every_torch_thread():
     denormals = "x = torch.full((8_000_000,), 1e-39)\n"  # stored, not computed: kept
     count = "print(int((x * 1.0 != 0).sum()), torch.get_num_threads())\n"
     codes = {
-        "as training": "from src.rl.train import configure_torch\nconfigure_torch(2)\n"
+        "as training": "from src.rl.factories import configure_torch\nconfigure_torch(2)\n"
         + denormals
         + count,
         # What the order guards against: the pool started before flushing is asked for,
@@ -818,9 +819,22 @@ def test_bench_train_runs_in_a_tiny_form(tiny_models, capsys):
     # 2 rollouts of 16 steps per env, with the configs' own env count.
     assert all(row["env_steps"] == 2 * 16 * row["n_envs"] for row in rows)
     assert all(row["env_steps_per_s"] > 0 for row in rows)
-    assert rows[0]["ratio_vs_state"] == 1.0
-    assert report["dreamer_steps_per_s"] == rows[2]["env_steps_per_s"]
-    assert report["dreamer_ratio"] == rows[2]["ratio_vs_state"]
+    # Each rate is the run's env steps over its seconds (train_s is rounded to 0.01 s, the
+    # rate to 0.01 steps/s), and ratio_vs_state that rate over ppo_state's (to 0.001).
+    state_rate = rows[0]["env_steps_per_s"]
+    for row in rows:
+        fastest = row["env_steps"] / max(row["train_s"] - 0.005, 1e-9)
+        slowest = row["env_steps"] / (row["train_s"] + 0.005)
+        assert slowest - 0.005 <= row["env_steps_per_s"] <= fastest + 0.005, row
+        wanted = row["env_steps_per_s"] / state_rate
+        assert row["ratio_vs_state"] == pytest.approx(wanted, abs=5.001e-4), row
+    # The headline is the first ppo_dreamer row: the first layout asked for, batched.
+    first_dreamer = next(row for row in rows if row["variant"] == "ppo_dreamer")
+    assert first_dreamer["imagination"] == "batched"
+    assert report["dreamer_steps_per_s"] == first_dreamer["env_steps_per_s"]
+    assert report["dreamer_ratio"] == pytest.approx(
+        report["dreamer_steps_per_s"] / state_rate, abs=5.001e-4
+    )
 
 
 def test_task_completion_replays_each_runs_final_evaluation(tiny_models, tmp_path, capsys):

@@ -240,7 +240,7 @@ def _shaped_config(tiny_models, *extra: str):
 
 
 def test_the_env_discounts_with_the_agents_gamma(tiny_models):
-    from src.rl.train import make_env
+    from src.rl.factories import make_env
 
     config = _shaped_config(tiny_models, "--ppo.gamma", "0.93")
     venv = make_env(config, 1, seed=0, evaluation=True)

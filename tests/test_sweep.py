@@ -17,11 +17,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from src.study import sweep
-from src.study.compare import RUN_CSV_COLUMNS
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.rl.runs.lock import run_directory_holder
 from src.rl.train import main as rl_main
+from src.study import results as study_results
+from src.study import sweep, trials
+from src.study.compare import RUN_CSV_COLUMNS
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "sweeps" / "smoke.yaml"
@@ -355,7 +356,7 @@ def test_results_are_what_the_trials_hand_back_not_what_output_root_holds(
         for trial in trials:
             run_dir = elsewhere / "runs" / trial.variant / f"seed{trial.seed}"
             # Through JSON, as Tune carries a reported result.
-            handed = json.loads(json.dumps(sweep.run_results(run_dir)))
+            handed = json.loads(json.dumps(study_results.run_results(run_dir)))
             on_trial_done(f"{trial.variant}_seed{trial.seed}", handed)
         return {}
 
@@ -417,8 +418,8 @@ def test_a_serial_trial_that_fails_is_named_and_the_others_still_run(tmp_path, m
         ran.append(seed)
         return [sys.executable, "-c", f"import sys; print('seed {seed} ran'); sys.exit({3 - seed})"]
 
-    monkeypatch.setattr(sweep, "rl_command", rl_command)
-    monkeypatch.setattr(sweep, "run_results", lambda run_dir: pytest.fail("no run finished"))
+    monkeypatch.setattr(trials, "rl_command", rl_command)
+    monkeypatch.setattr(study_results, "run_results", lambda _: pytest.fail("no run finished"))
     assert sweep.main(_sweep_args(tmp_path, "--runner", "serial")) == 1
     assert ran == [0, 1]
     err = capsys.readouterr().err
@@ -450,7 +451,7 @@ def test_a_trial_that_another_process_trains_is_running_and_not_started(
         ran.append(int(argv[argv.index("--seed") + 1]))
         return [sys.executable, "-c", "import sys; sys.exit(3)"]
 
-    monkeypatch.setattr(sweep, "rl_command", rl_command)
+    monkeypatch.setattr(trials, "rl_command", rl_command)
     assert sweep.main(_sweep_args(tmp_path, "--runner", "serial")) == 1
     assert ran == [1]
     out, err = capsys.readouterr()
@@ -646,3 +647,241 @@ def test_a_trial_with_another_fingerprint_than_its_variants_finished_runs_is_ref
     assert sweep.main(_sweep_args(tmp_path)) == 0
     assert "ppo_state seed0 record no fingerprint" in capsys.readouterr().err
     assert started == [("ppo_state", 1)]
+
+
+def _cpu(monkeypatch, *features: str) -> None:
+    """This process's CPU kind, as the fingerprint reads it: an AMD EPYC with ``features``."""
+    from src.rl.records import fingerprint
+    from src.utils.cpu import CpuKind
+
+    kind = CpuKind("AuthenticAMD", "AMD EPYC", features)
+    monkeypatch.setattr(fingerprint, "read_cpu_kind", lambda: kind)
+
+
+def _in_process(started: list[int]):
+    """A run_on_ray that trains each trial here (on the CPU kind the test gives this
+    process) and hands its results back as Tune would."""
+
+    def ray(trials, config, address, on_trial_done):
+        for trial in trials:
+            started.append(trial.seed)
+            assert rl_main(trial.argv) == 0
+            handed = json.loads(json.dumps(study_results.run_results(trial.run_dir)))
+            on_trial_done(f"{trial.variant}_seed{trial.seed}", handed)
+        return {}
+
+    return ray
+
+
+def test_a_trial_on_another_cpu_kind_than_the_studys_finished_runs_is_refused(
+    tmp_path, monkeypatch, capsys
+):
+    # Seed 0 finished on an AVX2-only machine; the next machine has AVX-512 as well. The
+    # same seed and code can train another run there (docs/design.md, "CPUs differ").
+    _cpu(monkeypatch, "avx2")
+    assert rl_main(_smoke_rl_args(tmp_path, 0, 32)) == 0
+    started: list[int] = []
+    monkeypatch.setattr(sweep, "run_on_ray", _in_process(started))
+    _cpu(monkeypatch, "avx2", "avx512f")
+    capsys.readouterr()
+    assert sweep.main(_sweep_args(tmp_path)) == 2
+    error = capsys.readouterr().err
+    assert (
+        "trials would mix CPU kinds within the study:\n  ppo_state/seed1 would train on " in error
+    )
+    assert (
+        "this machine's CPU kind AuthenticAMD avx2+avx512f, not AuthenticAMD avx2, that of "
+        "ppo_state/seed0" in error
+    )
+    # The kind is part of the fingerprint: the variant's check names it, and only it.
+    assert "differs from seed0 (fingerprint " in error
+    assert "in precision (cpu_features ['avx2'] → ['avx2', 'avx512f'])\n" in error
+    assert started == []
+
+    assert sweep.main(_sweep_args(tmp_path, "--allow_mixed")) == 0
+    assert started == [1]
+    assert "note: --allow_mixed: ppo_state/seed1 would train on this machine's" in (
+        capsys.readouterr().err
+    )
+    results = tmp_path / "results" / "smoke"
+    with (results / "summary.csv").open() as handle:
+        (row,) = csv.DictReader(handle)
+    assert row["fingerprint"].startswith("MIXED: ")
+    assert row["cpu_kind"] == (
+        "MIXED: AuthenticAMD avx2 (1 runs), AuthenticAMD avx2+avx512f (1 runs)"
+    )
+    per_run = (results / "per_run.md").read_text()
+    assert "| AuthenticAMD avx2 (AMD EPYC) " in per_run
+    assert "| AuthenticAMD avx2+avx512f (AMD EPYC) " in per_run
+
+
+def test_the_studys_verdict_rule_reaches_its_tables(tmp_path):
+    rule = json.dumps({"helps_above": 0.5, "hurts_below": 0.5, "exploratory": ["ppo_image"]})
+    variants = [
+        {"config": str(REPO / "configs/rl/ppo_state.yaml"), "seeds": [0, 1]},
+        {"config": str(REPO / "configs/rl/ppo_image.yaml"), "seeds": [0, 1]},
+    ]
+    config, sweep_yaml, _ = sweep.parse(
+        _sweep_args(tmp_path, "--variants", json.dumps(variants), "--verdict", rule)
+    )
+    assert yaml.safe_load(sweep_yaml)["verdict"]["exploratory"] == ["ppo_image"]
+    for variant, success in (("ppo_state", 0.2), ("ppo_image", 0.9)):
+        for seed in (0, 1):
+            path = sweep.committed_run_csv(config, variant, seed)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            rows = [f"16,{success},0,8,1.0,0.0", f"32,{success},0,8,2.0,0.0"]
+            path.write_text("\n".join([",".join(RUN_CSV_COLUMNS), *rows]) + "\n")
+    sweep.write_results(sweep.plan(config), config, sweep_yaml)
+    results = tmp_path / "results" / "smoke"
+    with (results / "summary.csv").open() as handle:
+        verdicts = {row["variant"]: row["verdict_vs_ppo_state"] for row in csv.DictReader(handle)}
+    assert verdicts == {"ppo_state": "baseline", "ppo_image": "helps (exploratory)"}
+    assert "Verdict, by the study's rule" in (results / "summary.md").read_text()
+    # Not in the other measures' folders: the rule reads the headline metric.
+    assert "verdict" not in (results / "rollout_success_rate" / "summary.csv").read_text()
+    bad = json.dumps({"helps_above": 0.4, "hurts_below": 0.6})
+    assert sweep.main(_sweep_args(tmp_path, "--verdict", bad, "--status")) == 2
+
+
+def _attempts(tmp_path: Path, seed: int) -> Path:
+    return tmp_path / "results" / "smoke" / "attempts" / "ppo_state" / f"seed{seed}"
+
+
+def test_every_attempt_is_kept_and_the_first_to_reach_the_budget_counts(
+    tmp_path, monkeypatch, capsys
+):
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    snapshot = _sweep_args(tmp_path, "--snapshot")
+    # Seed 0: one attempt, resumed once; its machine is lost after its last evaluation,
+    # before it handed its results back.
+    assert rl_main(_smoke_rl_args(tmp_path, 0, 16)) == 0
+    assert sweep.main(snapshot) == 0
+    assert rl_main([*_smoke_rl_args(tmp_path, 0, 32), "--resume", "true"]) == 0
+    assert sweep.main(snapshot) == 0
+    shutil.rmtree(tmp_path / "runs" / "ppo_state" / "seed0")
+    # Seed 1: a first attempt lost at 16 steps, then started over from step 0.
+    assert rl_main(_smoke_rl_args(tmp_path, 1, 16)) == 0
+    assert sweep.main(snapshot) == 0
+    shutil.rmtree(tmp_path / "runs" / "ppo_state" / "seed1")
+    assert rl_main(_smoke_rl_args(tmp_path, 1, 32)) == 0
+    assert sweep.main(snapshot) == 0
+
+    steps = {
+        (seed, path.name): [row["step"] for row in read_evaluations(path)]
+        for seed in (0, 1)
+        for path in sorted(_attempts(tmp_path, seed).glob("attempt*.csv"))
+    }
+    assert steps == {
+        (0, "attempt1.csv"): [16, 32],
+        (1, "attempt1.csv"): [16],
+        (1, "attempt2.csv"): [16, 32],
+    }
+    recorded = json.loads((_attempts(tmp_path, 0) / "attempt1.fingerprint.json").read_text())
+    assert [start["step"] for start in recorded["starts"]] == [0, 16]  # both starts, one attempt
+
+    # Seed 0 reached the budget in its attempt: it counts, from the attempt, and is not
+    # trained again; seed 1 counts from its run directory.
+    trials = sweep.plan(_config(tmp_path))
+    assert [(t.status, t.step) for t in trials] == [("finished", 32), ("finished", 32)]
+    assert trials[0].source == _attempts(tmp_path, 0) / "attempt1.csv"
+    capsys.readouterr()
+    assert sweep.main(_sweep_args(tmp_path)) == 0
+    results = tmp_path / "results" / "smoke"
+    stored = read_evaluations(results / "runs" / "ppo_state" / "seed0.csv")
+    assert stored == read_evaluations(_attempts(tmp_path, 0) / "attempt1.csv")
+    commits = dict(line.split(" ", 1) for line in (results / "commit.txt").read_text().splitlines())
+    assert commits["ppo_state/seed0"].endswith(" from step 16")  # its resume, from its starts
+    summary = (results / "summary.md").read_text()
+    attempts = [
+        [cell.strip() for cell in line.strip("|").split("|")]
+        for line in summary.split("## Attempts")[1].splitlines()
+        if line.startswith("| ppo_state")
+    ]
+    assert [(row[1], row[2], row[5], row[7]) for row in attempts] == [
+        ("0", "1", "32", "yes"),
+        ("1", "1", "16", "no: reached step 16 of 32"),
+        ("1", "2", "32", "yes"),
+    ]
+
+
+def test_the_trial_module_imports_nothing_of_the_project_at_its_top():
+    # A Ray trial's worker imports it before training: what it loads of src/ would join
+    # the run's fingerprint, and a Ray trial would record another than a serial one.
+    # Nothing beyond what the package's own first import loads, which rl loads too.
+    code = (
+        "import sys; import {}; "
+        "print(' '.join(sorted(m for m in sys.modules if m == 'src' or m.startswith('src.'))))"
+    )
+
+    def loaded(module: str) -> set[str]:
+        out = subprocess.run(
+            [sys.executable, "-c", code.format(module)],
+            cwd=REPO, capture_output=True, text=True, check=True,
+        ).stdout  # fmt: skip
+        return set(out.split())
+
+    assert loaded("src.study.trials") - loaded("src") == {"src.study", "src.study.trials"}
+
+
+WATCHER = REPO / "scripts" / "commit_study_results.sh"
+
+
+def _git(repo: Path, *args: str) -> str:
+    return subprocess.run(
+        ["git", "-C", str(repo), *args], check=True, capture_output=True, text=True
+    ).stdout
+
+
+# ≈ 30 s on this 2-core EPYC: the sweep's start and its trial's first evaluations, and one
+# pass of the watcher (its snapshot plans the study).
+@pytest.mark.slow
+def test_a_lost_machine_loses_no_evaluation_row_the_watcher_committed(tmp_path):
+    # A checkout of its own, so the watcher commits there and nowhere else.
+    repo = tmp_path / "checkout"
+    (repo / "scripts").mkdir(parents=True)
+    shutil.copy(WATCHER, repo / "scripts" / WATCHER.name)
+    (repo / "results" / "smoke").mkdir(parents=True)
+    (repo / "results" / "smoke" / "README.md").write_text("hand-written\n")
+    _git(repo, "init", "-q")
+    smoke = yaml.safe_load(SMOKE.read_text())
+    smoke["variants"] = [{"config": str(REPO / "configs/rl/ppo_state.yaml"), "seeds": [0]}]
+    smoke["total_timesteps"] = 1_000_000  # it is killed long before
+    config = tmp_path / "smoke.yaml"
+    config.write_text(yaml.safe_dump(smoke))
+    identity = {f"GIT_{who}_{what}": value for who in ("AUTHOR", "COMMITTER")
+                for what, value in (("NAME", "t"), ("EMAIL", "t@t"))}  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHON": sys.executable, **identity}
+    run_dir = repo / "runs" / "ppo_state" / "seed0"
+    with (tmp_path / "sweep.log").open("w") as log:
+        driver = subprocess.Popen(
+            [sys.executable, "-m", "src.cli", "sweep", "--config", str(config),
+             "--runner", "serial"],
+            cwd=repo, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 300
+        evaluations = run_dir / EVALUATIONS_CSV
+        while len(read_evaluations(evaluations) if evaluations.is_file() else []) < 2:
+            assert driver.poll() is None, (tmp_path / "sweep.log").read_text()
+            assert time.monotonic() < deadline, (tmp_path / "sweep.log").read_text()
+            time.sleep(0.5)
+        watch = {**env, "WATCH_ONCE": "1", "WATCH_SETTLE_S": "0"}
+        subprocess.run(
+            ["bash", str(repo / "scripts" / WATCHER.name), "smoke", str(config)],
+            cwd=repo, env=watch, check=True, capture_output=True, timeout=180,
+        )  # fmt: skip
+        assert driver.poll() is None, "the trial ended before its machine was lost"
+    finally:
+        # The machine is lost: the driver and its trial die at once, the run directory
+        # with them.
+        os.killpg(driver.pid, 9)
+        driver.wait()
+    shutil.rmtree(repo / "runs")
+
+    committed = _git(repo, "show", "HEAD:results/smoke/attempts/ppo_state/seed0/attempt1.csv")
+    rows = list(csv.DictReader(committed.splitlines()))
+    assert len(rows) >= 2 and [int(row["step"]) for row in rows[:2]] == [16, 32]
+    assert tuple(rows[0]) == RUN_CSV_COLUMNS
+    files = _git(repo, "show", "--name-only", "--format=%s", "HEAD").split()
+    assert "results/smoke/attempts/ppo_state/seed0/attempt1.fingerprint.json" in files
+    assert "results/smoke/README.md" not in files  # the hand-written files are left alone

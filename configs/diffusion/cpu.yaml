@@ -1,20 +1,20 @@
 # The largest run that trains a useful task-conditioned subgoal model on 2 CPU cores in
 # about an hour.
 #
-# Why these choices (speeds from docs/design.md and from 20-step runs of this preset):
+# Why these choices (the speeds they rest on: docs/design.md, "The subgoal model", and
+# docs/subgoal_model.md, "What the presets rest on"):
 # - Network: the paper's, unchanged (1.8 M parameters, attention at the lowest level).
 #   Shrinking it saves less than shrinking the image and costs quality.
-# - 64 px, not 120: a training sample costs ~4x less (bf16: 22.6 vs 5.2 samples/s in
-#   docs/design.md; 17-27/s at batch 16 measured here), so an hour is 60-95k samples.
-#   At 120 px the same hour gives a third of that, which leaves a DDPM blurry.
+# - 64 px, not 120: a training sample costs about a quarter as much, so an hour holds
+#   several times the samples; at 120 px the same hour leaves a DDPM blurry.
 #   64 = 4 x 16: attention runs at 16x16. The predictor's image_size is then 64:
 #   the env renders to 64 px, with the data's render preset (lite, the default).
-# - bf16-mixed: 1.4x faster than fp32 here (docs/design.md: 22.6 vs 16 samples/s); the
-#   loss is computed in fp32.
-# - batch 16, lr 2e-4: a CPU runs a batch of 16 ~1.3x faster per sample than one of 8
-#   and far faster than the paper's 2; with 8x fewer optimizer steps than batch 2, a
-#   2x higher learning rate recovers most of the progress per sample. EMA 0.999 spans
-#   ~1000 of those steps.
+# - bf16-mixed: faster than fp32 on a CPU with bfloat16 units; the loss is computed in
+#   fp32.
+# - batch 16, lr 2e-4: a CPU runs a batch of 16 faster per sample than one of 8 and far
+#   faster than the paper's 2; with 8x fewer optimizer steps than batch 2, a 2x higher
+#   learning rate recovers most of the progress per sample. EMA 0.999 spans ~1000 of
+#   those steps.
 # - A fixed budget of optimizer steps (max_steps 3,000 ≈ 5 epochs of the ≈9,400
 #   training pairs of dreamer/kitchen-expert-v1), so two runs compare at the same
 #   budget whatever else the machine is doing; max_time 1 h 45 is only a safety stop.
@@ -27,7 +27,8 @@
 #   compare with: add --config configs/diffusion/cpu_unconditioned.yaml (a variant of
 #   this preset holds only what differs: see its header).
 # - On a machine whose cores are busy with other work, run with OMP_NUM_THREADS=1:
-#   two threads contending with other processes measured 1.5-6 samples/s, one 17.
+#   two threads contending with other processes are several times slower than one
+#   (docs/subgoal_model.md, "What the presets rest on").
 seed_everything: 0
 trainer:
   accelerator: cpu
@@ -91,14 +92,14 @@ model:
       lr: 2.0e-4
   ema_decay: 0.999
   # Diffuse the change from I_t, not I_{t+k} itself: at CPU budgets a frame-target
-  # DDPM still paints the static kitchen badly (val PSNR 16.8 dB after 2 epochs,
-  # against 19.96 dB for copy-current on the same 16 val pairs), while a residual
-  # model starts from "nothing moves" and spends its capacity on the pixels that move.
+  # DDPM still paints the static kitchen badly, below copying the current frame, while
+  # a residual model starts from "nothing moves" and spends its capacity on the pixels
+  # that move (the scores: docs/subgoal_model.md, "Two departures from the paper").
   prediction_target: residual
   # Predict x0 (the residual) rather than ε: static pixels are then an output of 0, not
-  # an exact 1/σ_t rescaling of the input; the shipped model (1,857 steps, ≈ 80 min:
-  # checkpoints/README.md) samples clean frames (26.90 dB val PSNR; with ε, the residual
-  # model was still speckled after 6 epochs).
+  # an exact 1/σ_t rescaling of the input; the shipped model samples clean frames, where
+  # the residual model with ε was still speckled after 6 epochs (docs/subgoal_model.md,
+  # the same paragraph; the shipped model's run: checkpoints/README.md).
   prediction_type: sample
   condition_dropout: 0.1
   eval_sampler: ddim

@@ -1,20 +1,22 @@
 # The cpu preset at a quarter of the compute per dream: the same UNet, trained the same
 # way on the same frames, but folding each 2×2 patch of pixels into channels first
 # (space-to-depth), so every layer runs at 32, 16 and 8 px instead of 64, 32 and 16, and
-# with attention only in the mid block (8×8). One batch-1 forward: 0.596 GFLOP against
-# the cpu preset's 2.420 (torch.utils.flop_counter; `python -m src.cli bench subgoal_nets`).
+# with attention only in the mid block (8×8). One batch-1 forward costs about a quarter
+# of the cpu preset's FLOPs (the counts and times, `python -m src.cli bench
+# subgoal_nets`: docs/performance.md, "The cost of a dream").
 #   python -m src.cli fit --config configs/diffusion/cpu.yaml \
 #       --config configs/diffusion/cpu_patch2.yaml
 # Only what differs from cpu.yaml:
 # - the network's patch_size and block types;
 # - one step: trained only at t = T − 1, the one time DDIM-1 (the env's sampler) calls the
-#   network, and validated with DDIM-1; multi-step samplers are not trained. After
-#   epoch 1 it scored 23.89 dB val PSNR, the same network with the cpu preset's uniform
-#   times 23.65 (DDIM-5), both below the cpu model's 24.79 at that point.
+#   network, and validated with DDIM-1; multi-step samplers are not trained. It scored
+#   no worse than the same network at the cpu preset's uniform times (after epoch 1:
+#   docs/subgoal_model.md, "What the presets rest on").
 # - 3,714 optimizer steps at batch 16 (6 epochs): twice the cpu model's 1,857, at a
-#   quarter of the FLOPs a sample, so half its training compute. Val PSNR after each
-#   epoch: 23.89, 24.44, 25.78, 26.76, 27.50, 28.03 dB (the cpu model: 26.90 after 3).
-# - float32: it was trained on an AMD EPYC with AVX2 only, where torch emulates bfloat16;
+#   quarter of the FLOPs a sample, so half its training compute (its val PSNR epoch by
+#   epoch: checkpoints/README.md).
+# - float32: torch only emulates bfloat16, far slower, on a CPU without bfloat16 units,
+#   such as the one it was trained on (checkpoints/README.md);
 # - its own run directory.
 trainer:
   precision: 32-true

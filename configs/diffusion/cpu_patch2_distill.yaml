@@ -1,8 +1,8 @@
 # cpu_patch2 fine-tuned to dream toward each task as the shipped cpu model does: the
-# cheap student (0.596 GFLOP a dream) dreams sharper frames than the cpu model but
-# toward the task in progress less often (task direction 0.70 on the test split against
-# 0.89: results/dream_cost/README.md), and more steps of its own training did not change
-# that. The data show each frame's future only for the task in progress; here every pair
+# cheap student (a quarter of the cpu model's FLOPs a dream) dreams sharper frames than
+# the cpu model but toward the task in progress less often (the task directions on the
+# test split: results/dream_cost/README.md), and more steps of its own training did not
+# change that. The data show each frame's future only for the task in progress; here every pair
 # is also dreamed toward another task, drawn at random from the vocabulary, and
 # regressed onto the shipped cpu model's dream for it (SubgoalDDPM's teacher), so the
 # student learns how the dream should change with the task.
@@ -13,8 +13,8 @@
 # Only what differs from cpu_patch2.yaml:
 # - the teacher, at weight 1: the data loss and the distillation loss are both MSEs of
 #   the same residual frames;
-# - from the 6,190-step cpu_patch2 checkpoint (val PSNR 29.21 dB), 1,238 more optimizer
-#   steps (2 epochs): to step 7,428. The model scored is the last checkpoint, fixed in
+# - from the 6,190-step cpu_patch2 checkpoint, 1,238 more optimizer steps (2 epochs):
+#   to step 7,428. The model scored is the last checkpoint, fixed in
 #   advance, not the one of the best val PSNR (which cannot see the task direction);
 # - no time limit: cpu.yaml's max_time counts the training time the resumed checkpoint
 #   has already spent, so it would stop this run after 1 h 45 of cpu_patch2's training

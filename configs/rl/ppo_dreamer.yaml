@@ -31,14 +31,15 @@ env:
     goal_interval: 5
     reward_type: pixel
     # float32 dreams on every CPU, not the env's "auto" (bfloat16 where the CPU has the
-    # units): a study's runs then dream the same way on the AMD machines without them
-    # and on the Intel ones with them (bf16 dreams changed the shipped agent's selection
-    # score from 18/20 to 13/20: checkpoints/README.md).
+    # units): a study's runs then dream the same way on the machines without them and
+    # on those with them (the two precisions' dreams gave the shipped agent different
+    # scores: checkpoints/README.md).
     sampler_precision: 32
   observation: flat
   observation_keys: [observation, desired_goal]
   # Both cores: 2 envs in 2 worker processes, each imagining its own subgoals with its
   # own copy of the model while the other steps (imagination in_env); this process
-  # only learns. bench train --imagination batched in_env: in_env 1.19x the env
-  # steps/s of one batched model in this process, which leaves the workers idle.
+  # only learns. Faster than one batched model in this process, which leaves the
+  # workers idle while it dreams (bench train --imagination batched in_env:
+  # docs/performance.md, "Training speed").
   imagination: in_env

@@ -25,10 +25,10 @@ total_timesteps: 150000
 variants:
   # Trials run stage by stage, and seed by seed within a stage, in this order. Stage 0 is
   # the main question (the paper's three PPO curves), so it gets its 5 seeds first; the
-  # ablations (stage 1) and the off-policy pair (stages 2, 3) follow. A sac_her_dreamer seed
-  # costs ≈ 3.9 h here (10.8 steps/s with its bfloat16 first layers; ≈ 7 h in float32),
-  # about 2 rounds of stage 0 (one round, a seed of each of the three, took ≈ 1 h 40 min
-  # on the free 2-core machine; results/figure4/README.md).
+  # ablations (stage 1) and the off-policy pair (stages 2, 3) follow. A sac_her_dreamer
+  # seed costs hours more than a round of stage 0, a seed of each of the three (its
+  # cost: docs/performance.md, "What a seed costs"; each run's wall-clock:
+  # results/figure4/README.md).
   - config: configs/rl/ppo_state.yaml
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer.yaml
@@ -51,10 +51,12 @@ variants:
     seeds: [0, 1]
     # Its own stage, after sac_state's seeds: a sac_her_dreamer seed outlasts a 3 h
     # session, and a session's machine may come without runs/ (its checkpoints), so the
-    # ≈ 50-70 min sac_state seeds are not queued behind one.
+    # far shorter sac_state seeds (results/figure4/README.md) are not queued behind one.
     stage: 3
 cpus_per_trial: 2
 output_root: runs
 results_dir: results
 threshold: 0.9
 baseline: ppo_state
+# No verdict rule: the study pre-registered none (results/figure4/README.md), so compare
+# prints no verdict word for it.

@@ -5,15 +5,17 @@
 #   python -m src.cli sweep --config configs/sweeps/four_tasks.yaml [--address HOST:6379]
 #
 # - ppo_state (the baseline), ppo_dreamer_input and ppo_dreamer_shaped on the four tasks
-#   (configs/rl/*_four_tasks.yaml: 600-step episodes, from the scripted expert's 360.5
-#   mean and 407 largest steps on the sequence; evaluation on 10 episodes every 32,768
+#   (configs/rl/*_four_tasks.yaml, their kettle variants with
+#   configs/rl/overlays/four_tasks.yaml: 600-step episodes, room beyond the scripted
+#   expert's longest sequence, docs/rl.md; evaluation on 10 episodes every 32,768
 #   steps). 3 seeds each first (stage 0), then seeds 3 and 4 where time allows (stage 1).
 # - total_timesteps 294,912 (9 x 32,768): the budget rule's answer as amended on 2026-12-22
-#   (results/four_tasks/PLAN.md, "Added 2026-12-22"): 2.5 h at ~36 env steps/s, the speed
-#   of the one long dreaming run measured (2.6 h, evaluations and slowdown included),
-#   rounded down to the evaluation grid. The first budget, 491,520, came from one 32,768-step
-#   timing on one machine. No dreaming run finished at it in four sessions. The state runs
-#   trained 491,520 steps; compare cuts every run at the steps all runs reached.
+#   (results/four_tasks/PLAN.md, "Added 2026-12-22"): 2.5 h at the speed of the one long
+#   dreaming run measured, evaluations and slowdown included, rounded down to the
+#   evaluation grid (the speed: docs/sweeps.md, "The shaping and four-task studies").
+#   The first budget, 491,520, came from one short timing on one machine, and no
+#   dreaming run finished at it in a session. The state runs trained 491,520 steps;
+#   compare cuts every run at the steps all runs reached.
 # - Every run comes from one commit, into its own output_root (runs/four_tasks/).
 # - Each PPO trial steps 2 envs in 2 worker processes, so on a 2-core machine one trial
 #   runs at a time. Rerun the command to continue after an interruption.
@@ -45,3 +47,11 @@ results_dir: results
 metric: sparse_return
 threshold: 4
 baseline: ppo_state_four_tasks
+# results/four_tasks/PLAN.md's rule ("What counts as helps", fixed before the first
+# run), which compare applies to P(AUC > ppo_state_four_tasks) on tasks completed: helps
+# when the interval's lower bound is above 0.5, hurts when its upper bound is below 0.5.
+# H3 reads the same rule against ppo_dreamer_input_four_tasks (compare --baseline
+# ppo_dreamer_input_four_tasks with these as flags).
+verdict:
+  helps_above: 0.5
+  hurts_below: 0.5

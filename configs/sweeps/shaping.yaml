@@ -4,8 +4,9 @@
 #   python -m src.cli sweep --config configs/sweeps/shaping.yaml [--address HOST:6379]
 #
 # - The main comparison, 5 seeds each: ppo_state (the baseline), ppo_dreamer_input (the
-#   dream as input, sparse reward: 3/3 seeds learned kettle in Figure 4) and
-#   ppo_dreamer_shaped (the dream as input, sparse reward + the shaping term).
+#   dream as input, sparse reward: each of its Figure 4 seeds learned kettle,
+#   results/figure4/README.md) and ppo_dreamer_shaped (the dream as input, sparse
+#   reward + the shaping term).
 # - ppo_state_shaped, 3 seeds: the shaping without the dream in the input, which isolates
 #   the reward.
 # - Every run comes from one commit: the controls are rerun here, not borrowed from
@@ -38,3 +39,14 @@ output_root: runs/shaping
 results_dir: results
 threshold: 0.9
 baseline: ppo_state
+# results/shaping/PLAN.md's rule ("What counts as helps", fixed before the first run),
+# which compare applies to P(AUC > ppo_state) on the evaluations' success: helps when
+# the interval's lower bound is above 0.5 and the training rollouts point the same way
+# (their P's point estimate above 0.5), hurts when its upper bound is below 0.5. H2
+# reads the same rule against ppo_dreamer_input (compare --baseline ppo_dreamer_input
+# with these as flags); H3's 3 seeds of ppo_state_shaped decide nothing on their own.
+verdict:
+  helps_above: 0.5
+  hurts_below: 0.5
+  confirm_metric: rollout_success_rate
+  exploratory: [ppo_state_shaped]

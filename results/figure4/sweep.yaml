@@ -63,8 +63,11 @@ variants:
 total_timesteps: 150000
 overrides: {}
 cpus_per_trial: 2.0
+resources_per_trial: {}
 output_root: runs
 results_dir: results
+metric: success_rate
 threshold: 0.9
 baseline: ppo_state
 bootstrap_reps: 2000
+attempts: first_to_budget

@@ -49,3 +49,8 @@ metric: sparse_return
 threshold: 4.0
 baseline: ppo_state_four_tasks
 bootstrap_reps: 2000
+verdict:
+  helps_above: 0.5
+  hurts_below: 0.5
+  exploratory: []
+attempts: first_to_budget

@@ -44,3 +44,10 @@ metric: success_rate
 threshold: 0.9
 baseline: ppo_state
 bootstrap_reps: 2000
+verdict:
+  helps_above: 0.5
+  hurts_below: 0.5
+  confirm_metric: rollout_success_rate
+  exploratory:
+  - ppo_state_shaped
+attempts: first_to_budget

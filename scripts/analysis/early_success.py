@@ -18,8 +18,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from src.study.compare import ROLLOUT_SUCCESS
 from src.rl.evaluations import read_evaluations
+from src.study.compare import ROLLOUT_SUCCESS
 from src.utils.report import emit_report, format_table
 
 

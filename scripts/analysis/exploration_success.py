@@ -16,7 +16,7 @@ import argparse
 import numpy as np
 
 from src.rl.config import parse_config
-from src.rl.train import make_env
+from src.rl.factories import make_env
 
 
 def main() -> None:

@@ -24,6 +24,7 @@ from typing import Any
 
 import yaml
 
+from src.rl.records.fingerprint import digest, flat_differences
 from src.study.code_versions import (
     Git,
     changed_files,
@@ -32,7 +33,6 @@ from src.study.code_versions import (
     parse_commits,
     variant_config,
 )
-from src.rl.records.fingerprint import digest, flat_differences
 from src.utils.io import atomic_path
 from src.utils.report import format_table
 

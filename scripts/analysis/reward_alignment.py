@@ -47,8 +47,8 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from src.kitchen.expert import KitchenExpert
 from src.rl.config import parse_config
 from src.rl.evaluate import load_policy, policy_files
+from src.rl.factories import make_env, reward_type_of
 from src.rl.playback import Episodes, play_episodes
-from src.rl.train import make_env, reward_type_of
 from src.utils.report import emit_report
 
 

@@ -39,7 +39,7 @@ from src.envs.env_state import get_env_state, set_env_state
 from src.envs.wrappers import make_dreamer_vec_env
 from src.kitchen.expert import KitchenExpert
 from src.rl.config import parse_config
-from src.rl.train import reward_type_of
+from src.rl.factories import reward_type_of
 from src.utils.report import emit_report
 
 KINDS = ("within an interval", "refresh")

@@ -29,12 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
-from src.rl.runs.checkpoints import load_latest_checkpoint
-from src.study.compare import find_runs, run_directory
 from src.rl.config import parse_config
 from src.rl.evaluate import evaluate_policy
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
-from src.rl.train import EVAL_SEED_OFFSET
+from src.rl.factories import EVAL_SEED_OFFSET
+from src.rl.runs.checkpoints import load_latest_checkpoint
+from src.study.compare import find_runs, run_directory
 from src.utils.report import emit_report
 
 

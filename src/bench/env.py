@@ -19,8 +19,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from src.diffusion.predictor import RUNTIMES
 from src.envs import ENV_ID
-from src.envs.dreamer_kitchen import (
-    DEFAULT_GOAL_INTERVAL,
+from src.envs.dreamer_kitchen import DEFAULT_GOAL_INTERVAL
+from src.envs.frame_models import (
     DEFAULT_GUIDANCE_SCALE,
     DEFAULT_PRECISION,
     DEFAULT_RUNTIME,

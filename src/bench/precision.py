@@ -85,7 +85,7 @@ def first_layer_drift(config_path: str, observations: int) -> dict:
     """How far the SAC policy of ``config_path`` with bfloat16 first layers is from the
     same weights in float32 on ``observations`` observations (see the module doc)."""
     from src.rl.config import parse_config
-    from src.rl.train import build_model, make_env
+    from src.rl.factories import build_model, make_env
 
     policies = {}
     with tempfile.TemporaryDirectory() as output_dir:
@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError("--repeats must be ≥ 1 and --drift_observations ≥ 0")
 
     from src.diffusion.predictor import SHIPPED_CHECKPOINT, SubgoalPredictor
-    from src.rl.train import configure_torch
+    from src.rl.factories import configure_torch
     from src.utils.precision import bfloat16_is_native
 
     configure_torch(torch.get_num_threads())  # as training: denormals flushed

@@ -29,7 +29,7 @@ import torch
 from jsonargparse import ArgumentParser
 
 from src.rl.config import parse_config
-from src.rl.train import build_model, configure_torch, make_env, silent_logger
+from src.rl.factories import build_model, configure_torch, make_env, silent_logger
 from src.utils.report import emit_report
 
 DEFAULT_SETTINGS = ["--torch_threads 1", "--torch_threads 2"]

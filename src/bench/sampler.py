@@ -7,10 +7,11 @@ all training steps (on a subset: it is slow), and DDIM and DPM-Solver++ at a few
 counts. Scores are PSNR, SSIM and MSE on [0, 1] intensities, per frame then averaged,
 over the whole frame and over the moving region (pixels whose intensity changes by more
 than ``--moving-threshold`` between I_t and I_{t+k}, where copy-current is wrong by
-construction). Speed is milliseconds per imagined subgoal at batch 1 and batch 8 for each
-row, and for the default sampler (the env's, from ``INFERENCE_DEFAULTS``, unless told
-otherwise) the cost of one batch-1 dream: ``gflops`` (``torch.utils.flop_counter``) and
-``ms_per_dream`` (median over ``--timing_repeats`` rounds).
+construction; the scores are src/diffusion/metrics.py's). Speed is milliseconds per
+imagined subgoal at batch 1 and batch 8 for each row, and for the default sampler (the
+env's, from ``INFERENCE_DEFAULTS``, unless told otherwise) the cost of one batch-1 dream:
+``gflops`` (``torch.utils.flop_counter``) and ``ms_per_dream`` (median over
+``--timing_repeats`` rounds).
 
 Several ``--checkpoint``s are scored on the same held-out pairs (the first model's data
 and split) in one run, their ``ms_per_dream`` timed in turns within each round, so that a
@@ -34,16 +35,23 @@ from __future__ import annotations
 import argparse
 import importlib
 import inspect
-import math
 import time
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
 import torch
-from torchmetrics.functional.image import structural_similarity_index_measure
 
+from src.bench.held_out import HeldOutPairs, load_held_out_pairs, spread
 from src.diffusion.cost import dream_gflop, interleaved_ms, predict_call
+from src.diffusion.metrics import (
+    intensities,
+    mean_score,
+    moving_mask,
+    nearest_dream,
+    per_pair_scores,
+    score,
+    task_direction_score,
+)
 from src.diffusion.predictor import (
     DATA_CONFIG_KEYS,
     INFERENCE_DEFAULTS,
@@ -177,112 +185,6 @@ def _parser() -> argparse.ArgumentParser:
         "the CPU, else PyTorch), torch or onnx",
     )
     return parser
-
-
-class HeldOutPairs:
-    """Pairs of one held-out split, spread evenly over it: frames (B, 1, H, W) in
-    [-1, 1], and for kitchen frame pairs the task in progress (names, None for none)
-    and the tasks still to do after each pair's I_t, in the order they get done."""
-
-    def __init__(self, current, future, tasks=None, remaining=None) -> None:
-        self.current: torch.Tensor = current
-        self.future: torch.Tensor = future
-        self.tasks: list[str | None] | None = tasks
-        self.remaining: list[list[str]] | None = remaining
-
-    def __len__(self) -> int:
-        return self.current.shape[0]
-
-
-def _spread(total: int, count: int) -> np.ndarray:
-    """``count`` indices spread evenly over ``range(total)`` (all of them if fewer)."""
-    if total <= count:
-        return np.arange(total)
-    return np.unique(np.linspace(0, total - 1, count).round().astype(int))
-
-
-def _remaining_tasks(data, indices: np.ndarray) -> list[list[str]]:
-    """For pairs ``indices`` of ``data.pairs``: the tasks completed after each pair's
-    I_t in its episode, earliest first (read from the states, as the labels are)."""
-    from src.data.episodes import iter_kitchen_episodes, load_minari_dataset
-    from src.kitchen.tasks import first_completion_steps
-
-    pairs = data.pairs
-    tasks = pairs.header["tasks"]
-    dataset = load_minari_dataset(pairs.header["dataset_id"])
-    completions = {
-        episode.episode_id: first_completion_steps(episode.observations, tasks)
-        for episode in iter_kitchen_episodes(dataset, pairs.header["num_episodes"], tasks)
-    }
-    first_frame = {int(e): int(np.flatnonzero(pairs.frame_episode == e)[0]) for e in completions}
-    remaining = []
-    for index in indices:
-        episode = int(pairs.pair_episode[index])
-        step = int(pairs.current[index]) - first_frame[episode]
-        later = {t: c for t, c in completions[episode].items() if c > step}
-        remaining.append(sorted(later, key=later.get))
-    return remaining
-
-
-def load_held_out_pairs(
-    datamodule: str, image_size: int, pairs: int, split: str, **data_config: Any
-) -> HeldOutPairs:
-    """``pairs`` pairs spread over the ``split`` ("val" or "test") of the data module."""
-    module_name, class_name = datamodule.rsplit(".", 1)
-    data_class = getattr(importlib.import_module(module_name), class_name)
-    accepted = inspect.signature(data_class).parameters
-    data = data_class(
-        image_size=image_size, **{k: v for k, v in data_config.items() if k in accepted}
-    )
-    data.prepare_data()
-    data.setup("test" if split == "test" else "validate")
-    loader = data.test_dataloader() if split == "test" else data.val_dataloader()
-    dataset = loader.dataset
-    chosen = _spread(len(dataset), pairs)
-    if not len(chosen):
-        raise ValueError(f"the {split} split of {data_config} has no pairs")
-    items = [dataset[int(i)] for i in chosen]
-    current = torch.stack([item[0] for item in items])
-    future = torch.stack([item[1] for item in items])
-    if not hasattr(data, "split_pair_indices") or len(items[0]) < 3:
-        return HeldOutPairs(current, future)
-    from src.kitchen.tasks import TASKS
-
-    labels = [int(item[2]) for item in items]
-    tasks = [TASKS[label] if label >= 0 else None for label in labels]
-    indices = data.split_pair_indices(split)[chosen]
-    return HeldOutPairs(current, future, tasks, _remaining_tasks(data, indices))
-
-
-def per_pair_scores(
-    imagined: torch.Tensor, current: torch.Tensor, future: torch.Tensor, moving_threshold: float
-) -> dict[str, torch.Tensor]:
-    """Per-frame PSNR, moving-region PSNR (NaN without motion), SSIM and MSE (all in
-    [-1, 1] in, scores on [0, 1] intensities)."""
-    pred, cur, true = ((x.float() + 1.0) / 2.0 for x in (imagined, current, future))
-    squared = (pred - true).square()
-    # A floor of 1e-10 caps a perfect frame at 100 dB instead of inf.
-    psnr = -10.0 * torch.log10(squared.mean(dim=(1, 2, 3)).clamp_min(1e-10))
-    moving = ((true - cur).abs() > moving_threshold).float()
-    moving_pixels = moving.sum(dim=(1, 2, 3))
-    moving_mse = (squared * moving).sum(dim=(1, 2, 3)) / moving_pixels.clamp_min(1.0)
-    psnr_moving = -10.0 * torch.log10(moving_mse.clamp_min(1e-10))
-    psnr_moving = torch.where(moving_pixels > 0, psnr_moving, torch.nan)
-    ssim = structural_similarity_index_measure(pred, true, data_range=1.0, reduction="none")
-    return {"psnr": psnr, "psnr_moving": psnr_moving, "ssim": ssim, "mse": squared.mean((1, 2, 3))}
-
-
-def _mean(values: torch.Tensor) -> float:
-    values = values[~values.isnan()]
-    return values.mean().item() if values.numel() else math.nan
-
-
-def score(
-    imagined: torch.Tensor, current: torch.Tensor, future: torch.Tensor, moving_threshold: float
-) -> dict[str, float]:
-    """Frame-averaged PSNR / SSIM / MSE of ``imagined`` against ``future`` (all in [-1, 1])."""
-    scores = per_pair_scores(imagined, current, future, moving_threshold)
-    return {name: _mean(values) for name, values in scores.items()}
 
 
 def _synchronize(device: torch.device) -> None:
@@ -436,10 +338,10 @@ def per_task_scores(
         mask = torch.tensor([t == task for t in held_out.tasks])
         result[task] = {
             "pairs": int(mask.sum()),
-            "psnr": _mean(dream["psnr"][mask]),
-            "psnr_moving": _mean(dream["psnr_moving"][mask]),
-            "copy_psnr": _mean(copy["psnr"][mask]),
-            "copy_psnr_moving": _mean(copy["psnr_moving"][mask]),
+            "psnr": mean_score(dream["psnr"][mask]),
+            "psnr_moving": mean_score(dream["psnr_moving"][mask]),
+            "copy_psnr": mean_score(copy["psnr"][mask]),
+            "copy_psnr_moving": mean_score(copy["psnr_moving"][mask]),
         }
     return result
 
@@ -457,8 +359,8 @@ def task_direction(
         for i, (task, left) in enumerate(zip(held_out.tasks, held_out.remaining, strict=True))
         if task is not None and len(left) >= 2 and set(left) <= vocabulary
     ]
-    chosen = [eligible[i] for i in _spread(len(eligible), count)]
-    hits, chance = [], []
+    chosen = [eligible[i] for i in spread(len(eligible), count)]
+    hits, tasks_left = [], []
     for number, index in enumerate(chosen):
         left = held_out.remaining[index]
         frame = held_out.current[index : index + 1]
@@ -470,14 +372,10 @@ def task_direction(
                 for task in left
             ]
         )
-        distance = (dreams - held_out.future[index : index + 1]).square().mean(dim=(1, 2, 3))
-        hits.append(left[int(distance.argmin())] == held_out.tasks[index])
-        chance.append(1.0 / len(left))
-    return {
-        "task_direction": float(np.mean(hits)) if hits else None,
-        "task_direction_states": len(chosen),
-        "task_direction_chance": float(np.mean(chance)) if chance else None,
-    }
+        nearest = nearest_dream(dreams, held_out.future[index : index + 1])
+        hits.append(left[nearest] == held_out.tasks[index])
+        tasks_left.append(len(left))
+    return task_direction_score(hits, tasks_left)
 
 
 MODEL_COLUMNS = ("checkpoint", "gflops", "ms_per_dream", "psnr", "psnr_moving", "task_direction")
@@ -622,7 +520,8 @@ def main(argv: list[str]) -> int:
         if len(predictors) > 1:
             print(format_table(report["rows"], COLUMNS), flush=True)
     current, future = held_out.current, held_out.future
-    moving_fraction = ((future - current).abs() / 2.0 > args.moving_threshold).float().mean()
+    moving = moving_mask(intensities(current), intensities(future), args.moving_threshold)
+    moving_fraction = moving.float().mean()
     summary = {
         **reports[0],
         "split": args.split,

@@ -33,8 +33,8 @@ from src.diffusion.predictor import (
     resolve_device,
     resolve_runtime,
 )
-from src.rl.runs.checkpoints import CHECKPOINT_DIR, LATEST_CHECKPOINT
 from src.rl.config import parse_config
+from src.rl.runs.checkpoints import CHECKPOINT_DIR, LATEST_CHECKPOINT
 from src.rl.train import main as rl_main
 from src.utils.report import emit_report
 

@@ -29,6 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from src.diffusion.metrics import frame_psnr, intensities  # noqa: E402
 from src.diffusion.predictor import (  # noqa: E402
     INFERENCE_DEFAULTS,
     SHIPPED_CHECKPOINT,
@@ -231,17 +232,18 @@ def sequence_dreams(
 def sequence_scores(gallery: SequenceGallery, sequence: list[str]) -> list[dict]:
     """Per task of ``sequence``, over its columns: the mean PSNR (dB) against I_{t+k} of
     the dream, of copy-current (I_t) and of the chain, as ``bench sampler`` scores them."""
-    from src.bench.sampler import per_pair_scores
     from src.utils.frames import frames_to_unit_range
 
     def unit(frames: np.ndarray) -> torch.Tensor:
-        return frames_to_unit_range(torch.from_numpy(np.ascontiguousarray(frames)))
+        # By way of the model's [-1, 1], as bench sampler's frames arrive: the same
+        # float32 steps, so the same numbers.
+        frames = frames_to_unit_range(torch.from_numpy(np.ascontiguousarray(frames)))
+        return intensities(frames)
 
-    current, future = unit(gallery.current), unit(gallery.futures)
+    future = unit(gallery.futures)
 
     def psnr(frames: np.ndarray) -> np.ndarray:
-        # PSNR does not depend on the moving threshold (only psnr_moving does).
-        return per_pair_scores(unit(frames), current, future, moving_threshold=0.1)["psnr"].numpy()
+        return frame_psnr(unit(frames), future).numpy()
 
     dream, copy = psnr(gallery.dreams), psnr(gallery.current)
     chained = psnr(gallery.chained) if gallery.chained is not None else None

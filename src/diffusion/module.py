@@ -19,9 +19,9 @@ import torch.nn.functional as F
 from lightning.pytorch.cli import LRSchedulerCallable, OptimizerCallable
 from lightning.pytorch.loggers import TensorBoardLogger
 from torch import nn
-from torchmetrics import MeanSquaredError, MetricCollection
-from torchmetrics.image import PeakSignalNoiseRatio, StructuralSimilarityIndexMeasure
+from torchmetrics import MetricCollection
 
+from src.diffusion.metrics import dream_metrics
 from src.diffusion.predictor import CHECKPOINT_FORMAT, CHECKPOINT_KEY, SubgoalPredictor
 from src.diffusion.sampling import (
     SAMPLERS,
@@ -171,15 +171,7 @@ class SubgoalDDPM(pl.LightningModule):
         if teacher is not None:
             self._teacher = self._load_teacher(teacher, distill_weight)
 
-        # [0, 1] intensities: PSNR and MSE read like image-quality numbers elsewhere.
-        # PSNR is per frame then averaged (dim=(1, 2, 3)), as the sampler benchmark does.
-        metrics = MetricCollection(
-            {
-                "psnr": PeakSignalNoiseRatio(data_range=1.0, dim=(1, 2, 3)),
-                "ssim": StructuralSimilarityIndexMeasure(data_range=1.0),
-                "mse": MeanSquaredError(),
-            }
-        )
+        metrics = dream_metrics()
         self.val_metrics = metrics.clone(prefix="val/")
         self.test_metrics = metrics.clone(prefix="test/")
         self._eval_offset = 0

@@ -40,21 +40,21 @@ CHECKPOINT_FORMAT = "dreamer-subgoal-ddpm/1"
 _EMA_PREFIX = "ema.module."
 # "auto": bf16 where the device multiplies bfloat16 natively, else 32 (src/utils/precision.py).
 PRECISIONS = ("auto", "32", "bf16")
-# What runs the network: PyTorch, or ONNX Runtime (float32 on the CPU: 1.5-2x faster at
-# batch 1 on one thread, src/diffusion/onnx_runtime.py); "auto": ONNX Runtime where it
-# can run, i.e. on the CPU in float32, else PyTorch.
+# What runs the network: PyTorch, or ONNX Runtime (float32 on the CPU, where it saves
+# PyTorch's per-operator overhead at batch 1: src/diffusion/onnx_runtime.py); "auto":
+# ONNX Runtime where it can run, i.e. on the CPU in float32, else PyTorch.
 RUNTIMES = ("auto", "torch", "onnx")
 SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
 
 
 # The default subgoal model that ships with the project (see checkpoints/README.md),
-# and how it imagines unless told otherwise, chosen with bench sampler and bench env:
-# the residual x0 model is close to deterministic, so DDIM-1 (one network pass from pure
-# noise: the conditional mean) scores within 0.1 dB of 2, 5 and 10 steps (docs/subgoal_model.md);
-# bf16 autocast where the device has bfloat16 units (≈1.5× faster on the AMX CPUs it was
-# chosen on, 64x slower where emulated: "auto"); guidance (w ≠ 1, a second pass) did not
-# raise the task-direction score; ONNX Runtime where it can run ("auto": the same dreams
-# to 2e-6, 1.5x faster for this model on one AVX2 core, docs/subgoal_model.md).
+# and how it imagines unless told otherwise, chosen with bench sampler and bench env
+# (the measurements: docs/subgoal_model.md, "Why these inference defaults"): DDIM-1, as
+# the residual x0 model is close to deterministic, so one network pass from pure noise
+# (the conditional mean) scores as well as more steps; bf16 autocast only where the
+# device has bfloat16 units ("auto": faster there, far slower where emulated); no
+# guidance (w ≠ 1 costs a second pass and did not raise the task-direction score); ONNX
+# Runtime where it can run ("auto": the same dreams, in less time).
 SHIPPED_CHECKPOINT = shipped_file(SHIPPED_MODEL_NAME)
 INFERENCE_DEFAULTS = {
     "sampler": "ddim",

@@ -24,8 +24,7 @@ truncation (the step limit) the episode goes on in principle, and Φ(s_T) is the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 import gymnasium as gym
 import numpy as np
@@ -33,73 +32,82 @@ import torch
 from gymnasium import spaces
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
 
-from src.diffusion.predictor import INFERENCE_DEFAULTS, SHIPPED_CHECKPOINT
+from src.envs.frame_models import (
+    DEFAULT_GUIDANCE_SCALE,
+    DEFAULT_PRECISION,
+    DEFAULT_RUNTIME,
+    DEFAULT_SAMPLER,
+    DEFAULT_SAMPLER_STEPS,
+    ImaginationSettings,
+    SubgoalCondition,
+    SubgoalModel,
+    check_model_fit,
+    resolve_condition,
+)
+from src.envs.kitchen_state import (
+    env_random_state,
+    kitchen_state,
+    set_env_random_state,
+    set_kitchen_state,
+)
 from src.envs.rewards import pixel_distance
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
 from src.kitchen.state import OBS_DIM
 from src.kitchen.tasks import validate_tasks
 from src.utils.panels import gray_to_rgb, side_by_side
-from src.utils.shipped import shipped_file
 
-GOAL_SOURCES = ("diffusion", "current", "none")
-REWARD_TYPES = ("sparse", "pixel", "pixel+sparse", "shaped")
+# The values of goal_source and reward_type, as types: the rl config parser refuses any
+# other by the signature of DreamerKitchenEnv, and the env itself by the tuples.
+GoalSource = Literal["diffusion", "current", "none"]
+RewardType = Literal["sparse", "pixel", "pixel+sparse", "shaped"]
+GOAL_SOURCES: tuple[str, ...] = get_args(GoalSource)
+REWARD_TYPES: tuple[str, ...] = get_args(RewardType)
 # λ of reward_type "shaped": 1, the paper's pixel units, because then the shaping moves
-# the return along a demonstration by less than the task does. On the scripted expert's
-# kettle episodes (10, λ = 1, γ = 0.99, the shipped model) the mean |γΦ' − Φ| per step is
-# 0.0148, 0.72 summed over its 48.5-step episodes, against the sparse reward of 1 for the
-# task; the discounted shaping telescopes to 0.152 for it, 0.143-0.149 for the still arm,
-# random actions and the shipped agent. `python scripts/analysis/reward_alignment.py
-# --reward_type shaped --episodes 10 --seed 20000 --policies
-# checkpoints/ppo_dreamer_kettle.zip` (AMD EPYC, AVX2, 2 cores shared; its JSON:
-# results/reward_alignment/shaped_seed20000.json).
+# the return along a demonstration by less than the task does (the measurement:
+# docs/env.md, shaping scale).
 DEFAULT_SHAPING_SCALE = 1.0
-DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINT
 # A new subgoal every k = 5 steps: the model imagines I_{t+5}, so the agent gets the
 # horizon the model was trained for to reach it.
 DEFAULT_GOAL_INTERVAL = 5
 DEFAULT_IMAGE_SIZE = 64
 DEFAULT_TASKS = ("kettle",)  # the paper's headline task
-# How subgoals are imagined unless the caller says otherwise: the shipped model's
-# inference defaults (chosen with bench sampler and bench env; docs/env.md).
-DEFAULT_SAMPLER = INFERENCE_DEFAULTS["sampler"]
-DEFAULT_SAMPLER_STEPS = INFERENCE_DEFAULTS["steps"]
-DEFAULT_PRECISION = INFERENCE_DEFAULTS["precision"]
-DEFAULT_GUIDANCE_SCALE = INFERENCE_DEFAULTS["guidance_scale"]
-DEFAULT_RUNTIME = INFERENCE_DEFAULTS["runtime"]
-# "task": dream toward the task in progress (the first requested task not yet done);
-# "none": the model's unconditioned dream; "auto": "task" when the model knows tasks.
-SUBGOAL_CONDITIONS = ("auto", "task", "none")
-# make() kwargs of this env → arguments of load_subgoal_predictor.
-PREDICTOR_KWARGS = {
-    "checkpoint": "checkpoint",
-    "device": "device",
-    "sampler": "sampler",
-    "sampler_steps": "steps",
-    "sampler_precision": "precision",
-    "guidance_scale": "guidance_scale",
-    "sampler_runtime": "runtime",
-}
 
 
 class DreamerKitchenEnv(gym.Env):
     """FrankaKitchen-v1 + current frame + imagined subgoal + pixel reward.
 
-    ``predictor`` (any object with ``image_size`` and ``predict(uint8 (B, H, W),
-    generator, tasks=None) → uint8 (B, H, W)``) replaces loading ``checkpoint``; with
-    ``external_imagination=True`` the env holds no model and a vectorised wrapper
-    supplies subgoals in one batch for all envs (see :meth:`goal_due`,
+    ``predictor`` (any :class:`~src.envs.frame_models.SubgoalModel`) replaces loading
+    ``checkpoint``; with ``external_imagination=True`` the env holds no model and a
+    vectorised wrapper supplies subgoals in one batch for all envs (see :meth:`goal_due`,
     :meth:`subgoal_task`, :meth:`set_goal`). ``render_preset`` defaults to the one the
-    model was trained on (else the project's default).
+    model was trained on (else the project's default). ``sampler_precision`` is "auto",
+    "32" or "bf16" (32 as a number too: YAML and the command line read it so);
+    ``sampler_runtime`` "auto", "torch" or "onnx", what runs the subgoal network.
+    :meth:`get_state` and :meth:`set_state` read out and put back the episode in
+    progress, for an exact resume.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 12}
+    # What the env carries from one step to the next besides its generators and the
+    # kitchen (get_state's keys): the frame and the dream shown, the steps since the
+    # dream, the shaped reward's Φ of the state the last observation showed and whether
+    # the step that led there still owes the change of a dream installed after it, and
+    # the tasks done.
+    _EPISODE_STATE = (
+        "_frame",
+        "_goal",
+        "_steps_since_goal",
+        "_potential",
+        "_refresh_owed",
+        "_completed",
+    )
 
     def __init__(
         self,
         tasks_to_complete: Sequence[str] = DEFAULT_TASKS,
-        goal_source: str = "diffusion",
+        goal_source: GoalSource = "diffusion",
         goal_interval: int = DEFAULT_GOAL_INTERVAL,
-        reward_type: str = "pixel",
+        reward_type: RewardType = "pixel",
         pixel_reward_scale: float = 1.0,
         sparse_reward_scale: float = 1.0,
         shaping_scale: float = DEFAULT_SHAPING_SCALE,
@@ -110,94 +118,90 @@ class DreamerKitchenEnv(gym.Env):
         checkpoint: str | None = None,
         sampler: str = DEFAULT_SAMPLER,
         sampler_steps: int = DEFAULT_SAMPLER_STEPS,
-        # "auto", "32" or "bf16"; 32 as a number too: YAML and the command line read it so.
         sampler_precision: str | int = DEFAULT_PRECISION,
-        subgoal_condition: str = "auto",
+        subgoal_condition: SubgoalCondition = "auto",
         guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
-        # "auto", "torch" or "onnx": what runs the subgoal network (SubgoalPredictor).
         sampler_runtime: str = DEFAULT_RUNTIME,
         device: str = "cpu",
         robot_noise_ratio: float = 0.01,
         object_noise_ratio: float = 0.0005,
         terminate_on_tasks_completed: bool = True,
         external_imagination: bool = False,
-        predictor: Any = None,
+        predictor: SubgoalModel | None = None,
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
         self.tasks = validate_tasks(tasks_to_complete)
-        if goal_source not in GOAL_SOURCES:
-            raise ValueError(f"goal_source must be one of {GOAL_SOURCES}, got {goal_source!r}")
-        if reward_type not in REWARD_TYPES:
-            raise ValueError(f"reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
-        if goal_source == "none" and reward_type != "sparse":
-            raise ValueError(
-                f"goal_source='none' has no subgoal frame to reward; use reward_type='sparse' "
-                f"(got {reward_type!r})"
-            )
-        if reward_type == "shaped":
-            if goal_source != "diffusion":
-                raise ValueError(
-                    "reward_type='shaped' shapes by the dream and needs goal_source='diffusion' "
-                    f"(got {goal_source!r}; with 'current' the potential −d(I, I) is 0 everywhere)"
-                )
-            if shaping_gamma is None or not 0 < shaping_gamma <= 1:
-                raise ValueError(
-                    "reward_type='shaped' needs shaping_gamma, the agent's discount in (0, 1] "
-                    f"(got {shaping_gamma!r}); `python -m src.cli rl` passes ppo.gamma / sac.gamma"
-                )
-        if not isinstance(goal_interval, int) or goal_interval < 1:
-            raise ValueError(f"goal_interval must be an int ≥ 1, got {goal_interval!r}")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if subgoal_condition not in SUBGOAL_CONDITIONS:
-            raise ValueError(
-                f"subgoal_condition must be one of {SUBGOAL_CONDITIONS}, got {subgoal_condition!r}"
-            )
-        self.goal_source = goal_source
-        self.goal_interval = goal_interval
-        self.reward_type = reward_type
+        _check_options(
+            goal_source, reward_type, goal_interval, shaping_gamma, subgoal_condition, render_mode
+        )
+        self.goal_source, self.goal_interval = goal_source, goal_interval
+        self.reward_type, self.include_state = reward_type, include_state
         self.pixel_reward_scale = float(pixel_reward_scale)
         self.sparse_reward_scale = float(sparse_reward_scale)
         self.shaping_scale = float(shaping_scale)
         self.shaping_gamma = None if shaping_gamma is None else float(shaping_gamma)
-        self.include_state = include_state
-        self.render_mode = render_mode
-        self.external_imagination = external_imagination
+        self.render_mode, self.external_imagination = render_mode, external_imagination
+        imagination = ImaginationSettings(
+            checkpoint=checkpoint,
+            device=device,
+            sampler=sampler,
+            sampler_steps=sampler_steps,
+            precision=sampler_precision,
+            guidance_scale=guidance_scale,
+            runtime=sampler_runtime,
+        )
+        self._resolve_frame_models(
+            predictor, imagination, image_size, render_preset, subgoal_condition
+        )
+        self._build_kitchen(terminate_on_tasks_completed, robot_noise_ratio, object_noise_ratio)
+        self._generator = torch.Generator()
+        self._view_renderer: KitchenRenderer | None = None
+        self._clear_episode()
 
+    def _resolve_frame_models(
+        self,
+        predictor: SubgoalModel | None,
+        imagination: ImaginationSettings,
+        image_size: int | None,
+        render_preset: str | None,
+        subgoal_condition: str,
+    ) -> None:
+        """The one place where the env's frame models are resolved, and what follows
+        from them: the frame size, the render preset and the subgoal condition.
+
+        The subgoal model is ``predictor``, else the one ``imagination`` loads when the
+        env dreams itself (none with ``external_imagination``); a ``predictor`` given
+        with ``external_imagination`` is not held, but the env fits itself to it. The
+        frame encoder (frame → latent vector) that a later issue adds is resolved here
+        too, beside the subgoal model (its contract: :mod:`src.envs.frame_models`)."""
         self.predictor = None
-        if goal_source == "diffusion" and not external_imagination:
-            self.predictor = predictor or load_subgoal_predictor(
-                checkpoint,
-                device,
-                sampler,
-                sampler_steps,
-                sampler_precision,
-                guidance_scale,
-                sampler_runtime,
-            )
+        if self.goal_source == "diffusion" and not self.external_imagination:
+            self.predictor = predictor or imagination.load()
         model = self.predictor or predictor
         if model is not None:
-            check_model_fit(
-                model,
-                {
-                    "tasks_to_complete": self.tasks,
-                    "goal_source": goal_source,
-                    "image_size": image_size,
-                    "render_preset": render_preset,
-                    "subgoal_condition": subgoal_condition,
-                },
-            )
-        self.image_size = image_size or getattr(model, "image_size", None) or DEFAULT_IMAGE_SIZE
-        model_preset = getattr(model, "data_config", {}).get("render_preset")
+            fit = {
+                "tasks_to_complete": self.tasks,
+                "goal_source": self.goal_source,
+                "image_size": image_size,
+                "render_preset": render_preset,
+                "subgoal_condition": subgoal_condition,
+            }
+            check_model_fit(model, fit)
+        model_size = None if model is None else model.image_size
+        self.image_size = image_size or model_size or DEFAULT_IMAGE_SIZE
+        model_preset = None if model is None else model.data_config.get("render_preset")
         self.render_preset = render_preset or model_preset or DEFAULT_RENDER_PRESET
         get_preset(self.render_preset)
-        if subgoal_condition == "auto":
-            known = getattr(model, "task_vocabulary", None) is not None
-            subgoal_condition = "task" if known else "none"
-        self.subgoal_condition = subgoal_condition
-        image_size = self.image_size
+        self.subgoal_condition = resolve_condition(subgoal_condition, model)
 
+    def _build_kitchen(
+        self,
+        terminate_on_tasks_completed: bool,
+        robot_noise_ratio: float,
+        object_noise_ratio: float,
+    ) -> None:
+        """The kitchen, its renderer, and the spaces."""
         # The bare KitchenEnv, not make_franka_kitchen's gym.make: the step limit is this
         # env's own (its registration, or make's max_episode_steps), and FrankaKitchen-v1's
         # TimeLimit of 280 inside would cut a longer one short.
@@ -208,29 +212,54 @@ class DreamerKitchenEnv(gym.Env):
             object_noise_ratio=object_noise_ratio,
         )
         self.action_space = self.kitchen.action_space
-        self.renderer = (
-            KitchenRenderer(image_size, self.render_preset) if goal_source != "none" else None
-        )
-
-        frame_space = spaces.Box(0, 255, shape=(1, image_size, image_size), dtype=np.uint8)
+        size, dreams = self.image_size, self.goal_source != "none"
+        self.renderer = KitchenRenderer(size, self.render_preset) if dreams else None
+        frame_space = spaces.Box(0, 255, shape=(1, size, size), dtype=np.uint8)
         observation_spaces: dict[str, spaces.Space] = {}
-        if include_state or goal_source == "none":
+        if self.include_state or not dreams:
             observation_spaces["observation"] = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
-        if goal_source != "none":
+        if dreams:
             observation_spaces["achieved_goal"] = frame_space
             observation_spaces["desired_goal"] = frame_space
         self.observation_space = spaces.Dict(observation_spaces)
 
+    def _clear_episode(self) -> None:
+        """No episode yet: :data:`_EPISODE_STATE` as before the first reset."""
         self._frame: np.ndarray | None = None
         self._goal: np.ndarray | None = None
         self._steps_since_goal = 0
-        # reward_type "shaped": Φ of the state the last observation showed, and whether the
-        # step that led there still owes the change of a dream installed after it.
         self._potential: float | None = None
         self._refresh_owed = False
         self._completed: list[str] = []
-        self._generator = torch.Generator()
-        self._view_renderer: KitchenRenderer | None = None
+
+    # -- exact resume ------------------------------------------------------------------
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything this env carries from one step to the next, so that
+        :meth:`set_state` on an env made with the same kwargs steps on exactly as this
+        one would: :data:`_EPISODE_STATE` by name, the episode seeds (``np_random``),
+        the diffusion noise (``generator``) and the kitchen (``kitchen``,
+        :func:`~src.envs.kitchen_state.kitchen_state`). Copies: the env runs on."""
+        state = {name: getattr(self, name) for name in self._EPISODE_STATE}
+        for name, value in state.items():
+            if isinstance(value, np.ndarray | list):
+                state[name] = value.copy()
+        return {
+            **state,
+            **env_random_state(self),
+            "generator": self._generator.get_state().numpy(),
+            "kitchen": kitchen_state(self.kitchen),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put back a :meth:`get_state` (also one read back from a state file)."""
+        for name in self._EPISODE_STATE:
+            value = state[name]
+            setattr(self, name, value.copy() if isinstance(value, np.ndarray) else value)
+        self._completed = list(state["_completed"])
+        set_env_random_state(self, state)
+        self._generator.set_state(torch.from_numpy(np.array(state["generator"], dtype=np.uint8)))
+        set_kitchen_state(self.kitchen, state["kitchen"])
 
     # -- subgoals ----------------------------------------------------------------------
 
@@ -295,11 +324,7 @@ class DreamerKitchenEnv(gym.Env):
         # same seed, same episode.
         kitchen_obs, _ = self.kitchen.reset(seed=int(self.np_random.integers(2**31)))
         self._generator.manual_seed(int(self.np_random.integers(2**63)))
-        self._goal = None
-        self._steps_since_goal = 0
-        self._potential = None
-        self._refresh_owed = False
-        self._completed = []
+        self._clear_episode()
         self._update_frame()
         self._refresh_goal()
         info = {"is_success": False, "tasks_to_complete": list(self.tasks)}
@@ -427,84 +452,39 @@ def _sparse_from_info(info, shape: tuple[int, ...]) -> np.ndarray:
     return np.asarray(values, np.float32).reshape(shape)
 
 
-def check_model_fit(model: Any, kwargs: dict[str, Any]) -> None:
-    """Raise a ``ValueError`` naming the kwarg when the env ``kwargs`` (the make()
-    kwargs of this env) do not fit the subgoal ``model``: its frame size, the render
-    preset it was trained on, and for task-conditioned dreams the tasks it knows."""
-    size = getattr(model, "image_size", None)
-    image_size = kwargs.get("image_size")
-    if size is not None and image_size is not None and image_size != size:
+def _check_options(
+    goal_source: str,
+    reward_type: str,
+    goal_interval: int,
+    shaping_gamma: float | None,
+    subgoal_condition: str,
+    render_mode: str | None,
+) -> None:
+    """Raise a ``ValueError`` naming the kwarg for a value or a combination the env does
+    not take. gymnasium.make checks no types, so the Literal values are checked here too."""
+    if goal_source not in GOAL_SOURCES:
+        raise ValueError(f"goal_source must be one of {GOAL_SOURCES}, got {goal_source!r}")
+    if reward_type not in REWARD_TYPES:
+        raise ValueError(f"reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
+    if goal_source == "none" and reward_type != "sparse":
         raise ValueError(
-            f"image_size={image_size} but the subgoal model imagines {size}x{size} "
-            f"frames; leave image_size unset or pass image_size={size}"
+            f"goal_source='none' has no subgoal frame to reward; use reward_type='sparse' "
+            f"(got {reward_type!r})"
         )
-    model_preset = getattr(model, "data_config", {}).get("render_preset")
-    render_preset = kwargs.get("render_preset")
-    if model_preset is not None and render_preset is not None and render_preset != model_preset:
-        raise ValueError(
-            f"render_preset={render_preset!r} but the subgoal model was trained on "
-            f"{model_preset!r} frames; pass render_preset={model_preset!r} or leave it unset"
-        )
-    vocabulary = getattr(model, "task_vocabulary", None)
-    condition = kwargs.get("subgoal_condition", "auto")
-    if condition == "auto":
-        condition = "task" if vocabulary is not None else "none"
-    if kwargs.get("goal_source", "diffusion") != "diffusion" or condition != "task":
-        return
-    if vocabulary is None:
-        raise ValueError(
-            "subgoal_condition='task' needs a task-conditioned subgoal model, and this one "
-            "was trained without tasks; pass subgoal_condition='none'"
-        )
-    unknown = [t for t in kwargs.get("tasks_to_complete", DEFAULT_TASKS) if t not in vocabulary]
-    if unknown:
-        raise ValueError(
-            f"the subgoal model was not trained on task(s) {unknown} (it knows {vocabulary}); "
-            "pass subgoal_condition='none' to dream without a task"
-        )
-
-
-def subgoal_checkpoint_path(checkpoint: str | None = None) -> Path:
-    """The file the env's ``checkpoint`` names: None is the shipped default model; a bare
-    file name that is no file here but is one of the shipped models (``checkpoints/``, e.g.
-    ``subgoal_cpu.safetensors``, the previous default) is that shipped file, so a config can
-    pin a shipped model wherever the project is installed; anything else is a path."""
-    if checkpoint is None:
-        return DEFAULT_CHECKPOINT
-    path = Path(checkpoint)
-    if path.name == checkpoint and not path.exists() and shipped_file(checkpoint).is_file():
-        return shipped_file(checkpoint)
-    return path
-
-
-def load_subgoal_predictor(
-    checkpoint: str | None = None,
-    device: str = "cpu",
-    sampler: str = DEFAULT_SAMPLER,
-    steps: int = DEFAULT_SAMPLER_STEPS,
-    precision: str | int = DEFAULT_PRECISION,
-    guidance_scale: float = DEFAULT_GUIDANCE_SCALE,
-    runtime: str = DEFAULT_RUNTIME,
-):
-    """The subgoal model at ``checkpoint`` (default: the shipped one; see
-    :func:`subgoal_checkpoint_path`), with a clear error when it is not there."""
-    from src.diffusion.predictor import SubgoalPredictor
-
-    path = subgoal_checkpoint_path(checkpoint)
-    if not path.is_file():
-        hint = (
-            "the shipped default model is missing from checkpoints/; reinstall from a clone "
-            "that has it, or train one (python -m src.cli fit --config configs/diffusion/cpu.yaml)"
-            if checkpoint is None
-            else "pass checkpoint= a .ckpt from `fit` or a .safetensors export"
-        )
-        raise FileNotFoundError(f"no subgoal model at {path}: {hint}")
-    return SubgoalPredictor.from_checkpoint(
-        path,
-        device=device,
-        sampler=sampler,
-        steps=steps,
-        precision=str(precision),  # a config's 32 is the precision "32"
-        guidance_scale=guidance_scale,
-        runtime=runtime,
-    )
+    if reward_type == "shaped":
+        if goal_source != "diffusion":
+            raise ValueError(
+                "reward_type='shaped' shapes by the dream and needs goal_source='diffusion' "
+                f"(got {goal_source!r}; with 'current' the potential −d(I, I) is 0 everywhere)"
+            )
+        if shaping_gamma is None or not 0 < shaping_gamma <= 1:
+            raise ValueError(
+                "reward_type='shaped' needs shaping_gamma, the agent's discount in (0, 1] "
+                f"(got {shaping_gamma!r}); `python -m src.cli rl` passes ppo.gamma / sac.gamma"
+            )
+    if not isinstance(goal_interval, int) or goal_interval < 1:
+        raise ValueError(f"goal_interval must be an int ≥ 1, got {goal_interval!r}")
+    render_modes = DreamerKitchenEnv.metadata["render_modes"]
+    if render_mode not in (None, *render_modes):
+        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+    resolve_condition(subgoal_condition, None)  # refuses an unknown subgoal_condition

@@ -10,13 +10,11 @@ one step to the next is listed here with what it carries:
   seen); its ``PassiveEnvChecker`` only warns about what the first reset and steps
   return, so a resumed env's is marked as done checking (it has not seen the reset it
   would compare the first step with);
-- ``DreamerKitchen-v0``: its generators (episode seeds, diffusion noise), the frame, the
-  dream, the steps since the dream, the shaped reward's potential, the tasks done;
-- FrankaKitchen's ``KitchenEnv``: the tasks done and to do, its generators, the
-  MuJoCo integration state (``mj_getState`` with ``mjSTATE_INTEGRATION``: time, qpos,
-  qvel, act, controls, applied forces, mocap and the solver's warm start, which the
-  next step's contact solution starts from) and the robot's last noisy joint reading
-  (``_last_robot_qpos``), which the next action's position target is built on.
+- ``DreamerKitchen-v0``: what its own :meth:`~DreamerKitchenEnv.get_state` returns (its
+  generators, the episode in progress, the kitchen it steps), put back by its
+  :meth:`~DreamerKitchenEnv.set_state`;
+- FrankaKitchen's ``KitchenEnv``: its physics, tasks and generators
+  (:mod:`src.envs.kitchen_state`).
 
 A layer of any other type is an error, not a state silently left out: a wrapper added
 later must say here what it carries (``STATELESS_WRAPPERS`` for those that carry nothing).
@@ -30,14 +28,12 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-import mujoco
-import numpy as np
-import torch
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
 from stable_baselines3.common.monitor import Monitor
 
 from src.envs.dreamer_kitchen import DreamerKitchenEnv
+from src.envs.kitchen_state import kitchen_state, set_kitchen_state
 from src.envs.wrappers import FlattenGoalObservation, KitchenStateObservation
 
 # What each wrapper type carries between steps.
@@ -47,87 +43,11 @@ WRAPPER_STATE: dict[type, tuple[str, ...]] = {
     OrderEnforcing: ("_has_reset",),
 }
 STATELESS_WRAPPERS: tuple[type, ...] = (KitchenStateObservation, FlattenGoalObservation)
-DREAMER_STATE = (
-    "_frame",
-    "_goal",
-    "_steps_since_goal",
-    "_potential",
-    "_refresh_owed",
-    "_completed",
-)
-MUJOCO_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
-
-
-def generator_state(generator: np.random.Generator | None) -> dict[str, Any] | None:
-    """A NumPy generator's bit generator state (plain JSON: its big ints included)."""
-    return None if generator is None else generator.bit_generator.state
-
-
-def restored_generator(state: dict[str, Any] | None) -> np.random.Generator | None:
-    """A NumPy generator in ``state`` (:func:`generator_state`)."""
-    if state is None:
-        return None
-    bit_generator = getattr(np.random, state["bit_generator"])()
-    bit_generator.state = state
-    return np.random.Generator(bit_generator)
-
-
-def _env_random(env: gym.Env) -> dict[str, Any]:
-    # Gymnasium makes np_random lazily: None until the first reset or seed.
-    return {"np_random": generator_state(env._np_random), "np_random_seed": env._np_random_seed}
-
-
-def _set_env_random(env: gym.Env, state: dict[str, Any]) -> None:
-    env._np_random = restored_generator(state["np_random"])
-    env._np_random_seed = state["np_random_seed"]
-
-
-def kitchen_state(kitchen: KitchenEnv) -> dict[str, Any]:
-    robot = kitchen.robot_env
-    physics = np.empty(mujoco.mj_stateSize(robot.model, MUJOCO_STATE))
-    mujoco.mj_getState(robot.model, robot.data, physics, MUJOCO_STATE)
-    return {
-        **_env_random(kitchen),
-        "robot_random": _env_random(robot),
-        "physics": physics,
-        "last_robot_qpos": np.array(robot._last_robot_qpos),
-        # A set: sorted here, since its order is not part of what the kitchen does.
-        "tasks_to_complete": sorted(kitchen.tasks_to_complete),
-        "episode_task_completions": list(kitchen.episode_task_completions),
-        "step_task_completions": list(kitchen.step_task_completions),
-    }
-
-
-def set_kitchen_state(kitchen: KitchenEnv, state: dict[str, Any]) -> None:
-    robot = kitchen.robot_env
-    physics = np.asarray(state["physics"], dtype=np.float64)
-    if physics.shape != (mujoco.mj_stateSize(robot.model, MUJOCO_STATE),):
-        raise ValueError(
-            f"the saved physics state has {physics.size} numbers and this kitchen's model "
-            f"{mujoco.mj_stateSize(robot.model, MUJOCO_STATE)}: saved with another kitchen"
-        )
-    mujoco.mj_setState(robot.model, robot.data, physics, MUJOCO_STATE)
-    _set_env_random(kitchen, state)
-    _set_env_random(robot, state["robot_random"])
-    robot._last_robot_qpos = np.array(state["last_robot_qpos"], dtype=np.float64)
-    kitchen.tasks_to_complete = set(state["tasks_to_complete"])
-    # In place: the kitchen hands this very list out in its infos.
-    kitchen.episode_task_completions[:] = state["episode_task_completions"]
-    kitchen.step_task_completions = list(state["step_task_completions"])
 
 
 def _base_state(env: gym.Env) -> dict[str, Any]:
     if isinstance(env, DreamerKitchenEnv):
-        state = {name: getattr(env, name) for name in DREAMER_STATE}
-        for name, value in state.items():  # copies: a DummyVecEnv's env runs on
-            if isinstance(value, np.ndarray | list):
-                state[name] = value.copy()
-        return {
-            **state,
-            **_env_random(env),
-            "generator": env._generator.get_state().numpy(),
-            "kitchen": kitchen_state(env.kitchen),
-        }
+        return env.get_state()
     if isinstance(env, KitchenEnv):
         return kitchen_state(env)
     raise TypeError(f"cannot read the state of a {type(env).__name__} env")
@@ -135,13 +55,7 @@ def _base_state(env: gym.Env) -> dict[str, Any]:
 
 def _set_base_state(env: gym.Env, state: dict[str, Any]) -> None:
     if isinstance(env, DreamerKitchenEnv):
-        for name in DREAMER_STATE:
-            value = state[name]
-            setattr(env, name, value.copy() if isinstance(value, np.ndarray) else value)
-        env._completed = list(state["_completed"])
-        _set_env_random(env, state)
-        env._generator.set_state(torch.from_numpy(np.array(state["generator"], dtype=np.uint8)))
-        set_kitchen_state(env.kitchen, state["kitchen"])
+        env.set_state(state)
     elif isinstance(env, KitchenEnv):
         set_kitchen_state(env, state)
     else:

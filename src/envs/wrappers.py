@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Sequence
 
@@ -27,8 +28,8 @@ class KitchenStateObservation(gym.Wrapper):
     """FrankaKitchen-v1 as a state-only task: the 59-dim ``observation`` alone, and in
     ``info`` the names DreamerKitchen-v0 uses — ``is_success`` (every requested task
     done, by the kitchen's own test), ``sparse_reward`` and ``tasks_completed`` — so one
-    evaluation scores every variant. ``render`` uses the project's renderer:
-    FrankaKitchen's own ``rgb_array`` renders at ≈1.4 frames/s on a CPU (docs/design.md)."""
+    evaluation scores every variant. ``render`` uses the project's renderer, far faster
+    on a CPU than FrankaKitchen's own ``rgb_array`` (docs/design.md)."""
 
     def __init__(self, env: gym.Env, tasks: Sequence[str]) -> None:
         super().__init__(env)
@@ -229,11 +230,8 @@ def make_dreamer_vec_env(
     from stable_baselines3.common.env_util import make_vec_env
 
     from src.envs import make_dreamer_kitchen
-    from src.envs.dreamer_kitchen import (
-        PREDICTOR_KWARGS,
-        check_model_fit,
-        load_subgoal_predictor,
-    )
+    from src.envs.dreamer_kitchen import DEFAULT_TASKS
+    from src.envs.frame_models import ImaginationSettings, check_model_fit, resolve_condition
 
     if imagination not in IMAGINATION_MODES:
         raise ValueError(
@@ -247,12 +245,13 @@ def make_dreamer_vec_env(
         factory = functools.partial(_make_with_torch_threads, torch_threads)
     predictor = None
     dreams = kwargs.get("goal_source", "diffusion") == "diffusion"
-    predictor_args = {arg: kwargs[key] for key, arg in PREDICTOR_KWARGS.items() if key in kwargs}
+    settings = ImaginationSettings.from_env_kwargs(kwargs)
     if dreams and imagination == "in_env" and kwargs.get("predictor") is None:
         # Each env loads its own copy, in its worker; a missing or unfitting model is
         # found here first, with its own message, not as a worker's dropped connection.
         # Only its metadata is read: PyTorch, not an ONNX Runtime session traced for nothing.
-        check_model_fit(load_subgoal_predictor(**{**predictor_args, "runtime": "torch"}), kwargs)
+        model = dataclasses.replace(settings, runtime="torch").load()
+        check_model_fit(model, {"tasks_to_complete": DEFAULT_TASKS, **kwargs})
     if dreams and imagination == "batched":
         if monitor_dir is not None and kwargs.get("reward_type") == "shaped":
             # Its rows are written inside the env, before BatchedImagination adds the
@@ -263,17 +262,16 @@ def make_dreamer_vec_env(
                 "imagination='in_env', or leave monitor_dir unset and read "
                 "info['episode'] (SB3's rollout/ep_rew_mean)"
             )
-        predictor = kwargs.pop("predictor", None) or load_subgoal_predictor(**predictor_args)
+        predictor = kwargs.pop("predictor", None) or settings.load()
         kwargs["external_imagination"] = True
         # The envs hold no model: what they would read from it is settled here.
-        check_model_fit(predictor, kwargs)
+        check_model_fit(predictor, {"tasks_to_complete": DEFAULT_TASKS, **kwargs})
         kwargs.setdefault("image_size", predictor.image_size)
-        model_preset = getattr(predictor, "data_config", {}).get("render_preset")
+        model_preset = predictor.data_config.get("render_preset")
         if model_preset is not None:
             kwargs.setdefault("render_preset", model_preset)
-        if kwargs.get("subgoal_condition", "auto") == "auto":
-            conditioned = getattr(predictor, "task_vocabulary", None) is not None
-            kwargs["subgoal_condition"] = "task" if conditioned else "none"
+        condition = kwargs.get("subgoal_condition", "auto")
+        kwargs["subgoal_condition"] = resolve_condition(condition, predictor)
     venv = make_vec_env(
         # A module-level factory, not the id: subprocess workers unpickle it by name,
         # which imports src.envs and so registers the id there too.

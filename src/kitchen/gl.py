@@ -10,6 +10,8 @@ import gc
 import os
 import sys
 
+from src.utils.errors import ProjectError
+
 GL_INSTALL_HINT = (
     "MuJoCo could not create an OpenGL context for offscreen rendering ({cause}). On "
     "Debian/Ubuntu install Mesa's EGL (`apt-get install libegl1 libegl-mesa0 "
@@ -19,9 +21,10 @@ GL_INSTALL_HINT = (
 )
 
 
-class GLUnavailableError(RuntimeError):
-    """No OpenGL backend works: the machine lacks a library the user can install. The
-    CLI prints it as an ``error:`` line, not a traceback."""
+class GLUnavailableError(ProjectError, RuntimeError):
+    """No OpenGL backend works: the machine lacks a library the user can install. A
+    :class:`ProjectError`, so the CLI prints it as an ``error:`` line, not a traceback
+    (src/utils/errors.py); still a RuntimeError, for callers that catch one."""
 
 
 def configure_headless_gl() -> str | None:

@@ -38,7 +38,6 @@ import numpy as np
 
 from src.kitchen.gl import gl_error
 from src.kitchen.state import NQ, NV, observation_to_qpos, observation_to_qvel
-from src.utils.frames import frames_to_unit_range
 from src.utils.io import atomic_path
 
 KITCHEN_XML = (
@@ -98,9 +97,9 @@ class RenderPreset:
 
 
 RENDER_PRESETS: dict[str, RenderPreset] = {
-    # Measured on scripted-expert states (2 cores, llvmpipe, ``python -m src.cli bench
-    # render``): 7.0× the frames/s of ``fast`` at 64 px, 8.5× at 120 px, 29.5 dB PSNR
-    # against ``fast`` (the same lighting with full geometry) at both sizes.
+    # The default (DEFAULT_RENDER_PRESET): several times the frames/s of ``fast``, and
+    # close to the same lighting drawn with the full geometry, as ``bench render``
+    # measures them (docs/rendering.md, "Speed and fidelity", holds the numbers).
     "lite": RenderPreset(
         shadows=False,
         reflections=False,
@@ -446,10 +445,6 @@ class KitchenRenderer:
         """Frame (H, W) uint8 of a live FrankaKitchen env's true (noise-free) sim state."""
         data = env.unwrapped.data
         return self.render_qpos_qvel(data.qpos, data.qvel)
-
-    def render_tensor(self, observation: np.ndarray) -> np.ndarray:
-        """The float32 (1, H, W) form in [−1, 1] of :meth:`render_observation`."""
-        return frames_to_unit_range(self.render_observation(observation))
 
     def close(self) -> None:
         if self._renderer is not None:

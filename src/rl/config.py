@@ -9,14 +9,28 @@ annotations before any env is built, so a typo fails in a second, not after an h
 A variant file holds only what it changes: its top-level ``base: <file>`` (relative to the
 variant's own file) names the config it starts from, which may name its own base; mappings
 merge key by key, the variant's value winning, and any other value (a list, a scalar,
-``null``) replaces the base's whole. A variant cannot delete a key of its base, so a base
-holds only what all its variants share. What a run saves (``config.yaml``) is the resolved
-config, with no ``base``: it loads on its own.
+``null``) replaces the base's whole. ``base: [<file>, <file>, ...]`` starts from several,
+each later one merged over the earlier ones (each over its own bases), the variant over
+them all: a variant and an overlay (``configs/rl/overlays/``: a switch that several
+variants share, such as the four-task kitchen) without a copy of either. A variant cannot
+delete a key of its base, so a base holds only what all its variants share. What a run
+saves (``config.yaml``) is the resolved config, with no ``base``: it loads on its own.
+
+A run needs ``--config`` (a bare ``rl`` is refused with an error naming
+``--config configs/rl/<variant>.yaml``), and its config a ``variant`` (no default). Why
+not defaults equal to the base files instead: the shipped settings then live in one place,
+the YAML files (``configs/rl/base/`` and each variant), where a sweep, a fingerprint and
+a reader find them; a second copy in the dataclasses would drift again, and could not
+equal both bases anyway (PPO's and SAC's differ in envs, policy and threads). The
+dataclasses below type the settings; their defaults fill only what a file leaves unset,
+and are no variant: a bare run on them would train a DreamerKitchen-v0 agent under
+ppo_state's name, into ppo_state's runs/ directory.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -29,6 +43,12 @@ from src.utils.yaml_files import load_yaml_naming_the_file
 
 DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
 BASE_KEY = "base"
+CONFIG_OPTION = "--config"
+NO_CONFIG_ERROR = (
+    "no --config: name the variant to train, --config configs/rl/<variant>.yaml (e.g. "
+    "configs/rl/ppo_state.yaml), or a run's saved config.yaml; a variant's settings are "
+    "in its file and its bases (configs/rl/base/), not in built-in defaults"
+)
 # The paper's multitask set; select it with
 # --env.tasks "[microwave, kettle, bottom burner, light switch]"
 PAPER_TASKS = ("microwave", "kettle", "bottom burner", "light switch")
@@ -149,7 +169,9 @@ class EvalConfig:
 
 @dataclass
 class ExperimentConfig:
-    variant: str = "ppo_state"
+    # The run's name (runs/<variant>/seed<k>/), from its config file: never a default,
+    # which would give a run of any settings the directory of a shipped variant.
+    variant: str | None = None
     algo: Literal["ppo", "sac"] = "ppo"
     env: EnvConfig = field(default_factory=EnvConfig)
     policy: PolicyConfig = field(default_factory=PolicyConfig)
@@ -200,12 +222,14 @@ def merge_configs(base: dict[str, Any], variant: dict[str, Any]) -> dict[str, An
 def load_composed_config(
     path: str | Path, parser: ArgumentParser, _chain: tuple[Path, ...] = ()
 ) -> dict[str, Any]:
-    """The values of the config file ``path`` over those of its ``base`` chain.
+    """The values of the config file ``path`` over those of its bases: ``base`` names one
+    file or a list of them, each resolved through its own bases, later ones merged over
+    earlier ones.
 
     Each file's own keys are checked against ``parser`` on their own, so a misspelt key
     is reported with the file that holds it; a missing base, a base that is not a file
-    name, a cycle of bases, and a file with a base but no ``variant`` of its own raise
-    ``ValueError`` naming the file.
+    name (or a list of them), a cycle of bases, and a file with a base but no
+    ``variant`` of its own raise ``ValueError`` naming the file.
     """
     path = Path(path)
     resolved = path.resolve()
@@ -231,13 +255,27 @@ def load_composed_config(
         raise ValueError(f"{path}: {error}") from error
     if base is None:
         return values
-    if not isinstance(base, str) or not base:
-        raise ValueError(f"{path}: {BASE_KEY} must be a config file name, got {base!r}")
+    bases = base_names(base, path)
     if not _chain and "variant" not in values:
         # Else it would take its base's variant, and so its runs' directory.
         raise ValueError(f"{path}: a config that names a {BASE_KEY} must name its own variant")
-    base_values = load_composed_config(path.parent / base, parser, (*_chain, resolved))
-    return merge_configs(base_values, values)
+    composed: dict[str, Any] = {}
+    for name in bases:
+        base_values = load_composed_config(path.parent / name, parser, (*_chain, resolved))
+        composed = merge_configs(composed, base_values)
+    return merge_configs(composed, values)
+
+
+def base_names(base: Any, path: str | Path) -> list[str]:
+    """The files that the ``base`` value of the config file ``path`` names, in the order
+    they merge (each over the ones before it); ``ValueError`` naming ``path`` for a value
+    that is neither a file name nor a non-empty list of them."""
+    names = base if isinstance(base, list) else [base]
+    if not names or not all(isinstance(name, str) and name for name in names):
+        raise ValueError(
+            f"{path}: {BASE_KEY} must be a config file name or a list of them, got {base!r}"
+        )
+    return names
 
 
 class ComposedConfigFile(ActionConfigFile):
@@ -266,7 +304,12 @@ def build_parser() -> ArgumentParser:
 
 
 def parse_config(argv: list[str] | None) -> tuple[ExperimentConfig, str]:
-    """The validated config and its YAML dump; raises ``ValueError`` naming a bad key."""
+    """The validated config and its YAML dump; raises ``ValueError`` naming a bad key,
+    or naming ``--config`` when ``argv`` gives none (``--help`` excepted)."""
+    options = sys.argv[1:] if argv is None else argv
+    named = any(arg == CONFIG_OPTION or arg.startswith(f"{CONFIG_OPTION}=") for arg in options)
+    if not named and not any(arg in ("-h", "--help") for arg in options):
+        raise ValueError(NO_CONFIG_ERROR)
     parser = build_parser()
     try:
         namespace = parser.parse_args(argv)
@@ -306,6 +349,11 @@ def valid_sac_ent_coef(value: str | float) -> bool:
 
 def validate(config: ExperimentConfig) -> None:
     """Checks that types alone cannot express; each error names its key."""
+    if not config.variant:
+        raise ValueError(
+            "variant: the config names no variant, the name of its runs (runs/<variant>/); "
+            "set variant: <name> in its file"
+        )
     env = config.env
     try:
         validate_tasks(env.tasks)
@@ -409,9 +457,3 @@ def validate_env_kwargs(env_id: str, kwargs: dict[str, Any]) -> None:
             parser.parse_object({key: value})
         except Exception as error:  # jsonargparse's ArgumentError, with its own wording
             raise ValueError(f"env.kwargs.{key} for {cls.__name__}: {error}") from error
-    if env_id == DREAMER_KITCHEN_ID:
-        from src.envs.dreamer_kitchen import GOAL_SOURCES, REWARD_TYPES
-
-        for key, allowed in (("goal_source", GOAL_SOURCES), ("reward_type", REWARD_TYPES)):
-            if key in kwargs and kwargs[key] not in allowed:
-                raise ValueError(f"env.kwargs.{key} must be one of {allowed}, got {kwargs[key]!r}")

@@ -29,10 +29,10 @@ from jsonargparse import ArgumentParser
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
-from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
 from src.rl.config import DREAMER_KITCHEN_ID, ExperimentConfig, parse_config
+from src.rl.factories import EVAL_SEED_OFFSET, build_model, make_env
 from src.rl.playback import play_episodes
-from src.rl.train import EVAL_SEED_OFFSET, build_model, make_env
+from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
 from src.utils.shipped import shipped_file

@@ -30,7 +30,7 @@ from typing import Any
 
 import yaml
 
-from src.rl.config import BASE_KEY, merge_configs
+from src.rl.config import BASE_KEY, base_names, merge_configs
 from src.rl.records.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_source
 
 ENTRY = "src/rl/train.py"
@@ -249,28 +249,39 @@ def _set_dotted(config: dict, key: str, value: Any) -> None:
 
 def variant_config(git: Git, commit: str, path: str, overrides: dict[str, Any]) -> dict | None:
     """The variant's YAML at ``commit`` as parsed, over its ``base`` chain at the same
-    commit (src/rl/config.py), the overrides applied, less the keys that decide no
-    learning (as a run's fingerprint leaves them out); None when a file is not there."""
-    config: dict = {}
-    seen: set[str] = set()
-    while path not in seen:
-        seen.add(path)
-        blob = git.blob_id(commit, path)
-        if blob is None:
-            return None
-        values = yaml.safe_load(git.blob(blob)) or {}
-        base = values.pop(BASE_KEY, None)
-        config = merge_configs(values, config)
-        if base is None:
-            break
-        path = posixpath.normpath(posixpath.join(posixpath.dirname(path), base))
-    else:  # a cycle of bases: parse_config refuses it, so no run trained from it
+    commit (src/rl/config.py: a base is one file or a list, each over the ones before
+    it), the overrides applied, less the keys that decide no learning (as a run's
+    fingerprint leaves them out); None when a file is not there."""
+    config = _composed_at(git, commit, path, ())
+    if config is None:
         return None
     for key, value in overrides.items():
         _set_dotted(config, key, value)
     for key in CONFIG_NOT_LEARNING:
         config.pop(key, None)
     return config
+
+
+def _composed_at(git: Git, commit: str, path: str, chain: tuple[str, ...]) -> dict | None:
+    """The file ``path`` at ``commit`` over its bases; None for a missing file or a cycle
+    of bases (which parse_config refuses, so no run trained from it)."""
+    if path in chain:
+        return None
+    blob = git.blob_id(commit, path)
+    if blob is None:
+        return None
+    values = yaml.safe_load(git.blob(blob)) or {}
+    base = values.pop(BASE_KEY, None)
+    if base is None:
+        return values
+    merged: dict = {}
+    for name in base_names(base, path):
+        parent = posixpath.normpath(posixpath.join(posixpath.dirname(path), name))
+        composed = _composed_at(git, commit, parent, (*chain, path))
+        if composed is None:
+            return None
+        merged = merge_configs(merged, composed)
+    return merge_configs(merged, values)
 
 
 def model_blobs(git: Git, commit: str, config: dict | None) -> dict[str, str | None] | None:

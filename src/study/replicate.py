@@ -49,8 +49,6 @@ from typing import Any
 
 from jsonargparse import ArgumentError, ArgumentParser
 
-from src.rl.runs.checkpoints import load_latest_checkpoint
-from src.study.compare import ROLLOUT_SUCCESS, load_run, write_run_csv
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.rl.records.fingerprint import (
     FINGERPRINT_FILE,
@@ -59,9 +57,13 @@ from src.rl.records.fingerprint import (
     fingerprint_path,
     read_fingerprints,
 )
-from src.study.sweep import COMMITS, TRIAL_LOG, SweepConfig, VariantSpec, trial_options
-from src.study.sweep import parse as parse_sweep
 from src.rl.records.git import git_commit
+from src.rl.runs.checkpoints import load_latest_checkpoint
+from src.study.compare import ROLLOUT_SUCCESS, load_run, write_run_csv
+from src.study.sweep import parse as parse_sweep
+from src.study.sweep import trial_options
+from src.study.sweep_config import COMMITS, SweepConfig, VariantSpec
+from src.study.trials import TRIAL_LOG
 from src.utils.report import emit_report
 
 REPO = SOURCE_ROOT.parent

@@ -6,8 +6,8 @@ base: common.yaml
 algo: ppo
 env:
   # Both cores: the kitchen and its renderer step in 2 worker processes while this
-  # process learns; bench train measured 1.12x (ppo_state) and 1.45x (ppo_image) the env
-  # steps/s of 1 env in 1 process.
+  # process learns, faster for every variant than 1 env in 1 process (bench train:
+  # docs/performance.md, "Training speed").
   n_envs: 2
   vec_env: subproc
   normalize: true

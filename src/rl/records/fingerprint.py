@@ -26,14 +26,20 @@ Every ``rl`` run writes ``fingerprint.json`` into its run directory when trainin
   rehashes a recorded file list (the sweep's) sees it.
 - ``versions``: Python and the libraries that compute the learning (:data:`PACKAGES`).
 - ``precision``: the subgoal model's precision and SAC's/PPO's first layers' dtype as
-  resolved ("auto" chosen on this machine), and whether the CPU multiplies bfloat16
-  natively (what "auto" chooses by, src/utils/precision.py).
+  resolved ("auto" chosen on this machine), whether the CPU multiplies bfloat16
+  natively (what "auto" chooses by, src/utils/precision.py), and the **CPU kind**: the
+  CPU's vendor and the instruction-set features that pick the float kernels
+  (``cpu_vendor``, ``cpu_features``: src/utils/cpu.py). The same seed and code train
+  another run on another kind (docs/design.md, "CPUs differ"), so a kind is part of
+  what decided a run. Fingerprints recorded before 2026-12-24 lack these two keys:
+  their CPU kind is unknown (:func:`cpu_kind_of`).
 
-Beside the hash, each start of the run records its step, its commit and whether it was
-**dirty**: git had uncommitted changes in a file the run read (a source file above, or
-the subgoal model when it lies in the checkout), so the commit alone would not give the
-run's code back. A resume that runs with another fingerprint adds it: the run then has
-two, and ``compare`` marks it.
+Beside the hash, each start of the run records its step, its commit, whether it was
+**dirty** (git had uncommitted changes in a file the run read: a source file above, or
+the subgoal model when it lies in the checkout, so the commit alone would not give the
+run's code back), the CPU's model name, and when it started (UTC), which tells two
+attempts of one seed apart (:mod:`src.study.attempts`). A resume that runs with another
+fingerprint adds it: the run then has two, and ``compare`` marks it.
 """
 
 from __future__ import annotations
@@ -48,15 +54,17 @@ import platform
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import src
 from src.rl.config import _RESERVED_ENV_KWARGS, DREAMER_KITCHEN_ID, ExperimentConfig, env_class
 from src.rl.evaluations import EVALUATIONS_CSV
+from src.rl.records.git import git_commit, uncommitted_files
+from src.utils.cpu import describe_kind, read_cpu_kind
 from src.utils.io import atomic_path
 from src.utils.precision import bfloat16_is_native
-from src.rl.records.git import git_commit, uncommitted_files
 
 FINGERPRINT_FILE = "fingerprint.json"
 # Beside a committed per-run CSV seed<k>.csv: seed<k>.fingerprint.json.
@@ -191,7 +199,7 @@ def model_files(config: ExperimentConfig) -> list[Path]:
     kwargs = config.env.kwargs
     if config.env.id != DREAMER_KITCHEN_ID or _env_kwargs(config)["goal_source"] != "diffusion":
         return []
-    from src.envs.dreamer_kitchen import subgoal_checkpoint_path
+    from src.envs.frame_models import subgoal_checkpoint_path
 
     path = subgoal_checkpoint_path(kwargs.get("checkpoint") or None)
     return [path, path.with_suffix(".json")] if path.suffix == ".safetensors" else [path]
@@ -237,8 +245,25 @@ def fingerprint_parts(
             "imagination": imagination_precision(config),
             "first_layer_dtype": first_layer_dtype,
             "cpu_bfloat16_native": bfloat16_is_native("cpu"),
+            **cpu_kind_part(),
         },
     }
+
+
+def cpu_kind_part() -> dict[str, Any]:
+    """This machine's CPU kind as the ``precision`` part holds it."""
+    kind = read_cpu_kind()
+    features = list(kind.features) if kind.features is not None else None
+    return {"cpu_vendor": kind.vendor, "cpu_features": features}
+
+
+def cpu_kind_of(parts: Mapping[str, Any]) -> str | None:
+    """The CPU kind a fingerprint's parts record (``AuthenticAMD avx2``), None for a
+    fingerprint from before kinds were recorded or one whose features were unreadable."""
+    precision = parts.get("precision") or {}
+    if precision.get("cpu_features") is None:
+        return None
+    return describe_kind(precision.get("cpu_vendor") or "unknown", precision["cpu_features"])
 
 
 def flatten(value: Any, prefix: str = "") -> dict[str, Any]:
@@ -287,7 +312,8 @@ def differing_parts(recorded: Mapping[str, Any], current: Mapping[str, Any]) -> 
             changes += [
                 f"{path} {_change(old, new, path)}"
                 for path in sorted(set(old) | set(new))
-                if old.get(path) != new.get(path) and path not in moved
+                if old.get(path) != new.get(path)
+                and path not in moved
                 and path not in moved.values()
             ]
         else:
@@ -315,6 +341,23 @@ class RunFingerprints:
     @property
     def dirty(self) -> bool:
         return any(start["dirty"] for start in self.starts)
+
+    @property
+    def cpu_kinds(self) -> list[str | None]:
+        """The distinct CPU kinds of the run's kept starts, in order (None: unknown)."""
+        return list(dict.fromkeys(cpu_kind_of(self.parts[h]) for h in self.hashes))
+
+    def describe_cpu(self) -> str:
+        """``AuthenticAMD avx2 (AMD EPYC)``: each kept start's CPU kind and model name,
+        in order, the same once; ``unknown`` for a start from before kinds were kept."""
+        words = []
+        for start in self.starts:
+            kind = cpu_kind_of(self.parts[start["fingerprint"]])
+            model = start.get("cpu_model")
+            word = "unknown" if kind is None else kind + f" ({model})" * bool(model)
+            if not words or words[-1] != word:
+                words.append(word)
+        return " then ".join(words)
 
     def describe(self) -> str:
         """``ab12… then cd34… from step 8192``, each marked ``(dirty)`` where it was."""
@@ -389,6 +432,10 @@ def record_run_fingerprint(
         "dirty": uncommitted is None or bool(uncommitted),
         "uncommitted": uncommitted,
         "commit": git_commit(checkout),
+        # Where and when, beside the kind in the parts: the model name the kind leaves
+        # out, and the time that makes each attempt's first start its own.
+        "cpu_model": read_cpu_kind().model,
+        "started_at": datetime.now(timezone.utc).isoformat(timespec="microseconds"),
     }
     path = run_dir / FINGERPRINT_FILE
     data = {"starts": [], "fingerprints": {}}
@@ -424,11 +471,20 @@ def _write(path: Path, data: Mapping[str, Any]) -> None:
         tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
-def write_fingerprints(recorded: RunFingerprints, path: Path) -> None:
-    """``recorded`` (its kept starts and their parts) as a fingerprint file at ``path``:
-    beside a committed per-run CSV, so the results keep what their runs ran."""
+def fingerprints_text(recorded: RunFingerprints) -> str:
+    """``recorded`` (its kept starts and their parts) as a fingerprint file's text."""
     parts = {fingerprint: recorded.parts[fingerprint] for fingerprint in recorded.hashes}
-    _write(path, {"starts": recorded.starts, "fingerprints": parts})
+    return (
+        json.dumps({"starts": recorded.starts, "fingerprints": parts}, indent=1, sort_keys=True)
+        + "\n"
+    )
+
+
+def write_fingerprints(recorded: RunFingerprints, path: Path) -> None:
+    """``recorded`` as a fingerprint file at ``path``: beside a committed per-run CSV, so
+    the results keep what their runs ran."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(fingerprints_text(recorded))
 
 
 def describe_variant(recorded: list[RunFingerprints | None]) -> tuple[str, str]:
@@ -447,3 +503,51 @@ def describe_variant(recorded: list[RunFingerprints | None]) -> tuple[str, str]:
     if missing:
         return "unknown", f"unknown: {of}, the others {hashes[0]}{dirty}"
     return "one", hashes[0] + dirty
+
+
+def describe_cpu_kinds(recorded: list[RunFingerprints | None]) -> tuple[str, str]:
+    """Whether a variant's runs ran on one CPU kind: ("one", the kind), ("mixed", each
+    kind with the number of runs that trained on it) where two or more are recorded,
+    else ("unknown", how many runs record none: no fingerprint, or one from before
+    kinds were recorded). As :func:`describe_variant`, never "one" unless every run
+    records that same kind."""
+    counts: dict[str, int] = {}
+    missing = 0
+    for run in recorded:
+        kinds = run.cpu_kinds if run is not None else [None]
+        missing += None in kinds
+        for kind in kinds:
+            if kind is not None:
+                counts[kind] = counts.get(kind, 0) + 1
+    of = f"{missing} of {len(recorded)} runs record none"
+    if len(counts) > 1:
+        listed = ", ".join(f"{kind} ({count} runs)" for kind, count in counts.items())
+        return "mixed", f"MIXED: {listed}" + f"; {of}" * bool(missing)
+    # Fingerprints from before kinds were kept still say whether the CPU had bfloat16
+    # units: runs that differ in that ran on two kinds, whatever else is unknown.
+    units = _bfloat16_units(recorded)
+    if len(units) > 1:
+        listed = ", ".join(f"{word} ({count} runs)" for word, count in units.items())
+        return "mixed", f"MIXED: {listed}; the kinds themselves not recorded"
+    if missing == len(recorded) or not counts:
+        return "unknown", f"unknown: {of}"
+    (kind,) = counts
+    if missing:
+        return "unknown", f"unknown: {of}, the others {kind}"
+    return "one", kind
+
+
+def _bfloat16_units(recorded: list[RunFingerprints | None]) -> dict[str, int]:
+    """How many runs trained on a CPU with bfloat16 units and how many without, by
+    ``precision.cpu_bfloat16_native`` (which every fingerprint records); a run whose
+    starts differ in it counts under each."""
+    counts: dict[str, int] = {}
+    for run in recorded:
+        if run is None:
+            continue
+        precisions = [run.parts[h].get("precision") or {} for h in run.hashes]
+        native = {precision.get("cpu_bfloat16_native") for precision in precisions}
+        for value in native - {None}:
+            word = "bfloat16 units" if value else "no bfloat16 units"
+            counts[word] = counts.get(word, 0) + 1
+    return counts

@@ -38,12 +38,8 @@ from stable_baselines3.common.vec_env import (
     VecTransposeImage,
 )
 
-from src.envs.env_state import (
-    check_saved_layers,
-    generator_state,
-    layer_stack,
-    restored_generator,
-)
+from src.envs.env_state import check_saved_layers, layer_stack
+from src.envs.kitchen_state import generator_state, restored_generator
 from src.envs.wrappers import BatchedImagination, VecFlattenGoalObservation
 
 STATELESS_VEC_WRAPPERS = (VecFlattenGoalObservation, VecTransposeImage)

@@ -1,0 +1,137 @@
+"""``python -m src.cli export_encoder``: a frame encoder as ``.safetensors`` + ``.json``.
+
+Two sources, one output:
+
+- ``--checkpoint RUN/last.ckpt``: a ``fit`` checkpoint of a trained encoder (autoencoder,
+  β-VAE, time-contrastive); its EMA encoder is written, the decoder left behind. The
+  checkpoint is read weights-only (``torch.load(weights_only=True)``), so a file that
+  would run code on load is refused, not run.
+- ``--config configs/encoder/unet_pooled.yaml``: a preset whose encoder has nothing to
+  train (the frozen subgoal UNet, pooled): LightningCLI builds the module from the preset
+  (any ``--model.*`` option after it applies too) and its network is written as it is.
+
+``--out`` defaults to ``checkpoints/encoder_<kind>.safetensors``. Both files are written
+atomically (:func:`src.utils.io.atomic_path`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from src.diffusion.predictor import DATA_CONFIG_KEYS
+from src.encoder.encoder import (
+    CHECKPOINT_KEY,
+    ENCODER_FORMAT,
+    FrameEncoderModel,
+    file_sha256,
+)
+from src.encoder.nets import build_encoder_net
+
+EMA_ENCODER_PREFIX = "ema.module.encoder."
+
+
+def _read_checkpoint(path: Path) -> Mapping[str, Any]:
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        raise ValueError(
+            f"{path} is not a frame-encoder checkpoint: torch.load cannot read it as weights "
+            "only, so it is damaged or holds pickled code (FrameEncoder's never do)"
+        ) from error
+    except (RuntimeError, EOFError) as error:
+        raise ValueError(
+            f"{path} is not a frame-encoder checkpoint: torch.load cannot read it, so it is "
+            f"truncated or damaged ({str(error).split('. ')[0] or type(error).__name__})"
+        ) from error
+    if not isinstance(checkpoint, Mapping) or CHECKPOINT_KEY not in checkpoint:
+        raise ValueError(
+            f"{path} is not a frame-encoder checkpoint: it has no {CHECKPOINT_KEY!r} entry "
+            "(FrameEncoder writes one; a subgoal model's .ckpt goes to `export`)"
+        )
+    return checkpoint
+
+
+def model_from_checkpoint(path: str | Path) -> FrameEncoderModel:
+    """The EMA encoder of a FrameEncoder ``fit`` checkpoint, with its training data."""
+    path = Path(path)
+    checkpoint = _read_checkpoint(path)
+    meta = dict(checkpoint[CHECKPOINT_KEY])
+    if meta.get("format") != ENCODER_FORMAT:
+        raise ValueError(
+            f"{path}: frame-encoder checkpoint of format {meta.get('format')!r}, this code "
+            f"reads {ENCODER_FORMAT!r}"
+        )
+    state_dict = {
+        key[len(EMA_ENCODER_PREFIX) :]: value
+        for key, value in checkpoint["state_dict"].items()
+        if key.startswith(EMA_ENCODER_PREFIX)
+    }
+    net = build_encoder_net(meta["net"])
+    net.load_state_dict(state_dict)
+    data = checkpoint.get("datamodule_hyper_parameters") or {}
+    meta["data"] = {key: data[key] for key in DATA_CONFIG_KEYS if key in data}
+    meta["source"] = {
+        **meta.get("source", {}),
+        "checkpoint": str(path),
+        "checkpoint_sha256": file_sha256(path),
+        "global_step": checkpoint.get("global_step"),
+        "epoch": checkpoint.get("epoch"),
+    }
+    return FrameEncoderModel(net, meta)
+
+
+def model_from_preset(argv: list[str]) -> FrameEncoderModel:
+    """The encoder a preset configures (LightningCLI's arguments, no subcommand), built
+    and not trained: for the objective that has nothing to train."""
+    from src.encoder.cli import make_cli
+
+    cli = make_cli([*argv, "--trainer.logger", "false"], run=False)
+    if cli.model.hparams.objective != "unet_pooled":
+        raise ValueError(
+            f"objective {cli.model.hparams.objective!r} is trained: fit it (python -m src.cli "
+            "fit --config <preset>), then export its checkpoint with --checkpoint"
+        )
+    data = dict(cli.datamodule.hparams) if cli.datamodule is not None else {}
+    return cli.model.to_model(data)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m src.cli export_encoder", description=__doc__.split("\n\n")[0]
+    )
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", type=Path, help="a FrameEncoder .ckpt from `fit`")
+    source.add_argument(
+        "--config",
+        action="append",
+        help="a preset with nothing to train (configs/encoder/unet_pooled.yaml); repeatable, "
+        "and LightningCLI --model.* / --data.* options may follow",
+    )
+    parser.add_argument("--out", type=Path, help="default: checkpoints/encoder_<kind>.safetensors")
+    args, rest = parser.parse_known_args(argv)
+    if args.checkpoint is not None:
+        if rest:
+            parser.error(f"unrecognized arguments with --checkpoint: {' '.join(rest)}")
+        model = model_from_checkpoint(args.checkpoint)
+    else:
+        model = model_from_preset([item for c in args.config for item in ("--config", c)] + rest)
+    out = args.out or Path("checkpoints") / f"encoder_{model.kind}.safetensors"
+    path = model.save(out)
+    size_mb = path.stat().st_size / 1e6
+    print(
+        f"{path} ({size_mb:.2f} MB, {model.kind}, d = {model.latent_dim}, "
+        f"{model.image_size} px) and {path.with_suffix('.json').name}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

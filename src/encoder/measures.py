@@ -1,0 +1,135 @@
+"""What a frame encoder is scored by, apart from the frames it is scored on: how often an
+action is preferred, rank correlation, a linear probe's R², PCA of the pixels (the
+linear baseline a learned z of the same size must beat), and the ranking target with the
+choice between candidates that follows from it (``bench encoder``)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from scipy.stats import spearmanr
+
+from src.encoder.encoder import PREFERENCE_ORDER
+
+# The goals the ranking measures distance to: the true I_{t+k}, and the dream Î.
+GOALS = ("true", "dream")
+# The ranking target: the expert's action above standing still in this share of the
+# states where the expert moves.
+STILL_TARGET = 0.9
+
+
+def preferred(better: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Per element, 1 where ``better``'s distance is below ``other``'s, ½ where they tie,
+    0 else (broadcasting)."""
+    better, other = np.asarray(better), np.asarray(other)
+    return (better < other) + 0.5 * (better == other)
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float:
+    """Spearman's ρ of two sequences (ties get their average rank), NaN where either is
+    constant (no ranking to correlate) or shorter than 2."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(
+            f"spearman needs two 1-D sequences of one length, got {x.shape}, {y.shape}"
+        )
+    if len(x) < 2 or np.ptp(x) == 0 or np.ptp(y) == 0:
+        return math.nan
+    return float(spearmanr(x, y).statistic)
+
+
+def linear_probe_r2(
+    train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray
+) -> np.ndarray:
+    """R² on (``test_x``, ``test_y``) of the least-squares affine map fitted on the training
+    pairs, per target column: 1 − SS_res / SS_tot. NaN for a column that does not vary
+    on the test set (no variance to explain)."""
+    train_x, test_x = np.asarray(train_x, np.float64), np.asarray(test_x, np.float64)
+    train_y, test_y = np.asarray(train_y, np.float64), np.asarray(test_y, np.float64)
+    if train_x.ndim != 2 or test_x.ndim != 2 or train_x.shape[1] != test_x.shape[1]:
+        raise ValueError(f"features must be (N, d) alike, got {train_x.shape}, {test_x.shape}")
+    if len(train_x) != len(train_y) or len(test_x) != len(test_y):
+        raise ValueError("each feature row needs one target row")
+    ones = np.ones((len(train_x), 1))
+    # lstsq's minimum-norm solution: well defined when features outnumber frames too.
+    weights, *_ = np.linalg.lstsq(np.hstack([train_x, ones]), train_y, rcond=None)
+    predicted = np.hstack([test_x, np.ones((len(test_x), 1))]) @ weights
+    residual = ((test_y - predicted) ** 2).sum(axis=0)
+    total = ((test_y - test_y.mean(axis=0)) ** 2).sum(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r2 = 1.0 - residual / total
+    return np.where(total > 1e-12 * len(test_y), r2, np.nan)
+
+
+class PixelPCA:
+    """The first ``components`` principal axes of flattened frames (float pixels in
+    [−1, 1]), fitted by :func:`torch.pca_lowrank` (randomized, seeded)."""
+
+    def __init__(self, frames: np.ndarray, components: int, seed: int = 0) -> None:
+        pixels = self.pixels(frames)
+        count = min(components, *pixels.shape)
+        if count < 1:
+            raise ValueError(
+                f"PCA needs components ≥ 1 and frames, got {components}, {pixels.shape}"
+            )
+        self.components = count
+        self.mean = pixels.mean(dim=0)
+        torch.manual_seed(seed)
+        # Oversampled by 10 axes and 4 power iterations: close to exact for the leading axes.
+        _, _, axes = torch.pca_lowrank(
+            pixels - self.mean, q=min(count + 10, *pixels.shape), center=False, niter=4
+        )
+        self.axes = axes[:, :count]
+
+    @staticmethod
+    def pixels(frames: np.ndarray) -> torch.Tensor:
+        """uint8 frames (N, H, W) → float (N, H·W) in [−1, 1]."""
+        frames = torch.from_numpy(np.ascontiguousarray(frames))
+        return frames.reshape(len(frames), -1).float() / 127.5 - 1.0
+
+    def transform(self, frames: np.ndarray) -> np.ndarray:
+        return ((self.pixels(frames) - self.mean) @ self.axes).numpy()
+
+
+def meets_target(ranking: Sequence[Mapping[str, Any]], name: str) -> bool:
+    """Above pixel distance's expert-above-random on both goals, and the expert above
+    standing still in ≥ 90 % of its moving states on both."""
+    by = {(row["scorer"], row["goal"]): row for row in ranking}
+    for goal in GOALS:
+        mine, pixel = by[name, goal], by["pixel", goal]
+        if not mine["above_random"] > pixel["above_random"]:
+            return False
+        if not mine["above_still"] >= STILL_TARGET:  # NaN (no moving state) fails
+            return False
+    return True
+
+
+def choose(summary_rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The candidate chosen from per-candidate rows (``scorer``, ``kind``,
+    ``meets_target``, ``rank_dream``; a ``pixel`` row is the baseline, never chosen): the
+    best ``rank_dream`` of those that meet the target, else the first in
+    :data:`PREFERENCE_ORDER`; with the rule that chose it."""
+    candidates = [row for row in summary_rows if row["scorer"] != "pixel"]
+    meeting = [row for row in candidates if row["meets_target"]]
+    if meeting:
+        best = max(meeting, key=lambda row: row["rank_dream"])
+        return {
+            "encoder": best["scorer"],
+            "kind": best["kind"],
+            "meets_target": True,
+            "reason": "meets the ranking target; of those that do, the best expert-above-"
+            "random toward the dream",
+        }
+    order = {kind: i for i, kind in enumerate(PREFERENCE_ORDER)}
+    first = min(candidates, key=lambda row: order.get(row["kind"], len(order)))
+    return {
+        "encoder": first["scorer"],
+        "kind": first["kind"],
+        "meets_target": False,
+        "reason": "no candidate meets the ranking target: chosen by the order stated before "
+        f"measuring ({', '.join(PREFERENCE_ORDER)}; docs/encoder.md)",
+    }

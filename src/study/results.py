@@ -1,0 +1,191 @@
+"""What a trial hands back and what the sweep writes: a run's results as text
+(:func:`run_results`, from wherever it trained), stored into ``<results_dir>/<study>/``
+(:func:`store_run_results`), and the study's comparison over its finished runs
+(:func:`write_results`), with every attempt of every seed listed
+(:mod:`src.study.attempts`)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from src.rl.records.commits import describe_run_starts, read_run_starts
+from src.rl.records.fingerprint import FINGERPRINT_FILE, fingerprint_path, read_fingerprints
+from src.rl.runs.checkpoints import load_latest_checkpoint
+from src.study.sweep_config import COMMITS, SweepConfig, Trial
+from src.utils.io import atomic_path
+
+
+def committed_run_csv(config: SweepConfig, variant: str, seed: int) -> Path:
+    """The per-run CSV that ``compare`` writes for a run, under the study's results."""
+    from src.study.compare import run_csv_path
+
+    return run_csv_path(Path(config.results_dir) / config.study, variant, f"seed{seed}")
+
+
+def run_results(run_dir: Path) -> dict[str, Any]:
+    """What a finished run hands to the driver, small and as text: its per-run CSV as
+    ``compare`` writes it (its evaluations, and its training-rollout success from its
+    TensorBoard events), its fingerprints (None for a run from before them) and its
+    ``fingerprint.json`` as it is (every start, which names its attempt), the line of
+    ``commit.txt`` for it, and the step of its last checkpoint. Read where the run
+    trained, so the driver needs no filesystem in common with the trial's host."""
+    from src.study.compare import find_runs, load_run, write_run_csv
+
+    ((variant, name, source),) = find_runs([run_dir])
+    run = load_run(variant, name, source)
+    if run is None:
+        raise ValueError(f"{run_dir} holds no evaluations")
+    run.fingerprints = read_fingerprints(fingerprint_path(source))
+    with tempfile.TemporaryDirectory() as directory:
+        csv_path = Path(directory) / f"{name}.csv"
+        write_run_csv(run, csv_path)
+        fingerprints = fingerprint_path(csv_path)
+        handed = {
+            "csv": csv_path.read_text(),
+            "fingerprints": fingerprints.read_text() if fingerprints.is_file() else None,
+        }
+    # The run's fingerprint.json as it is, every start: its first names the attempt.
+    recorded = run_dir / FINGERPRINT_FILE
+    handed["raw_fingerprints"] = json.loads(recorded.read_text()) if recorded.is_file() else None
+    starts = read_run_starts(run_dir)
+    # None recorded: a run from before runs recorded their code.
+    handed["commit"] = describe_run_starts(starts) or "unknown (the run did not record it)"
+    checkpoint = load_latest_checkpoint(run_dir)
+    handed["step"] = checkpoint["step"] if checkpoint else 0
+    return handed
+
+
+def store_run_results(config: SweepConfig, trial: Trial, handed: dict[str, Any]) -> None:
+    """Write a run's handed-back results (:func:`run_results`) into the study's results,
+    where ``compare`` and a later sweep read them: its line of ``commit.txt`` first, then
+    its fingerprints, then its per-run CSV, so a sweep killed between these writes never
+    leaves a result without its commit, and a CSV that shows the run finished (what
+    :func:`src.study.sweep.plan` skips) is the last thing written. Its attempt is kept
+    first (:mod:`src.study.attempts`): on a cluster the only snapshot of a run that
+    trained on another host's disk."""
+    from src.study.attempts import attempts_directory, record_attempt, rows_of_csv_text
+
+    if handed.get("raw_fingerprints"):
+        directory = attempts_directory(config, trial.variant, trial.seed)
+        record_attempt(directory, rows_of_csv_text(handed["csv"]), handed["raw_fingerprints"])
+    path = committed_run_csv(config, trial.variant, trial.seed)
+    commits_path = path.parents[2] / COMMITS
+    commits = _read_commits(commits_path)
+    commits[f"{trial.variant}/seed{trial.seed}"] = handed["commit"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(commits_path) as tmp:
+        tmp.write_text("".join(f"{name} {commits[name]}\n" for name in sorted(commits)))
+    fingerprints = fingerprint_path(path)
+    if handed["fingerprints"] is None:
+        fingerprints.unlink(missing_ok=True)
+    else:
+        with atomic_path(fingerprints) as tmp:
+            tmp.write_text(handed["fingerprints"])
+    with atomic_path(path, suffix=".csv") as tmp:
+        tmp.write_text(handed["csv"])
+    trial.source, trial.step = path, handed["step"]
+
+
+def held_back(trials: list[Trial], total_timesteps: int) -> list[Trial]:
+    """The finished trials left out of the comparison: those of a stage's seed (a rank,
+    the n-th seed of each variant of the stage) that not every variant has finished.
+    So the variants are compared over the same seeds while a study runs, and a variant
+    whose trials ran first (a cheap baseline) does not enter with more seeds."""
+    unfinished = {(trial.stage, trial.rank) for trial in trials if trial.step < total_timesteps}
+    return [
+        trial
+        for trial in trials
+        if trial.step >= total_timesteps and (trial.stage, trial.rank) in unfinished
+    ]
+
+
+def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> list[Path]:
+    """``compare`` over the finished trials' per-run CSVs into ``<results_dir>/<study>/``,
+    beside the sweep config and the commits each run was trained from (``commit.txt``:
+    one line per run, each start of a resumed run in turn; a run committed as a CSV
+    keeps its line). A run that finished in this host's ``output_root`` before the sweep
+    looked is first stored as its trial would hand it back. The runs of a seed that not
+    every variant of its stage has finished are stored but held back from the tables
+    (:func:`held_back`); while every finished run is held back, no comparison is
+    written and a note says so. A run counted from its kept attempt (its machine lost
+    before it handed its results back) is stored from the attempt's files. Under the
+    study's ``verdict`` rule the headline comparison prints each variant's verdict;
+    ``summary.md`` ends with every attempt of every seed. Raises ValueError when no
+    trial has finished."""
+    from src.study.attempts import ATTEMPT_CSV, attempts_table, handed_from_attempt, read_attempts
+    from src.study.compare import RATE_METRICS, compare
+
+    finished = [trial for trial in trials if trial.step >= config.total_timesteps]
+    if not finished:
+        raise ValueError("no finished runs to compare")
+    out = Path(config.results_dir) / config.study
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out / "sweep.yaml") as tmp:
+        tmp.write_text(sweep_yaml)
+    for trial in finished:
+        committed = committed_run_csv(config, trial.variant, trial.seed)
+        if trial.source == committed:
+            continue
+        if trial.source is not None and ATTEMPT_CSV.fullmatch(trial.source.name):
+            (attempt,) = [a for a in read_attempts(trial.source.parent) if a.csv == trial.source]
+            store_run_results(config, trial, handed_from_attempt(attempt))
+        else:
+            store_run_results(config, trial, run_results(trial.run_dir))
+    sources = [trial.source for trial in finished]
+    held = [
+        f"{trial.variant}/seed{trial.seed}" for trial in held_back(trials, config.total_timesteps)
+    ]
+    if len(held) == len(finished):
+        print(
+            "note: no comparison yet: no seed is finished by every variant of its stage "
+            f"(finished: {', '.join(held)})",
+            file=sys.stderr,
+        )
+        return [out / "sweep.yaml", out / COMMITS]
+    # None: compare's default for a success rate.
+    rate_threshold = config.threshold if config.metric in RATE_METRICS else None
+    with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
+        written = compare(
+            sources,
+            out,
+            config.threshold,
+            config.baseline,
+            config.bootstrap_reps,
+            metric=config.metric,
+            held_back=held,
+            rule=config.verdict,
+            appendix=attempts_table(config, trials),
+        )
+        # The same runs by the other measures (the training rollouts' success, sampled
+        # actions; the evaluations' success under a headline sparse return), each in a
+        # folder of its own; the per-run CSVs above carry their columns already.
+        for metric in RATE_METRICS:
+            if metric == config.metric:
+                continue
+            try:
+                written += compare(
+                    sources,
+                    out / metric,
+                    rate_threshold,
+                    config.baseline,
+                    config.bootstrap_reps,
+                    metric=metric,
+                    write_runs=False,
+                    held_back=held,
+                )
+            except ValueError as error:
+                print(f"note: no {metric} comparison: {error}", file=sys.stderr)
+    return [*written, out / "sweep.yaml", out / COMMITS]
+
+
+def _read_commits(path: Path) -> dict[str, str]:
+    if not path.is_file():
+        return {}
+    lines = (line.split(" ", 1) for line in path.read_text().splitlines() if " " in line)
+    return {name: commit for name, commit in lines}

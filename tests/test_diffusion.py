@@ -568,7 +568,7 @@ def test_bf16_predictor_is_deterministic_and_close_to_fp32(tiny_run):
 def test_auto_precision_is_bf16_only_on_a_cpu_with_bfloat16_units(
     tiny_run, monkeypatch, native, chosen
 ):
-    # Emulated bfloat16 made a dream 64x slower than float32 on an AVX2 CPU.
+    # Emulated bfloat16 is far slower than float32 (docs/performance.md, "Precision").
     path = tiny_run / "runs" / "diffusion" / "tiny" / "checkpoints" / "last.ckpt"
     monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: native)
     monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: False)

@@ -122,7 +122,8 @@ def test_no_import_cycle_among_modules():
 def test_learning_code_never_imports_what_the_fingerprint_leaves_out():
     """Else a change to a study or a benchmark could change a run without changing its
     fingerprint. Recording (``src/rl/records/``) is imported by training to write the
-    records, which training never reads back."""
+    records, which training never reads back; the printed tables (``report.py``) by the
+    commands that print them."""
     leaks = []
     for module, path in MODULES.items():
         here = _relative(module)
@@ -130,7 +131,8 @@ def test_learning_code_never_imports_what_the_fingerprint_leaves_out():
             continue
         for imported in _imports(path, top_level_only=False):
             there = _relative(imported)
-            if not is_learning_source(there) and not there.startswith("src/rl/records/"):
+            allowed = there.startswith("src/rl/records/") or there == "src/utils/report.py"
+            if not is_learning_source(there) and not allowed:
                 leaks.append(f"{here} imports {there}")
     assert leaks == []
 
@@ -145,6 +147,8 @@ def test_learning_code_never_imports_what_the_fingerprint_leaves_out():
         ("src/study/sweep.py", False),
         ("src/bench/train.py", False),
         ("src/rl/records/fingerprint.py", False),
+        ("src/utils/report.py", False),
+        ("src/utils/io.py", True),
         # Paths of runs recorded before the move are judged where the file lives now.
         ("src/rl/sweep.py", False),
         ("src/rl/bench_train.py", False),

@@ -528,9 +528,8 @@ def _stop_cluster(temp_dir: Path) -> None:
     shutil.rmtree(temp_dir, ignore_errors=True)
 
 
-# 76 s (pytest --durations) on this 2-core EPYC while another training job kept both
-# cores busy: the cluster's start and stop (9 s), and the two trials in turn (its one
-# dreamer_test unit holds one at a time), each driver 33-44 s.
+# The slowest sweep test: a cluster's start and stop, and the two trials in turn (its one
+# dreamer_test unit holds one at a time), each with a driver of its own.
 @pytest.mark.slow
 def test_a_sweep_on_a_real_ray_cluster_continues_after_its_driver_is_killed(tmp_path):
     ray = Path(sys.executable).with_name("ray")

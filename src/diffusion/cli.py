@@ -59,8 +59,8 @@ class SubgoalCLI(LightningCLI):
             rank_zero_warn(
                 f"--trainer.precision {precision} on a {device.type} without bfloat16 units "
                 "(AMX or AVX512-BF16 on a CPU): torch emulates bfloat16 there, far slower "
-                "than float32 (the shipped UNet's dream took 64x as long on an AVX2 CPU: "
-                "python -m src.cli bench precision); pass --trainer.precision 32-true"
+                "than float32 (python -m src.cli bench precision measures how much); pass "
+                "--trainer.precision 32-true"
             )
 
     def _before_run(self) -> None:

@@ -2,9 +2,9 @@
 
 A batch-1 dream on one CPU thread pays PyTorch's per-operator dispatch on every one of
 the UNet's few hundred small operators; ONNX Runtime runs the same graph with fused
-kernels and no Python between them. On the project's 2-core AMD EPYC (AVX2) one forward
-of the cheap 2×2-patch student takes 10.0 ms against eager PyTorch's 22.6, and the
-shipped 64 px network 41 ms against 64 (``bench subgoal_nets``; docs/subgoal_model.md).
+kernels and no Python between them, which makes a batch-1 forward markedly cheaper on
+the CPU (the measured ratios per network: ``bench subgoal_nets --runtime torch onnx``,
+docs/performance.md, "The cost of a dream").
 
 :class:`OnnxNet` traces a :class:`~src.diffusion.unet.ConditionalUNet` into ONNX in
 memory when it is built (about a second), checks the traced graph against the network

@@ -199,9 +199,9 @@ class SubgoalPredictor:
     ) -> SubgoalPredictor:
         """Load a ``.ckpt`` from training or a ``.safetensors`` export (config beside it).
 
-        ``precision="bf16"`` runs the network under bfloat16 autocast (≈1.5x faster on
-        CPUs with AMX, far slower on CPUs without bfloat16 units); ``"auto"`` chooses it
-        only where the device has them. The sampler's arithmetic stays in float32.
+        ``precision="bf16"`` runs the network under bfloat16 autocast (faster on CPUs
+        with bfloat16 units, far slower on CPUs without them: docs/performance.md,
+        "Precision"); ``"auto"`` chooses it only where the device has them. The sampler's arithmetic stays in float32.
         ``runtime="onnx"`` runs the network with ONNX Runtime (float32, CPU); ``"auto"``
         chooses it wherever it can run."""
         path = Path(path)

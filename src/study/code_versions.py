@@ -36,7 +36,6 @@ from src.rl.records.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_
 ENTRY = "src/rl/train.py"
 SHIPPED_MODEL = "checkpoints/subgoal_cpu.safetensors"
 DREAMER_ID = "DreamerKitchen-v0"
-DIRTY = " (with uncommitted changes)"
 MODULE_STRING = re.compile(r"src(\.\w+)+(:\w+)?")
 # Functions that only write and read a run's commits.txt, in callbacks.py before they
 # moved to src/rl/records/commits.py (a NOT_LEARNING module): not learning code either.

@@ -2,10 +2,8 @@
 instruction-set features that pick the kernels torch, oneDNN and ONNX Runtime run.
 
 Two machines of one **CPU kind** (same vendor, same features of :data:`ISA_FEATURES`)
-run the same kernels; across kinds the same seed and code can train another run: the
-four-task study's shaped seed 0 at one commit did 0.0 tasks per evaluation episode at
-32,768 steps on an AMD EPYC with AVX512-BF16, 0.9 on one with AVX2 only (docs/design.md,
-"CPUs differ"). The model name is recorded beside the kind, not in it: on a virtual
+run the same kernels; across kinds the same seed and code can train another run
+(measured: docs/design.md, "CPUs differ"). The model name is recorded beside the kind, not in it: on a virtual
 machine it is often generic ("AMD EPYC") and names no feature.
 
 Read from ``/proc/cpuinfo`` (Linux) without importing torch, so that ``compare`` can

@@ -2,12 +2,10 @@
 imagination (``SubgoalPredictor``) and of SAC's first layers (``policy.first_layer_dtype``)
 choose by.
 
-bfloat16 pays only where the hardware has it. On the Intel CPUs with AMX this project was
-first measured on, bfloat16 imagination was ≈ 1.5x faster than float32 and bfloat16 first layers
-made sac_her_dreamer's updates take 0.55 of the float32 time. On an AMD EPYC with AVX2
-only, where torch emulates bfloat16, one batch-1 DDIM-1 dream of the shipped model took
-64x as long as in float32 (55.5 against 3,550 ms) and a 256 x 8,260 x 256 product 7.3x
-(``python -m src.cli bench precision``; docs/performance.md, "Precision").
+bfloat16 pays only where the hardware has it: with bfloat16 matrix units it is faster
+than float32, and where torch emulates it (a CPU with AVX2 only) it is many times slower,
+for a dream and for SAC's first-layer product alike (the measurements, with the machines:
+``python -m src.cli bench precision``; docs/performance.md, "Precision").
 """
 
 from __future__ import annotations

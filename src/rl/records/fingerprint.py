@@ -80,11 +80,22 @@ CONFIG_NOT_LEARNING = (
     "resume",
     "progress_bar",
 )
-# What cannot change learning follows from the layout: the entry point that hands its
+# What cannot change learning follows from the layout: the entry points that hand their
 # arguments on, the studies over runs, the benchmarks, and this package, which records a
-# run without being read by it. Everything else under src/ that a run loads is learning
-# code; tests over the import graph keep the learning stages from importing these.
-NOT_LEARNING = ("src/cli.py", "src/quickstart.py", "src/study/", "src/bench/", "src/rl/records/")
+# run without being read by it. One module of the bottom stage joins them: the tables
+# and JSON lines that commands print for people (src/utils/report.py), which the studies
+# load in the process where they start an `rl` run (replicate's rerun), so counting it
+# would give that run another fingerprint than the same code run by `rl` itself.
+# Everything else under src/ that a run loads is learning code; tests over the import
+# graph keep the learning stages from importing these, report.py's printing aside.
+NOT_LEARNING = (
+    "src/cli.py",
+    "src/quickstart.py",
+    "src/study/",
+    "src/bench/",
+    "src/rl/records/",
+    "src/utils/report.py",
+)
 # Where the restructuring of 2026-12-23 moved files: runs recorded before it name the
 # old paths. A recorded file that moved is "code moved since", not a file that vanished,
 # and the code of commits before the move is judged by where each file now lives.

@@ -301,6 +301,11 @@ def test_linear_probe_r2_is_one_on_linear_data_and_low_on_noise():
     assert noise[0] < 0.3
     constant = linear_probe_r2(x_train, np.ones((60, 1)), x_test, np.ones((40, 1)))
     assert np.isnan(constant[0])  # nothing to explain
+    # A joint that only jitters (the sim's noise, 1e-4) has no motion to explain: NaN
+    # beside a minimum range, not an R² of minus millions.
+    jitter = 1e-4 * rng.normal(size=(40, 1))
+    assert linear_probe_r2(x_train, np.full((60, 1), 0.5), x_test, jitter)[0] < -1e3
+    assert np.isnan(linear_probe_r2(x_train, np.full((60, 1), 0.5), x_test, jitter, min_range=0.01)[0])
 
 
 def test_spearman_of_monotone_sequences_and_ties():
@@ -351,6 +356,8 @@ def test_bench_encoder_runs_in_a_tiny_form_and_its_json_parses(fitted, tiny_mode
     exports = [str(fitted["runs"][kind]["export"]) for kind in ("autoencoder", "time_contrastive")]
     argv = ["--encoders", *exports, "--subgoal_model", str(tiny_models[32])]
     argv += ["--runtime", "torch", "--precision", "32", "--random", "2", "--probe_frames", "20"]
+    # The tiny episodes barely move the objects: every joint's R² counts here.
+    argv += ["--probe_min_range", "0"]
     argv += ["--timing_repeats", "1", "--cache_dir", fitted["cache"]]
     assert bench_main(argv) == 0
     output = capsys.readouterr().out

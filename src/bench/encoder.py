@@ -136,6 +136,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--random", type=_positive, default=8, help="random actions a state")
     parser.add_argument("--moving_threshold", type=float, default=0.01, help="rad")
     parser.add_argument("--probe_frames", type=_positive, default=2000)
+    parser.add_argument(
+        "--probe_min_range",
+        type=float,
+        default=0.01,
+        help="rad or m: a joint that moves less over the held-out frames gets no R²",
+    )
     parser.add_argument("--timing_repeats", type=_positive, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache_dir", default=".cache/frame_pairs")
@@ -363,10 +369,15 @@ def probe_targets(observations: np.ndarray) -> np.ndarray:
 
 
 def probe_row(
-    name: str, d: int, train: tuple[np.ndarray, np.ndarray], test: tuple[np.ndarray, np.ndarray]
+    name: str,
+    d: int,
+    train: tuple[np.ndarray, np.ndarray],
+    test: tuple[np.ndarray, np.ndarray],
+    min_range: float,
 ) -> dict[str, Any]:
-    """R² per task object (the mean over its joints that vary on the held-out frames)."""
-    r2 = linear_probe_r2(*train, *test)
+    """R² per task object (the mean over its joints that move by more than ``min_range``
+    over the held-out frames; NaN for an object none of whose joints does)."""
+    r2 = linear_probe_r2(*train, *test, min_range=min_range)
     row: dict[str, Any] = {"features": name, "d": d}
     column = 0
     for target, index in PROBE_TARGETS.items():
@@ -384,6 +395,7 @@ def probe_rows(
     test_episodes: Sequence[Episode],
     count: int,
     seed: int,
+    min_range: float,
 ) -> list[dict[str, Any]]:
     train_frames = np.concatenate([e.frames for e in train_episodes])
     train_states = np.concatenate([e.observations for e in train_episodes])
@@ -394,12 +406,15 @@ def probe_rows(
     rows = []
     for name, model in encoders.items():
         train = (model.encode(train_frames), train_y)
-        rows.append(probe_row(name, model.latent_dim, train, (model.encode(test_frames), test_y)))
+        test = (model.encode(test_frames), test_y)
+        rows.append(probe_row(name, model.latent_dim, train, test, min_range))
     for d in sorted({model.latent_dim for model in encoders.values()}):
         pca = PixelPCA(train_frames, d, seed)
         train = (pca.transform(train_frames), train_y)
         test = (pca.transform(test_frames), test_y)
-        rows.append(probe_row(f"pixel PCA-{pca.components}", pca.components, train, test))
+        rows.append(
+            probe_row(f"pixel PCA-{pca.components}", pca.components, train, test, min_range)
+        )
     return rows
 
 
@@ -490,7 +505,9 @@ def main(argv: list[str]) -> int:
         row for name, embed in scorers.items() for row in ranking_rows(name, embed, branches)
     ]
     progress = [progress_row(name, embed, held_out) for name, embed in scorers.items()]
-    probe = probe_rows(encoders, train, held_out, args.probe_frames, args.seed)
+    probe = probe_rows(
+        encoders, train, held_out, args.probe_frames, args.seed, args.probe_min_range
+    )
     cost = cost_rows(encoders, args.timing_repeats)
 
     by_rank = {(row["scorer"], row["goal"]): row for row in ranking}
@@ -532,6 +549,7 @@ def main(argv: list[str]) -> int:
         "stride": args.stride,
         "random_per_state": args.random,
         "moving_threshold": args.moving_threshold,
+        "probe_min_range": args.probe_min_range,
         "restore_gap_rad": branches.restore_gap,
         "subgoal_model": str(subgoal_checkpoint_path(args.subgoal_model)),
         "subgoal_sha256": file_sha256(subgoal_checkpoint_path(args.subgoal_model)),

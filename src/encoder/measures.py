@@ -43,11 +43,17 @@ def spearman(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def linear_probe_r2(
-    train_x: np.ndarray, train_y: np.ndarray, test_x: np.ndarray, test_y: np.ndarray
+    train_x: np.ndarray,
+    train_y: np.ndarray,
+    test_x: np.ndarray,
+    test_y: np.ndarray,
+    min_range: float = 0.0,
 ) -> np.ndarray:
     """R² on (``test_x``, ``test_y``) of the least-squares affine map fitted on the training
     pairs, per target column: 1 − SS_res / SS_tot. NaN for a column that does not vary
-    on the test set (no variance to explain)."""
+    on the test set by more than ``min_range`` (max − min): a joint that only jitters
+    with the sim's noise has no motion to explain, and dividing by that noise's variance
+    would turn any error into an R² of minus millions."""
     train_x, test_x = np.asarray(train_x, np.float64), np.asarray(test_x, np.float64)
     train_y, test_y = np.asarray(train_y, np.float64), np.asarray(test_y, np.float64)
     if train_x.ndim != 2 or test_x.ndim != 2 or train_x.shape[1] != test_x.shape[1]:
@@ -62,7 +68,8 @@ def linear_probe_r2(
     total = ((test_y - test_y.mean(axis=0)) ** 2).sum(axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         r2 = 1.0 - residual / total
-    return np.where(total > 1e-12 * len(test_y), r2, np.nan)
+    varies = (total > 1e-12 * len(test_y)) & (np.ptp(test_y, axis=0) > min_range)
+    return np.where(varies, r2, np.nan)
 
 
 class PixelPCA:

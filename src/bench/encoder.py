@@ -51,6 +51,7 @@ import torch
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import OBS_ELEMENT_INDICES
 from torch.utils.flop_counter import FlopCounterMode
 
+from src.bench.options import positive_int
 from src.data.datamodule import FramePairDataModule
 from src.data.episodes import iter_kitchen_episodes, load_minari_dataset
 from src.diffusion.cost import interleaved_ms
@@ -114,12 +115,6 @@ class Episode:
     completions: dict[str, int]
 
 
-def _positive(value: str) -> int:
-    number = int(value)
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"must be ≥ 1, got {number}")
-    return number
-
 
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -130,19 +125,19 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--subgoal_model", default=None, help="the dreamer (default: shipped)")
     parser.add_argument("--precision", default=DEFAULT_PRECISION, help="of the dreams")
     parser.add_argument("--runtime", default=DEFAULT_RUNTIME, help="of the dreams")
-    parser.add_argument("--k", type=_positive, default=None, help="default: the subgoal model's")
-    parser.add_argument("--episodes", type=_positive, default=None, help="default: all held out")
-    parser.add_argument("--stride", type=_positive, default=1, help="every n-th state ranked")
-    parser.add_argument("--random", type=_positive, default=8, help="random actions a state")
+    parser.add_argument("--k", type=positive_int, default=None, help="default: the subgoal model's")
+    parser.add_argument("--episodes", type=positive_int, default=None, help="default: all held out")
+    parser.add_argument("--stride", type=positive_int, default=1, help="every n-th state ranked")
+    parser.add_argument("--random", type=positive_int, default=8, help="random actions a state")
     parser.add_argument("--moving_threshold", type=float, default=0.01, help="rad")
-    parser.add_argument("--probe_frames", type=_positive, default=2000)
+    parser.add_argument("--probe_frames", type=positive_int, default=2000)
     parser.add_argument(
         "--probe_min_range",
         type=float,
         default=0.01,
         help="rad or m: a joint that moves less over the held-out frames gets no R²",
     )
-    parser.add_argument("--timing_repeats", type=_positive, default=20)
+    parser.add_argument("--timing_repeats", type=positive_int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--cache_dir", default=".cache/frame_pairs")
     parser.add_argument("--out", type=Path, help="also write the JSON line here, atomically")

@@ -41,6 +41,7 @@ from typing import Any
 
 import torch
 
+from src.bench.options import non_negative_int, positive_int
 from src.bench.held_out import HeldOutPairs, load_held_out_pairs, spread
 from src.diffusion.cost import dream_gflop, interleaved_ms, predict_call
 from src.diffusion.metrics import (
@@ -74,18 +75,6 @@ def _episode_count(value: str) -> int | None:
     return None if value.lower() in ("all", "null", "none") else int(value)
 
 
-def _non_negative(value: str) -> int:
-    number = int(value)
-    if number < 0:
-        raise argparse.ArgumentTypeError(f"must be ≥ 0, got {number}")
-    return number
-
-
-def _positive(value: str) -> int:
-    number = int(value)
-    if number < 1:
-        raise argparse.ArgumentTypeError(f"must be ≥ 1, got {number}")
-    return number
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -119,26 +108,26 @@ def _parser() -> argparse.ArgumentParser:
         help="class path of the data module whose held-out split is scored",
     )
     parser.add_argument(
-        "--pairs", type=_positive, default=128, help="held-out pairs, spread over the split"
+        "--pairs", type=positive_int, default=128, help="held-out pairs, spread over the split"
     )
     parser.add_argument(
         "--ddpm_pairs",
         "--ddpm-pairs",
-        type=_non_negative,
+        type=non_negative_int,
         default=8,
         help="subset scored by DDPM (0: skip)",
     )
     parser.add_argument(
-        "--ddpm_steps", "--ddpm-steps", type=_positive, default=None, help="default: all (T)"
+        "--ddpm_steps", "--ddpm-steps", type=positive_int, default=None, help="default: all (T)"
     )
     parser.add_argument("--samplers", nargs="+", default=["ddim", "dpmsolver"])
-    parser.add_argument("--steps", nargs="+", type=_positive, default=[1, 2, 5, 10])
+    parser.add_argument("--steps", nargs="+", type=positive_int, default=[1, 2, 5, 10])
     # The env's own sampler by default: the row the targets and the cost refer to.
     parser.add_argument(
         "--default_sampler", "--default-sampler", default=INFERENCE_DEFAULTS["sampler"]
     )
     parser.add_argument(
-        "--default_steps", "--default-steps", type=_positive, default=INFERENCE_DEFAULTS["steps"]
+        "--default_steps", "--default-steps", type=positive_int, default=INFERENCE_DEFAULTS["steps"]
     )
     parser.add_argument(
         "--guidance_scale",
@@ -157,7 +146,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--direction_pairs",
         "--direction-pairs",
-        type=_non_negative,
+        type=non_negative_int,
         default=64,
         help="held-out states with ≥ 2 tasks left for the task-direction score (0: skip)",
     )
@@ -165,7 +154,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--timing_repeats",
         "--timing-repeats",
-        type=_positive,
+        type=positive_int,
         default=10,
         help="batch-1 timing runs per row, and rounds of the models' ms_per_dream",
     )

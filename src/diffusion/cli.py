@@ -70,11 +70,20 @@ class SubgoalCLI(LightningCLI):
     before_fit = before_validate = before_test = before_predict = _before_run
 
 
-def make_cli(argv: list[str], run: bool = True) -> LightningCLI:
-    """LightningCLI of :class:`SubgoalDDPM`; with ``run=False``, ``argv`` has no subcommand
-    and the returned CLI holds the configured ``model``, ``datamodule`` and ``trainer``."""
-    return SubgoalCLI(
-        SubgoalDDPM,
+def make_cli(
+    argv: list[str],
+    run: bool = True,
+    cli_class: type[SubgoalCLI] = SubgoalCLI,
+    model_class: type = SubgoalDDPM,
+    subclass_mode_model: bool = False,
+) -> LightningCLI:
+    """LightningCLI of :class:`SubgoalDDPM` (or, for another of the project's models, of
+    ``model_class`` through ``cli_class``: the frame encoder's); with ``run=False``,
+    ``argv`` has no subcommand and the returned CLI holds the configured ``model``,
+    ``datamodule`` and ``trainer``."""
+    return cli_class(
+        model_class,
+        subclass_mode_model=subclass_mode_model,
         datamodule_class=None,
         subclass_mode_data=True,
         # The configuration is written beside each run; a resumed run may reuse its dir.

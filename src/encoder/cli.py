@@ -14,6 +14,7 @@ from __future__ import annotations
 from lightning.pytorch.cli import LightningCLI
 
 from src.diffusion.cli import SubgoalCLI
+from src.diffusion.cli import make_cli as subgoal_cli
 from src.encoder.module import FrameEncoder
 
 
@@ -23,18 +24,10 @@ class EncoderCLI(SubgoalCLI):
 
 
 def make_cli(argv: list[str], run: bool = True) -> LightningCLI:
-    """LightningCLI of :class:`FrameEncoder`; with ``run=False``, ``argv`` has no subcommand
-    and the returned CLI holds the configured ``model``, ``datamodule`` and ``trainer``."""
-    return EncoderCLI(
-        FrameEncoder,
-        subclass_mode_model=True,
-        datamodule_class=None,
-        subclass_mode_data=True,
-        save_config_kwargs={"overwrite": True},
-        auto_configure_optimizers=False,
-        args=argv,
-        run=run,
-    )
+    """LightningCLI of :class:`FrameEncoder` (its presets name the class, as
+    ``model.class_path``); with ``run=False``, ``argv`` has no subcommand and the returned
+    CLI holds the configured ``model``, ``datamodule`` and ``trainer``."""
+    return subgoal_cli(argv, run, EncoderCLI, FrameEncoder, subclass_mode_model=True)
 
 
 def main(argv: list[str]) -> int:

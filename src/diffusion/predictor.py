@@ -10,7 +10,6 @@ project ships its default model.
 from __future__ import annotations
 
 import json
-import pickle
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from src.utils.lightning_checkpoint import read_lightning_checkpoint
 from src.diffusion.sampling import (
     SAMPLERS,
     check_prediction_target,
@@ -366,27 +366,9 @@ def _read_export(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
 
 
 def _read_lightning_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
-    try:
-        # weights_only: SubgoalDDPM keeps only plain values in its checkpoints, so a
-        # file that needs arbitrary unpickling is not one of ours.
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as error:
-        # Not torch's own advice (load with weights_only=False): that would run the file's code.
-        raise ValueError(
-            f"{path} is not a subgoal-model checkpoint: torch.load cannot read it as weights "
-            "only, so it is damaged or holds pickled code (SubgoalDDPM's checkpoints never do)"
-        ) from error
-    except (RuntimeError, EOFError) as error:
-        reason = str(error).split(". ")[0] or type(error).__name__
-        raise ValueError(
-            f"{path} is not a subgoal-model checkpoint: torch.load cannot read it, so it is "
-            f"truncated or damaged ({reason})"
-        ) from error
-    if not isinstance(checkpoint, Mapping) or CHECKPOINT_KEY not in checkpoint:
-        raise ValueError(
-            f"{path} is not a subgoal-model checkpoint: it has no {CHECKPOINT_KEY!r} entry "
-            f"(written by SubgoalDDPM during training)"
-        )
+    checkpoint = read_lightning_checkpoint(
+        path, "subgoal-model", "SubgoalDDPM", CHECKPOINT_KEY, "written by SubgoalDDPM in training"
+    )
     meta = _check_meta(checkpoint[CHECKPOINT_KEY], path)
     datamodule = checkpoint.get("datamodule_hyper_parameters") or {}
     meta["data"] = {key: datamodule[key] for key in DATA_CONFIG_KEYS if key in datamodule}

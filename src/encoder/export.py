@@ -17,13 +17,13 @@ atomically (:func:`src.utils.io.atomic_path`).
 from __future__ import annotations
 
 import argparse
-import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from src.utils.lightning_checkpoint import read_lightning_checkpoint
 from src.diffusion.predictor import DATA_CONFIG_KEYS
 from src.encoder.encoder import (
     CHECKPOINT_KEY,
@@ -39,24 +39,13 @@ EMA_ENCODER_PREFIX = "ema.module.encoder."
 def _read_checkpoint(path: Path) -> Mapping[str, Any]:
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as error:
-        raise ValueError(
-            f"{path} is not a frame-encoder checkpoint: torch.load cannot read it as weights "
-            "only, so it is damaged or holds pickled code (FrameEncoder's never do)"
-        ) from error
-    except (RuntimeError, EOFError) as error:
-        raise ValueError(
-            f"{path} is not a frame-encoder checkpoint: torch.load cannot read it, so it is "
-            f"truncated or damaged ({str(error).split('. ')[0] or type(error).__name__})"
-        ) from error
-    if not isinstance(checkpoint, Mapping) or CHECKPOINT_KEY not in checkpoint:
-        raise ValueError(
-            f"{path} is not a frame-encoder checkpoint: it has no {CHECKPOINT_KEY!r} entry "
-            "(FrameEncoder writes one; a subgoal model's .ckpt goes to `export`)"
-        )
-    return checkpoint
+    return read_lightning_checkpoint(
+        path,
+        "frame-encoder",
+        "FrameEncoder",
+        CHECKPOINT_KEY,
+        "FrameEncoder writes one; a subgoal model's .ckpt goes to `export`",
+    )
 
 
 def model_from_checkpoint(path: str | Path) -> FrameEncoderModel:

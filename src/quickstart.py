@@ -57,24 +57,9 @@ DREAM_SEED = 0
 def subgoal_model(env_kwargs: dict[str, Any]):
     """The subgoal model DreamerKitchen-v0 imagines with under ``env_kwargs`` (its make()
     kwargs), loaded with the same sampler settings."""
-    from src.envs.frame_models import (
-        DEFAULT_GUIDANCE_SCALE,
-        DEFAULT_PRECISION,
-        DEFAULT_RUNTIME,
-        DEFAULT_SAMPLER,
-        DEFAULT_SAMPLER_STEPS,
-        load_subgoal_predictor,
-    )
+    from src.envs.frame_models import ImaginationSettings
 
-    return load_subgoal_predictor(
-        env_kwargs.get("checkpoint"),
-        env_kwargs.get("device", "cpu"),
-        env_kwargs.get("sampler", DEFAULT_SAMPLER),
-        env_kwargs.get("sampler_steps", DEFAULT_SAMPLER_STEPS),
-        env_kwargs.get("sampler_precision", DEFAULT_PRECISION),
-        env_kwargs.get("guidance_scale", DEFAULT_GUIDANCE_SCALE),
-        env_kwargs.get("sampler_runtime", DEFAULT_RUNTIME),
-    )
+    return ImaginationSettings.from_env_kwargs(env_kwargs).load()
 
 
 def model_pair_spec(predictor, dataset_id: str) -> FramePairSpec:

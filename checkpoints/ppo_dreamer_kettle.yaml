@@ -1,6 +1,14 @@
 # ppo_dreamer policy exported by `python -m src.cli export_policy`
 # from runs/ppo_dreamer/seed0/checkpoints/model_000151552.zip (step 151552),
 # trained from commit(s) b34b44994f02e8c4faeff35b06590efa35da7e3a.
+# 2026-12-24: env.kwargs.checkpoint and the sha256 lines below added by hand (the weights
+# and everything else as exported): the env's default model became
+# subgoal_patch2_distill.safetensors, and this policy was trained with the default of
+# b34b449, subgoal_cpu.safetensors (these hashes are its files at that commit), so it
+# keeps dreaming with that; evaluate and quickstart check the hashes before it plays.
+# subgoal model (env.kwargs.checkpoint), checked by sha256 before playing:
+# sha256 27d0f61cd409e9373d0bdff1add798e16952f2e72c68f261a26ed81a57ede42e subgoal_cpu.safetensors
+# sha256 6f5758e81d2e65793f87db47c7d8f2fcf6f83dac6b6e9e51ce6c63430701f9ff subgoal_cpu.json
 variant: ppo_dreamer
 algo: ppo
 env:
@@ -12,6 +20,7 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: pixel
+    checkpoint: subgoal_cpu.safetensors
   observation: flat
   observation_keys:
   - observation

@@ -5,7 +5,10 @@
 2. Render its frame pairs (I_t, I_{t+k}) as the subgoal model sees frames (its size, k
    and render preset), let the model dream I_{t+k} from each I_t, and score the dreams
    against the true futures beside copying I_t; ``dreams.png`` shows a few rows of
-   current | true I_{t+k} | dream.
+   current | true I_{t+k} | dream. The model is the one step 3 dreams with: the agent's
+   own (the shipped agent's config pins ``subgoal_cpu.safetensors``, the model it was
+   trained with, and records its hash, checked before anything runs), or for
+   ``--agent expert`` the ``--checkpoint`` given, default the env's default model.
 3. Put an agent at the controls of ``DreamerKitchen-v0``, which imagines its subgoals
    with that model: the shipped PPO agent (``--agent policy``: it acts from the state
    and the imagined subgoal, sampling its actions as it was selected to) for
@@ -235,7 +238,10 @@ def main(argv: list[str] | None = None) -> int:
         help="first episode seed (default: the shipped agent's selection protocol's)",
     )
     parser.add_argument(
-        "--checkpoint", type=str | None, default=None, help="--agent expert: subgoal model"
+        "--checkpoint",
+        type=str | None,
+        default=None,
+        help="--agent expert: subgoal model (default: the env's default model)",
     )
     parser.add_argument("--rollout_steps", type=int, default=80, help="--agent expert")
     args = parser.parse_args(argv)
@@ -251,11 +257,14 @@ def main(argv: list[str] | None = None) -> int:
     policy, env_kwargs = None, {"checkpoint": args.checkpoint}
     if args.agent == "policy":
         from src.rl.config import parse_config
-        from src.rl.evaluate import SHIPPED_POLICY, policy_files
+        from src.rl.evaluate import SHIPPED_POLICY, check_subgoal_model, policy_files
 
         policy = Path(args.policy) if args.policy is not None else SHIPPED_POLICY
-        _, config, _ = policy_files(policy)  # a missing file fails now, not after step 1
-        env_kwargs = parse_config(["--config", str(config)])[0].env.kwargs
+        zip_path, config, _ = policy_files(policy)  # a missing file fails now, not after step 1
+        experiment = parse_config(["--config", str(config)])[0]
+        # So does a subgoal model other than the one the agent's config records.
+        check_subgoal_model(experiment, config, zip_path)
+        env_kwargs = experiment.env.kwargs
     predictor = subgoal_model(env_kwargs)  # a missing model fails now too
     out = Path(args.out)
     start = time.perf_counter()
@@ -274,9 +283,12 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     spec = model_pair_spec(predictor, collect.dataset_id)
+    from src.envs.frame_models import subgoal_checkpoint_path
+
+    model_name = subgoal_checkpoint_path(env_kwargs.get("checkpoint")).name
     t = _step(
         2,
-        f"the subgoal model dreams I_t+{spec.k} on them ({spec.image_size} px, "
+        f"the subgoal model {model_name} dreams I_t+{spec.k} on them ({spec.image_size} px, "
         f"{spec.render_preset} frames, as it was trained)",
     )
     pairs, cache = load_or_build_frame_pairs(spec, args.cache_dir)

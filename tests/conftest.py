@@ -162,3 +162,32 @@ def hold_elsewhere():
     for process in processes:
         process.kill()
         process.wait()
+
+
+def untrained_encoder(size: int = 32, latent_dim: int = 8):
+    """An untrained, small frame encoder (deterministic weights): enough to exercise the
+    env's latent goals and rewards end to end."""
+    import torch
+
+    from src.encoder.encoder import FrameEncoderModel
+    from src.encoder.nets import ConvEncoder
+
+    torch.manual_seed(0)
+    net = ConvEncoder(image_size=size, latent_dim=latent_dim, channels=(8, 16), norm_groups=4)
+    return FrameEncoderModel(net, {"kind": "autoencoder", "objective": "autoencoder"})
+
+
+@pytest.fixture(scope="session")
+def tiny_encoder():
+    """A 32 px untrained frame encoder, d = 8."""
+    return untrained_encoder(32)
+
+
+@pytest.fixture(scope="session")
+def tiny_encoder_files(tmp_path_factory):
+    """Exports of untrained frame encoders at 32 and 64 px (d = 8), by size."""
+    directory = tmp_path_factory.mktemp("encoders")
+    return {
+        size: untrained_encoder(size).save(directory / f"encoder{size}.safetensors")
+        for size in (32, 64)
+    }

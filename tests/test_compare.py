@@ -13,7 +13,7 @@ import pytest
 from torch.utils.tensorboard import SummaryWriter
 
 from src.cli import main as cli_main
-from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV
+from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, SAMPLED_COLUMNS
 from src.study.compare import RUN_CSV_COLUMNS, main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -109,6 +109,7 @@ def test_per_run_csvs_hold_every_evaluation_and_compare_again(runs, tmp_path):
     assert main([str(runs), "--out", str(out), *FAST]) == 0
     with (out / "runs" / "fast" / "seed3.csv").open() as handle:
         rows = list(csv.DictReader(handle))
+    # A run without sampled-action evaluations has no sampled columns.
     assert tuple(rows[0]) == RUN_CSV_COLUMNS
     assert [int(row["step"]) for row in rows] == STEPS  # past the budget too
     assert float(rows[-1]["success_rate"]) == 0.5 and float(rows[-1]["wall_clock_s"]) == 40
@@ -157,6 +158,26 @@ def test_training_rollout_success_is_a_second_metric_kept_in_the_run_csvs(tmp_pa
     args = [str(old), "--out", str(tmp_path / "r"), "--metric", "rollout_success_rate", *FAST]
     assert cli_main(["compare", *args]) == 2
     assert "no rollout_success_rate at every evaluation of v/seed0" in capsys.readouterr().err
+
+
+def test_sampled_action_evaluations_compare_as_a_metric_of_their_own(tmp_path):
+    run_dir = tmp_path / "runs" / "v" / "seed0"
+    header = ",".join(EVALUATION_COLUMNS + SAMPLED_COLUMNS)
+    (run_dir).mkdir(parents=True)
+    (run_dir / EVALUATIONS_CSV).write_text(
+        header + "\n1000,1,1,200,10,0,0\n2000,1,1,150,20,0.5,0.5\n3000,1,1,150,30,1,1\n"
+    )
+    out = tmp_path / "results"
+    args = [str(tmp_path / "runs"), "--out", str(out), "--metric", "sampled_success_rate"]
+    assert main([*args, *FAST]) == 0
+    row = _rows(out / "summary.csv")["v"]
+    assert float(row["steps_to_threshold_iqm"]) == 3000  # sampled: 0.9 first at 3000
+    assert "sampled actions" in (out / "summary.md").read_text()
+    with (out / "runs" / "v" / "seed0.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert [float(r["sampled_success_rate"]) for r in rows] == [0.0, 0.5, 1.0]
+    assert main([str(tmp_path / "runs"), "--out", str(tmp_path / "mean"), *FAST]) == 0
+    assert float(_rows(tmp_path / "mean" / "summary.csv")["v"]["steps_to_threshold_iqm"]) == 1000
 
 
 def test_a_runs_evaluations_csv_wins_over_its_events(tmp_path):

@@ -147,8 +147,12 @@ def test_ppo_dreamer_killed_and_resumed_is_the_uninterrupted_run(tiny_models, tm
     _assert_same_run(straight, resumed)
 
 
-@pytest.mark.parametrize("variant", ["sac_state", "sac_her_dreamer", "sac_dreamer_shaped"])
-def test_sac_split_at_a_checkpoint_is_the_uninterrupted_run(variant, tiny_models, tmp_path):
+@pytest.mark.parametrize(
+    "variant", ["sac_state", "sac_her_dreamer", "sac_dreamer_shaped", "sac_her_dreamer_latent"]
+)
+def test_sac_split_at_a_checkpoint_is_the_uninterrupted_run(
+    variant, tiny_models, tiny_encoder_files, tmp_path
+):
     """SAC resumes exactly with its replay buffer (HER's with the episode in progress
     open, the dreams' batched generator with it; under the shaped reward, the refresh
     charges of the episodes under way, which their logged returns include): run to 96
@@ -159,6 +163,8 @@ def test_sac_split_at_a_checkpoint_is_the_uninterrupted_run(variant, tiny_models
     if variant == "sac_dreamer_shaped":  # HER cannot recompute the shaped reward
         config = "sac_her_dreamer"
         model += ["--sac.her", "false", "--env.kwargs.reward_type", "shaped"]
+    if variant == "sac_her_dreamer_latent":  # latent goals in the replay and the env state
+        model += ["--env.kwargs.encoder", str(tiny_encoder_files[32])]
 
     def args(run_dir: Path, steps: int) -> list[str]:
         return [
@@ -297,10 +303,15 @@ def test_a_dreamer_envs_state_round_trips_to_the_same_next_steps(tiny_predictor,
     for action in actions[:4].astype(np.float32):  # a resume lands between two dreams
         source.step(action)
     state = source.unwrapped.get_state()
+    # The keys of the checkpoints written before the env owned its state, and the two
+    # latents added since, which an older state lacks (and set_state then takes as None).
     assert set(state) == {
         "_frame", "_goal", "_steps_since_goal", "_potential", "_refresh_owed", "_completed",
         "np_random", "np_random_seed", "generator", "kitchen",
+        "_frame_latent", "_goal_latent",
     }  # fmt: skip
+    older = {k: v for k, v in state.items() if k not in ("_frame_latent", "_goal_latent")}
+    gym.make("DreamerKitchen-v0", **kwargs).unwrapped.set_state(older)
     assert state["_steps_since_goal"] == 1 and state["_potential"] is not None
     save_state(state, tmp_path / "env.npz")
     target.reset(seed=99)

@@ -69,8 +69,13 @@ def test_non_editable_install_finds_the_shipped_model(tmp_path):
         timeout=300,
     )
     assert _packages(target) == _packages(REPO), "pyproject.toml's package list is stale"
-    installed_model = target / "src" / "checkpoints" / "subgoal_cpu.safetensors"
+    from src.diffusion.predictor import SHIPPED_MODEL_NAME, TEACHER_MODEL_NAME
+
+    # The env's default model, and the one the shipped agent pins (it dreams with it).
+    installed_model = target / "src" / "checkpoints" / SHIPPED_MODEL_NAME
     assert installed_model.is_file() and installed_model.with_suffix(".json").is_file()
+    agents_model = target / "src" / "checkpoints" / TEACHER_MODEL_NAME
+    assert agents_model.is_file() and agents_model.with_suffix(".json").is_file()
 
     workdir = tmp_path / "elsewhere"
     workdir.mkdir()

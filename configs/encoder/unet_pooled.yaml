@@ -6,8 +6,10 @@
 # (fit refuses it with that command).
 #
 # Why these choices:
-# - subgoal_model: the shipped model (a bare name is the shipped file, as in the env's
-#   checkpoint), the one whose dreams the env measures distance to.
+# - subgoal_model: subgoal_cpu, the env's default model when this encoder was exported
+#   and measured (2026-12-23; a bare name is the shipped file, as in the env's
+#   checkpoint), the one whose dreams the env then measured distance to. The env's default
+#   is subgoal_patch2_distill since 2026-12-24.
 # - The UNet sees the frame as the current one, zeros as the noisy future and the last
 #   diffusion time (unet_timestep null): the input of its one-step DDIM dream with the
 #   noise at its mean, and the null task, so z does not depend on a task.

@@ -2,8 +2,10 @@
 # pixel distance to it, -‖I_{t+1} - Î_t‖₂ / √(H·W). The ablations (ppo_dreamer_*.yaml)
 # start from this file and change one thing each.
 #
-# - Subgoals from the shipped default model (checkpoints/subgoal_cpu.safetensors, 64 px);
-#   another one with --env.kwargs.checkpoint PATH. A new subgoal every 5 steps, the
+# - Subgoals from the env's default model (checkpoints/subgoal_patch2_distill.safetensors
+#   since 2026-12-24, 64 px; before, subgoal_cpu.safetensors, which the runs of
+#   results/figure4, shaping and four_tasks dreamed with: their PLAN.md and
+#   fingerprints name it); another one with --env.kwargs.checkpoint PATH. A new subgoal every 5 steps, the
 #   horizon the model was trained to imagine (pairs k = 5), toward the task in progress,
 #   imagined with the env's default sampler and steps (docs/env.md, bench sampler), in
 #   float32 (below).
@@ -30,10 +32,11 @@ env:
     goal_source: diffusion
     goal_interval: 5
     reward_type: pixel
-    # float32 dreams on every CPU, not the env's "auto" (bfloat16 where the CPU has the
-    # units): a study's runs then dream the same way on the machines without them and
-    # on those with them (the two precisions' dreams gave the shipped agent different
-    # scores: checkpoints/README.md).
+    # float32 dreams on every CPU (the env's default since 2026-12-24; pinned here since
+    # 2026-12-17, when the default was "auto", bfloat16 where the CPU has the units): a
+    # study's runs then dream the same way on the machines without them and on those with
+    # them (the two precisions' dreams gave the shipped agent different scores:
+    # checkpoints/README.md).
     sampler_precision: 32
   observation: flat
   observation_keys: [observation, desired_goal]

@@ -10,7 +10,8 @@
 #   ppo_dreamer_sparse (pixel + sparse reward); each config's header says what it isolates.
 # - The off-policy pair, 2 seeds each as in the paper: sac_state, sac_her_dreamer.
 # - Kettle, 280-step episodes, the paper's PPO hyperparameters, subgoals from the shipped
-#   default model: all as in the configs, so no overrides here. 150k env steps each
+#   default model (subgoal_cpu then; the env's default is subgoal_patch2_distill since
+#   2026-12-24: a rerun dreams with it, and its fingerprint says so): all as in the configs, so no overrides here. 150k env steps each
 #   (PPO runs finish their last 2,048-step rollout: 151,552), evaluated every 16,384 steps
 #   on 10 episodes, ≤ 20 % of the training steps (see the configs).
 # - Each PPO trial steps 2 envs in 2 worker processes (the configs' env.n_envs), so a

@@ -13,7 +13,8 @@
 #   results/figure4/, and land in their own output_root (runs/shaping/), so no run of
 #   another study is taken for a finished one.
 # - Figure 4's protocol: kettle, 280-step episodes, the paper's PPO hyperparameters,
-#   subgoals from the shipped default model, evaluation on 10 episodes every 16,384
+#   subgoals from the shipped default model (subgoal_cpu then, results/shaping/PLAN.md;
+#   the env's default since 2026-12-24 is subgoal_patch2_distill), evaluation on 10 episodes every 16,384
 #   steps (all from the configs), 150k env steps (PPO runs finish their last
 #   2,048-step rollout: 151,552).
 # - Each PPO trial steps 2 envs in 2 worker processes, so on this 2-core machine one trial

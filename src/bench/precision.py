@@ -2,8 +2,9 @@
 for the two places the project can use it, and how far the two precisions' results are.
 
 - a dream: one batch-1 DDIM-1 prediction of the subgoal model (``--checkpoint``,
-  default the shipped one: what DreamerKitchen-v0 does every goal_interval steps),
-  ``precision`` "32" against "bf16";
+  default the env's default model: what DreamerKitchen-v0 does every goal_interval
+  steps), ``precision`` "32" against "bf16", both under PyTorch (bf16 has no ONNX
+  Runtime path; the env's default dream is float32 under ONNX Runtime);
 - a first layer: the product of sac_her_dreamer's critic input layer, a batch of 256
   rows of 8,260 features times its 256 x 8,260 weights, float32 against bfloat16.
 
@@ -149,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m src.cli bench precision", description=__doc__)
     parser.add_argument("--repeats", type=int, default=5, help="timings per precision (≥ 1)")
     parser.add_argument(
-        "--checkpoint", type=str | None, default=None, help="subgoal model; default shipped"
+        "--checkpoint", type=str | None, default=None, help="subgoal model; default the env's"
     )
     parser.add_argument("--drift_config", type=str, default="configs/rl/sac_her_dreamer.yaml")
     parser.add_argument(
@@ -164,6 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     from src.utils.precision import bfloat16_is_native
 
     configure_torch(torch.get_num_threads())  # as training: denormals flushed
+    # The env's default model, following it: the question is what bf16 would do to the
+    # dream the env runs. docs/performance.md's figures (before 2026-12-24) are
+    # subgoal_cpu's: --checkpoint checkpoints/subgoal_cpu.safetensors measures it again.
     predictors = {
         precision: SubgoalPredictor.from_checkpoint(
             args.checkpoint or SHIPPED_CHECKPOINT,

@@ -84,9 +84,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--checkpoint",
         nargs="+",
+        # The env's default model (SHIPPED_CHECKPOINT), which follows the default: this
+        # bench scores what DreamerKitchen-v0 dreams unless told otherwise, with its
+        # inference defaults below. Runs of the default before 2026-12-24 scored
+        # subgoal_cpu: --checkpoint checkpoints/subgoal_cpu.safetensors scores it again.
         default=[str(SHIPPED_CHECKPOINT)],
-        help=".ckpt or .safetensors exports (default: the shipped model); several are scored "
-        "on the same held-out pairs (the first one's data and split) in one run",
+        help=".ckpt or .safetensors exports (default: the env's default model); several are "
+        "scored on the same held-out pairs (the first one's data and split) in one run",
     )
     # Data settings default to those recorded in the checkpoint (the model's own
     # training data and split), so "held-out episodes" means the ones it never saw.

@@ -1,17 +1,19 @@
-"""``bench subgoal_nets``: what cheaper subgoal networks would cost, against the shipped one.
+"""``bench subgoal_nets``: what cheaper subgoal networks would cost, against subgoal_cpu's.
 
 Candidate architectures (untrained: cost does not depend on the weights) beside the
-shipped model's own network, at its frame size and task vocabulary: the GFLOP of one
-batch-1 forward (``torch.utils.flop_counter``), the parameters, and the milliseconds of
-one forward at batch 1 on ``--threads`` torch threads, timed in interleaved rounds in
-this one process (so a busy neighbour slows every row alike). With ``--checkpoint``,
-trained models join as rows too, timed through ``SubgoalPredictor.predict`` with the
-env's sampler (the whole dream: uint8 in, uint8 out). ``--runtime torch onnx`` times
-every row once per runtime of the network (PyTorch eager, ONNX Runtime).
+network of ``subgoal_cpu`` (the row ``shipped network``: the teacher, the env's default
+model until 2026-12-24, still shipped), at its frame size and task vocabulary: the GFLOP
+of one batch-1 forward (``torch.utils.flop_counter``), the parameters, and the
+milliseconds of one forward at batch 1 on ``--threads`` torch threads, timed in
+interleaved rounds in this one process (so a busy neighbour slows every row alike). With
+``--checkpoint``, trained models join as rows too, timed through
+``SubgoalPredictor.predict`` with the env's sampler (the whole dream: uint8 in, uint8
+out). ``--runtime torch onnx`` times every row once per runtime of the network (PyTorch
+eager, ONNX Runtime).
 
 A table, then one JSON line: ``{"rows": [{"net", "runtime", "gflops", "params_m", "ms",
 "gflops_ratio", "speedup"}, ...], "threads", "cpu"}``; the ratios are the first row's
-(the shipped network, first runtime) over the row's (higher is cheaper), measured in
+(subgoal_cpu's network, first runtime) over the row's (higher is cheaper), measured in
 the same run.
 """
 
@@ -27,17 +29,25 @@ from src.diffusion.onnx_runtime import OnnxNet
 from src.diffusion.predictor import (
     INFERENCE_DEFAULTS,
     RUNTIMES,
-    SHIPPED_CHECKPOINT,
+    TEACHER_CHECKPOINT,
     SubgoalPredictor,
 )
 from src.diffusion.unet import ConditionalUNet
 from src.utils.precision import cpu_description
 from src.utils.report import emit_report
 
+# The network every candidate is a change of, and the first row, which the ratios are
+# of: subgoal_cpu's (the teacher), not the env's default. The default since 2026-12-24,
+# subgoal_patch2_distill, is one of the candidates ("patch 2, mid attention only"), so
+# following it would compare it with itself and fold its patches twice; the committed
+# results (results/dream_cost/) are against this network too.
+REFERENCE_CHECKPOINT = TEACHER_CHECKPOINT
 COLUMNS = ("net", "runtime", "gflops", "params_m", "ms", "gflops_ratio", "speedup")
 NO_LEVEL_ATTENTION = {"down_block_types": ["DownBlock2D"] * 3, "up_block_types": ["UpBlock2D"] * 3}
 # The options issue 27 named, each alone and combined: a space-to-depth stem (the UNet
-# works at half the frame size inside), fewer channels, no attention at the levels.
+# works at half the frame size inside), fewer channels, no attention at the levels. The
+# first, "shipped network", is subgoal_cpu's (REFERENCE_CHECKPOINT); its name is the one
+# the committed results report.
 CANDIDATES: dict[str, dict[str, Any]] = {
     "shipped network": {},
     "no level attention": NO_LEVEL_ATTENTION,
@@ -96,7 +106,7 @@ def main(argv: list[str]) -> int:
     if args.rounds < 1 or args.threads < 1:
         raise ValueError("--rounds and --threads must be ≥ 1")
     torch.set_num_threads(args.threads)
-    shipped = SubgoalPredictor.from_checkpoint(SHIPPED_CHECKPOINT, device="cpu")
+    shipped = SubgoalPredictor.from_checkpoint(REFERENCE_CHECKPOINT, device="cpu")
     nets = candidate_nets(shipped.net)
     rows: list[dict[str, Any]] = []
     runs = {}

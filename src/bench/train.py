@@ -1,5 +1,6 @@
-"""``python -m src.cli bench train``: PPO training speed of ppo_state, ppo_image and
-ppo_dreamer, each for the same short budget, one after another in this process.
+"""``python -m src.cli bench train``: training speed of ppo_state and other variants
+(default ppo_image and ppo_dreamer; ``--variants`` names others, SAC ones too), each for
+the same short budget, one after another in this process.
 
 Each variant is the ``rl`` command on its shipped config, shortened: ``--rollouts``
 rollouts of ``--n_steps`` steps per env (so at least two PPO updates), one evaluation of
@@ -13,6 +14,11 @@ each rate ÷ ppo_state's, measured in the same run (higher is better).
 or models are compared in the same run; ``--runtime torch onnx`` likewise once per
 runtime of the subgoal network (``env.kwargs.sampler_runtime``). ``dreamer_ratio`` is the
 first ppo_dreamer row's.
+
+A SAC variant trains for the same number of env steps as a PPO row (``--rollouts`` ×
+``--n_steps`` × ppo_state's envs), its updates starting after ``--sac_learning_starts``
+steps (default 300: one 280-step episode first, which HER needs before it can sample),
+so that nearly every step it counts is a step with an update, as in a long run.
 """
 
 from __future__ import annotations
@@ -47,6 +53,13 @@ COLUMNS += ("env_steps_per_s",)
 COLUMNS += ("ratio_vs_state",)
 
 
+def _dreams(config) -> bool:
+    return (
+        config.env.id == "DreamerKitchen-v0"
+        and config.env.kwargs.get("goal_source", "diffusion") == "diffusion"
+    )
+
+
 def variant_args(
     variant: str,
     args,
@@ -72,6 +85,11 @@ def variant_args(
     config, _ = parse_config(config_args)
     rollout = args.n_steps * config.env.n_envs
     steps = args.rollouts * rollout
+    if config.algo == "sac":
+        # As many env steps as a PPO row of ppo_state's envs (2 in its shipped config).
+        state, _ = parse_config(["--config", str(CONFIGS / "ppo_state.yaml")])
+        steps = args.rollouts * args.n_steps * (args.n_envs or state.env.n_envs)
+        config_args += ["--sac.learning_starts", str(args.sac_learning_starts)]
     argv = [
         *config_args,
         "--seed", str(args.seed),
@@ -116,6 +134,20 @@ def main(argv: list[str] | None = None) -> int:
         help="ppo_dreamer's subgoal models, one ppo_dreamer row each (default: the config's)",
     )
     parser.add_argument(
+        "--variants",
+        nargs="+",
+        type=str,
+        default=list(VARIANTS[1:]),
+        help="the variants after ppo_state (configs/rl/<name>.yaml), one row each; "
+        "ppo_dreamer's rows follow --checkpoint, --imagination and --runtime",
+    )
+    parser.add_argument(
+        "--sac_learning_starts",
+        type=int,
+        default=300,
+        help="a SAC row's steps before its first update",
+    )
+    parser.add_argument(
         "--n_envs", type=int | None, default=None, help="envs per variant (default: configs')"
     )
     parser.add_argument(
@@ -145,15 +177,27 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --rollouts must be ≥ 2 (a benchmark of one update)", file=sys.stderr)
         return 2
 
+    unknown = [v for v in args.variants if not (CONFIGS / f"{v}.yaml").is_file()]
+    if unknown or "ppo_state" in args.variants:
+        what = (
+            f"no configs/rl/{unknown[0]}.yaml" if unknown else "ppo_state is always the first row"
+        )
+        print(f"error: --variants: {what}; name variants of configs/rl/", file=sys.stderr)
+        return 2
+
     rows = []
     with tempfile.TemporaryDirectory(prefix="bench_train_") as scratch:
-        runs = [(variant, None, None, None) for variant in VARIANTS[:-1]]
-        runs += [
-            ("ppo_dreamer", mode, checkpoint, runtime)
-            for checkpoint in args.checkpoint or [None]
-            for mode in args.imagination or [None]
-            for runtime in args.runtime or [None]
-        ]
+        runs = [("ppo_state", None, None, None)]
+        for variant in args.variants:
+            if variant != "ppo_dreamer":
+                runs.append((variant, None, None, None))
+                continue
+            runs += [
+                ("ppo_dreamer", mode, checkpoint, runtime)
+                for checkpoint in args.checkpoint or [None]
+                for mode in args.imagination or [None]
+                for runtime in args.runtime or [None]
+            ]
         for number, (variant, imagination, checkpoint, runtime) in enumerate(runs):
             run_dir = Path(scratch) / f"{number}_{variant}"
             rl_argv = variant_args(variant, args, run_dir, imagination, checkpoint, runtime)
@@ -170,9 +214,9 @@ def main(argv: list[str] | None = None) -> int:
                     "variant": variant,
                     "n_envs": config.env.n_envs,
                     "vec_env": config.env.vec_env,
-                    "imagination": config.env.imagination if variant == "ppo_dreamer" else "",
+                    "imagination": config.env.imagination if _dreams(config) else "",
                     "checkpoint": checkpoint or "",
-                    "runtime": _runtime(config) if variant == "ppo_dreamer" else "",
+                    "runtime": _runtime(config) if _dreams(config) else "",
                     "env_steps": latest["step"],
                     "train_s": round(latest["elapsed_s"], 2),
                     "env_steps_per_s": round(latest["step"] / latest["elapsed_s"], 2),
@@ -182,11 +226,11 @@ def main(argv: list[str] | None = None) -> int:
     for row in rows:
         row["ratio_vs_state"] = round(row["env_steps_per_s"] / state, 3)
     # The first ppo_dreamer row: the config's layout and model, or the first given.
-    dreamer = rows[VARIANTS.index("ppo_dreamer")]
+    dreamer = next((row for row in rows if row["variant"] == "ppo_dreamer"), {})
     summary = {
         "rows": rows,
-        "dreamer_steps_per_s": dreamer["env_steps_per_s"],
-        "dreamer_ratio": dreamer["ratio_vs_state"],
+        "dreamer_steps_per_s": dreamer.get("env_steps_per_s"),
+        "dreamer_ratio": dreamer.get("ratio_vs_state"),
         "n_steps": args.n_steps,
         "rollouts": args.rollouts,
         "eval_episodes": args.eval_episodes,

@@ -369,7 +369,13 @@ def sequence_main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m src.cli dreams", description=__doc__)
-    parser.add_argument("--checkpoint", default=str(SHIPPED_CHECKPOINT))
+    # The env's default model, following it: the gallery shows what DreamerKitchen-v0
+    # dreams unless told otherwise. The committed galleries drawn before 2026-12-24
+    # (docs/dreams_per_task.png, results/four_tasks/dreams_four_tasks.png) are
+    # subgoal_cpu's: --checkpoint checkpoints/subgoal_cpu.safetensors draws them again.
+    parser.add_argument(
+        "--checkpoint", default=str(SHIPPED_CHECKPOINT), help="default: the env's default model"
+    )
     parser.add_argument(
         "--out", default=None, help=f"default {DEFAULT_OUT}; with --sequence {DEFAULT_SEQUENCE_OUT}"
     )

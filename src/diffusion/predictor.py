@@ -44,22 +44,46 @@ PRECISIONS = ("auto", "32", "bf16")
 # PyTorch's per-operator overhead at batch 1: src/diffusion/onnx_runtime.py); "auto":
 # ONNX Runtime where it can run, i.e. on the CPU in float32, else PyTorch.
 RUNTIMES = ("auto", "torch", "onnx")
-SHIPPED_MODEL_NAME = "subgoal_cpu.safetensors"
+# The env's default subgoal model (checkpoints/README.md): what DreamerKitchen-v0 loads
+# without a ``checkpoint`` kwarg. Since 2026-12-24 the distilled student of the dream-cost
+# study (results/dream_cost/README.md): a quarter of the FLOPs of subgoal_cpu's dream
+# (0.596 against 2.42 GFLOP), PPO on DreamerKitchen-v0 1.39× as fast under ONNX Runtime
+# (0.317 against 0.228 × ppo_state), 2.0 dB higher PSNR and test-split task direction
+# 0.81; its validation direction, 0.787, is one state of 61 below the 0.8 asked (the
+# teacher's own is 0.803). A policy trained with another model pins it by name and
+# hash (env.kwargs.checkpoint and the sha256 lines export_policy writes: src/rl/playback.py).
+SHIPPED_MODEL_NAME = "subgoal_patch2_distill.safetensors"
+# The default until 2026-12-24, the task-conditioned `cpu` preset: the teacher the default
+# learned its task conditioning from, the network bench subgoal_nets' cheaper candidates
+# are changes of, and the model the shipped agent was trained with (it pins it:
+# checkpoints/ppo_dreamer_kettle.yaml). Named for what it is, so that those uses do not
+# move with the default.
+TEACHER_MODEL_NAME = "subgoal_cpu.safetensors"
 
 
-# The default subgoal model that ships with the project (see checkpoints/README.md),
-# and how it imagines unless told otherwise, chosen with bench sampler and bench env
-# (the measurements: docs/subgoal_model.md, "Why these inference defaults"): DDIM-1, as
-# the residual x0 model is close to deterministic, so one network pass from pure noise
-# (the conditional mean) scores as well as more steps; bf16 autocast only where the
-# device has bfloat16 units ("auto": faster there, far slower where emulated); no
-# guidance (w ≠ 1 costs a second pass and did not raise the task-direction score); ONNX
-# Runtime where it can run ("auto": the same dreams, in less time).
+# The default subgoal model that ships with the project, and how it imagines unless told
+# otherwise, chosen with bench sampler and bench env (the measurements:
+# docs/subgoal_model.md, "Why these inference defaults"): DDIM-1, as the residual x0
+# model is close to deterministic, so one network pass from pure noise (the conditional
+# mean) scores as well as more steps; no guidance (w ≠ 1 costs a second pass and did not
+# raise the task-direction score); float32 under ONNX Runtime on the CPU (runtime
+# "auto": the same dreams, in less time).
+#
+# Precision "32", not "auto" (bf16 where the CPU has bfloat16 units), since 2026-12-24:
+# ONNX Runtime runs float32 only, so "auto" would dream in bf16 under PyTorch on a CPU
+# with AMX and in float32 under ONNX Runtime on one without: two dreams (bf16 and float32
+# dreams differ by 0.154 grey levels on average, 4 at most: docs/performance.md) and two
+# runtimes for one default. "32" gives one dream on every CPU, as the rl variants built
+# on configs/rl/ppo_dreamer.yaml already pin, and the one the default model was trained
+# (float32) and measured in. What bf16 under PyTorch would save on an AMX CPU against
+# float32 under ONNX Runtime for this network was not measured; "auto" or "bf16" still
+# asks for it (and on a GPU, where ONNX Runtime does not run, for bf16 autocast).
 SHIPPED_CHECKPOINT = shipped_file(SHIPPED_MODEL_NAME)
+TEACHER_CHECKPOINT = shipped_file(TEACHER_MODEL_NAME)
 INFERENCE_DEFAULTS = {
     "sampler": "ddim",
     "steps": 1,
-    "precision": "auto",
+    "precision": "32",
     "guidance_scale": 1.0,
     "runtime": "auto",
 }

@@ -19,12 +19,28 @@ from ``ppo.gamma`` / ``sac.gamma``) and λ ``shaping_scale``. A step after which
 dream is shown takes that dream into Φ(s_{t+1}), so over an episode the terms telescope
 to γ^T Φ(s_T) − Φ(s_0). Φ = 0 once the episode terminates (its tasks are done); at a
 truncation (the step limit) the episode goes on in principle, and Φ(s_T) is the real one.
+
+**In a learned latent** (issue 51): a frame encoder φ (frame → z ∈ R^d,
+:class:`~src.envs.frame_models.FrameEncoder`; ``encoder`` names its file, default the
+shipped time-contrastive one) can stand in for the pixels.
+
+- ``goal_representation="latent"``: the observation's ``desired_goal`` is z(Î) and its
+  ``achieved_goal`` z(I) (d float32 each) in place of the frames, and the goal reward
+  of ``reward_type="pixel"`` (eq. 4) is its latent form −‖z(I_{t+1}) − z(Î_t)‖₂/√d
+  (:func:`~src.envs.rewards.latent_distance`), which :meth:`compute_reward` recomputes
+  from latents, so HER relabels with the achieved z(I) and its replay stores d floats a
+  goal, not frames.
+- ``potential="latent"`` (``reward_type="shaped"``): Φ(s) = −‖z(I) − z(Î)‖₂/√d, with
+  either goal representation.
+- ``include_achieved_goal=False`` leaves I (or z(I)) out of the observation. An env whose
+  reward and observation need no current frame then renders only when it dreams (every
+  ``goal_interval`` steps), and encodes only its dreams.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Literal, get_args
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -32,16 +48,28 @@ import torch
 from gymnasium import spaces
 from gymnasium_robotics.envs.franka_kitchen.kitchen_env import KitchenEnv
 
+from src.envs.dreamer_options import (
+    RENDER_MODES,
+    GoalRepresentation,
+    GoalSource,
+    Potential,
+    RewardType,
+    check_latent_options,
+    check_options,
+)
 from src.envs.frame_models import (
     DEFAULT_GUIDANCE_SCALE,
     DEFAULT_PRECISION,
     DEFAULT_RUNTIME,
     DEFAULT_SAMPLER,
     DEFAULT_SAMPLER_STEPS,
+    FrameEncoder,
     ImaginationSettings,
     SubgoalCondition,
     SubgoalModel,
+    check_frame_encoder,
     check_model_fit,
+    load_frame_encoder,
     resolve_condition,
 )
 from src.envs.kitchen_state import (
@@ -50,18 +78,12 @@ from src.envs.kitchen_state import (
     set_env_random_state,
     set_kitchen_state,
 )
-from src.envs.rewards import pixel_distance
+from src.envs.rewards import latent_distance, pixel_distance
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer, get_preset
 from src.kitchen.state import OBS_DIM
 from src.kitchen.tasks import validate_tasks
 from src.utils.panels import gray_to_rgb, side_by_side
 
-# The values of goal_source and reward_type, as types: the rl config parser refuses any
-# other by the signature of DreamerKitchenEnv, and the env itself by the tuples.
-GoalSource = Literal["diffusion", "current", "none"]
-RewardType = Literal["sparse", "pixel", "pixel+sparse", "shaped"]
-GOAL_SOURCES: tuple[str, ...] = get_args(GoalSource)
-REWARD_TYPES: tuple[str, ...] = get_args(RewardType)
 # λ of reward_type "shaped": 1, the paper's pixel units, because then the shaping moves
 # the return along a demonstration by less than the task does (the measurement:
 # docs/env.md, shaping scale).
@@ -87,12 +109,13 @@ class DreamerKitchenEnv(gym.Env):
     progress, for an exact resume.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 12}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 12}
     # What the env carries from one step to the next besides its generators and the
     # kitchen (get_state's keys): the frame and the dream shown, the steps since the
     # dream, the shaped reward's Φ of the state the last observation showed and whether
-    # the step that led there still owes the change of a dream installed after it, and
-    # the tasks done.
+    # the step that led there still owes the change of a dream installed after it, the
+    # tasks done, and the encoder's z of the frame and of the dream (None where not
+    # computed: the frame of the state shown is rendered, and encoded, on first use).
     _EPISODE_STATE = (
         "_frame",
         "_goal",
@@ -100,7 +123,11 @@ class DreamerKitchenEnv(gym.Env):
         "_potential",
         "_refresh_owed",
         "_completed",
+        "_frame_latent",
+        "_goal_latent",
     )
+    # Added to _EPISODE_STATE after states were first saved: absent from an older state.
+    _LATER_EPISODE_STATE = ("_frame_latent", "_goal_latent")
 
     def __init__(
         self,
@@ -113,6 +140,10 @@ class DreamerKitchenEnv(gym.Env):
         shaping_scale: float = DEFAULT_SHAPING_SCALE,
         shaping_gamma: float | None = None,
         include_state: bool = True,
+        goal_representation: GoalRepresentation = "pixels",
+        potential: Potential = "pixel",
+        include_achieved_goal: bool = True,
+        encoder: str | None = None,
         image_size: int | None = None,
         render_preset: str | None = None,
         checkpoint: str | None = None,
@@ -128,15 +159,19 @@ class DreamerKitchenEnv(gym.Env):
         terminate_on_tasks_completed: bool = True,
         external_imagination: bool = False,
         predictor: SubgoalModel | None = None,
+        frame_encoder: FrameEncoder | None = None,
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
         self.tasks = validate_tasks(tasks_to_complete)
-        _check_options(
+        check_options(
             goal_source, reward_type, goal_interval, shaping_gamma, subgoal_condition, render_mode
         )
+        check_latent_options(goal_source, reward_type, goal_representation, potential)
         self.goal_source, self.goal_interval = goal_source, goal_interval
         self.reward_type, self.include_state = reward_type, include_state
+        self.goal_representation, self.potential = goal_representation, potential
+        self.include_achieved_goal = bool(include_achieved_goal)
         self.pixel_reward_scale = float(pixel_reward_scale)
         self.sparse_reward_scale = float(sparse_reward_scale)
         self.shaping_scale = float(shaping_scale)
@@ -154,6 +189,7 @@ class DreamerKitchenEnv(gym.Env):
         self._resolve_frame_models(
             predictor, imagination, image_size, render_preset, subgoal_condition
         )
+        self._resolve_encoder(frame_encoder, encoder, device)
         self._build_kitchen(terminate_on_tasks_completed, robot_noise_ratio, object_noise_ratio)
         self._generator = torch.Generator()
         self._view_renderer: KitchenRenderer | None = None
@@ -195,6 +231,26 @@ class DreamerKitchenEnv(gym.Env):
         get_preset(self.render_preset)
         self.subgoal_condition = resolve_condition(subgoal_condition, model)
 
+    def _resolve_encoder(
+        self, frame_encoder: FrameEncoder | None, encoder: str | None, device: str
+    ) -> None:
+        """The frame encoder, where the goal or the potential is latent: ``frame_encoder``,
+        else the one ``encoder`` names. It runs in this env, at one frame a call (the
+        cost: docs/encoder.md), with in_env imagination in the same process as the dream."""
+        self.uses_latent = "latent" in (self.goal_representation, self.potential)
+        self.frame_encoder = None
+        if self.uses_latent:
+            self.frame_encoder = frame_encoder or load_frame_encoder(encoder, device)
+            check_frame_encoder(self.frame_encoder, self.image_size)
+        # What needs the frame of every state, not only of the states that dream: the
+        # observation's achieved goal, the goal reward, the shaping's potential, and
+        # goal_source "current" (whose goal is that frame).
+        self._frame_every_step = (
+            self.include_achieved_goal
+            or self.reward_type != "sparse"
+            or self.goal_source == "current"
+        )
+
     def _build_kitchen(
         self,
         terminate_on_tasks_completed: bool,
@@ -214,13 +270,18 @@ class DreamerKitchenEnv(gym.Env):
         self.action_space = self.kitchen.action_space
         size, dreams = self.image_size, self.goal_source != "none"
         self.renderer = KitchenRenderer(size, self.render_preset) if dreams else None
-        frame_space = spaces.Box(0, 255, shape=(1, size, size), dtype=np.uint8)
+        if self.goal_representation == "latent":
+            dim = (self.frame_encoder.latent_dim,)
+            goal_space = spaces.Box(-np.inf, np.inf, shape=dim, dtype=np.float32)
+        else:
+            goal_space = spaces.Box(0, 255, shape=(1, size, size), dtype=np.uint8)
         observation_spaces: dict[str, spaces.Space] = {}
         if self.include_state or not dreams:
             observation_spaces["observation"] = spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
+        if dreams and self.include_achieved_goal:
+            observation_spaces["achieved_goal"] = goal_space
         if dreams:
-            observation_spaces["achieved_goal"] = frame_space
-            observation_spaces["desired_goal"] = frame_space
+            observation_spaces["desired_goal"] = goal_space
         self.observation_space = spaces.Dict(observation_spaces)
 
     def _clear_episode(self) -> None:
@@ -231,6 +292,8 @@ class DreamerKitchenEnv(gym.Env):
         self._potential: float | None = None
         self._refresh_owed = False
         self._completed: list[str] = []
+        self._frame_latent: np.ndarray | None = None
+        self._goal_latent: np.ndarray | None = None
 
     # -- exact resume ------------------------------------------------------------------
 
@@ -254,7 +317,7 @@ class DreamerKitchenEnv(gym.Env):
     def set_state(self, state: dict[str, Any]) -> None:
         """Put back a :meth:`get_state` (also one read back from a state file)."""
         for name in self._EPISODE_STATE:
-            value = state[name]
+            value = state.get(name) if name in self._LATER_EPISODE_STATE else state[name]
             setattr(self, name, value.copy() if isinstance(value, np.ndarray) else value)
         self._completed = list(state["_completed"])
         set_env_random_state(self, state)
@@ -281,8 +344,29 @@ class DreamerKitchenEnv(gym.Env):
         ``subgoal_condition="task"``, else None (an unconditioned dream)."""
         return self.current_task() if self.subgoal_condition == "task" else None
 
-    def set_goal(self, goal: np.ndarray) -> float:
-        """Install a subgoal frame, uint8 (H, W) or (1, H, W), made outside the env.
+    def current_frame(self) -> np.ndarray:
+        """The frame I of the state the last observation shows, uint8 (1, H, W), rendered
+        now if it was not yet: what a vectorised wrapper imagines from."""
+        if self.renderer is None:
+            raise ValueError("goal_source='none' renders no frames")
+        if self._frame is None:
+            self._frame = self.renderer.render_env(self.kitchen)[None]
+        return self._frame
+
+    def desired_goal(self) -> np.ndarray:
+        """The observation's ``desired_goal`` now: the dream (or z of it), before the first
+        dream of an episode a stand-in (the frame, or zeros in the latent)."""
+        if self.goal_representation == "latent":
+            if self._goal_latent is None:
+                return np.zeros(self.frame_encoder.latent_dim, np.float32)
+            return self._goal_latent.copy()
+        goal = self._goal if self._goal is not None else self.current_frame()
+        return goal.copy()
+
+    def set_goal(self, goal: np.ndarray, latent: np.ndarray | None = None) -> float:
+        """Install a subgoal frame, uint8 (H, W) or (1, H, W), made outside the env, and
+        optionally its z (``latent``, (d,)) when the caller encoded it already; else the
+        env encodes it where it measures in the latent.
 
         Returns the reward that the step just taken still owes for the new dream (0 for
         other rewards, after a reset, or when no step is waiting for its dream): with
@@ -292,6 +376,10 @@ class DreamerKitchenEnv(gym.Env):
         goal = np.asarray(goal, dtype=np.uint8).reshape(1, self.image_size, self.image_size)
         self._goal = goal.copy()
         self._steps_since_goal = 0
+        if self.uses_latent:
+            if latent is None:
+                latent = self._encode(self._goal)
+            self._goal_latent = np.asarray(latent, np.float32).reshape(-1).copy()
         if self.reward_type != "shaped":
             return 0.0
         potential = self._potential_shown()
@@ -306,11 +394,13 @@ class DreamerKitchenEnv(gym.Env):
         if not self.goal_due():
             return
         if self.goal_source == "current":
-            self.set_goal(self._frame)
+            # The goal is the frame itself, so is its z.
+            latent = self._current_latent() if self.uses_latent else None
+            self.set_goal(self.current_frame(), latent)
         elif not self.external_imagination:
             task = self.subgoal_task()
             imagined = self.predictor.predict(
-                self._frame,
+                self.current_frame(),
                 generator=self._generator,
                 tasks=[task] if self.subgoal_condition == "task" else None,
             )
@@ -347,7 +437,7 @@ class DreamerKitchenEnv(gym.Env):
                 "external_imagination=True, call set_goal after reset"
             )
         kitchen_obs, sparse_reward, terminated, truncated, kitchen_info = self.kitchen.step(action)
-        previous_goal = self._goal
+        previous_goal, previous_latent = self._goal, self._goal_latent
         self._update_frame()
         self._steps_since_goal += 1
         self._completed = list(kitchen_info["episode_task_completions"])
@@ -356,14 +446,21 @@ class DreamerKitchenEnv(gym.Env):
             "sparse_reward": float(sparse_reward),
             "tasks_completed": list(kitchen_info["episode_task_completions"]),
         }
-        if previous_goal is not None:
+        if previous_goal is not None and self._frame is not None:
             info["pixel_distance"] = float(pixel_distance(self._frame, previous_goal))
+        if previous_latent is not None and self._frame is not None:
+            distance = latent_distance(self._current_latent(), previous_latent)
+            info["latent_distance"] = float(distance)
         if self.reward_type == "shaped":
             reward = self._shaped_reward(float(sparse_reward), bool(terminated))
         else:
-            if previous_goal is not None:
+            if previous_goal is not None and self.reward_type != "sparse":
                 # One code path for the reward: what HER recomputes is what the agent got.
-                reward = float(self.compute_reward(self._frame, previous_goal, info))
+                if self.goal_representation == "latent":
+                    achieved, desired = self._current_latent(), previous_latent
+                else:
+                    achieved, desired = self._frame, previous_goal
+                reward = float(self.compute_reward(achieved, desired, info))
             else:
                 sparse_term = self.reward_type != "pixel"
                 reward = self.sparse_reward_scale * float(sparse_reward) * sparse_term
@@ -382,13 +479,18 @@ class DreamerKitchenEnv(gym.Env):
         return self.sparse_reward_scale * sparse_reward + self.shaping_scale * shaping
 
     def _potential_shown(self) -> float:
-        """Φ = −d(I, Î) of the frame and the dream the observation shows."""
-        return -float(pixel_distance(self._frame, self._goal))
+        """Φ = −d(I, Î) of the frame and the dream the observation shows, d in pixels or
+        in the latent (``potential``)."""
+        if self.potential == "latent":
+            return -float(latent_distance(self._current_latent(), self._goal_latent))
+        return -float(pixel_distance(self.current_frame(), self._goal))
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray:
-        """Reward for (batches of) frames, as :meth:`step` computes it: (B,) for
-        Stable-Baselines3's ``HerReplayBuffer``. The sparse term, which does not depend
-        on the goal frame, is taken from ``info["sparse_reward"]`` when given.
+        """Reward for (batches of) goals, as :meth:`step` computes it: (B,) for
+        Stable-Baselines3's ``HerReplayBuffer``. Goals as the observation shows them:
+        frames (…, 1, H, W), or with ``goal_representation="latent"`` latents (…, d). The
+        sparse term, which does not depend on the goal, is taken from
+        ``info["sparse_reward"]`` when given.
 
         Not for ``reward_type="shaped"``: its shaping term needs the previous frame and
         dream (Φ(s_t)), which an (achieved, desired) pair does not hold."""
@@ -400,9 +502,14 @@ class DreamerKitchenEnv(gym.Env):
                 "'pixel', 'pixel+sparse' or 'sparse'"
             )
         achieved_goal = np.asarray(achieved_goal)
-        reward = np.zeros(achieved_goal.shape[:-3], np.float32)
+        if self.goal_representation == "latent":
+            reward = np.zeros(achieved_goal.shape[:-1], np.float32)
+            distance = latent_distance
+        else:
+            reward = np.zeros(achieved_goal.shape[:-3], np.float32)
+            distance = pixel_distance
         if self.reward_type != "sparse":
-            reward -= self.pixel_reward_scale * pixel_distance(achieved_goal, desired_goal)
+            reward -= self.pixel_reward_scale * distance(achieved_goal, desired_goal)
         if self.reward_type != "pixel":
             reward += self.sparse_reward_scale * _sparse_from_info(info, reward.shape)
         return reward
@@ -410,7 +517,7 @@ class DreamerKitchenEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        panels = [self._frame[0]] if self.goal_source != "none" else []
+        panels = [self.current_frame()[0]] if self.goal_source != "none" else []
         if self._goal is not None:
             panels.append(self._goal[0])
         if not panels:
@@ -429,17 +536,32 @@ class DreamerKitchenEnv(gym.Env):
     # -- helpers -----------------------------------------------------------------------
 
     def _update_frame(self) -> None:
-        if self.renderer is not None:
-            self._frame = self.renderer.render_env(self.kitchen)[None]
+        """A new state: its frame and z are not known yet. Rendered now where every state
+        needs its frame, else on first use (:meth:`current_frame`)."""
+        self._frame, self._frame_latent = None, None
+        if self.renderer is not None and self._frame_every_step:
+            self.current_frame()
+
+    def _encode(self, frame: np.ndarray) -> np.ndarray:
+        return np.asarray(self.frame_encoder.encode(frame[None]), np.float32)[0]
+
+    def _current_latent(self) -> np.ndarray:
+        """z(I) of the frame of the state shown, encoded on first use."""
+        if self._frame_latent is None:
+            self._frame_latent = self._encode(self.current_frame())
+        return self._frame_latent
 
     def _observation(self, kitchen_obs: dict) -> dict[str, np.ndarray]:
         observation = {}
-        if "observation" in self.observation_space.spaces:
+        spaces_ = self.observation_space.spaces
+        if "observation" in spaces_:
             observation["observation"] = np.array(kitchen_obs["observation"], dtype=np.float64)
-        if self.goal_source != "none":
-            observation["achieved_goal"] = self._frame.copy()
-            goal = self._goal if self._goal is not None else self._frame
-            observation["desired_goal"] = goal.copy()
+        if "achieved_goal" in spaces_:
+            latent = self.goal_representation == "latent"
+            achieved = self._current_latent() if latent else self.current_frame()
+            observation["achieved_goal"] = achieved.copy()
+        if "desired_goal" in spaces_:
+            observation["desired_goal"] = self.desired_goal()
         return observation
 
 
@@ -450,41 +572,3 @@ def _sparse_from_info(info, shape: tuple[int, ...]) -> np.ndarray:
         return np.full(shape, info.get("sparse_reward", 0.0), np.float32)
     values = [item.get("sparse_reward", 0.0) if item else 0.0 for item in np.ravel(info)]
     return np.asarray(values, np.float32).reshape(shape)
-
-
-def _check_options(
-    goal_source: str,
-    reward_type: str,
-    goal_interval: int,
-    shaping_gamma: float | None,
-    subgoal_condition: str,
-    render_mode: str | None,
-) -> None:
-    """Raise a ``ValueError`` naming the kwarg for a value or a combination the env does
-    not take. gymnasium.make checks no types, so the Literal values are checked here too."""
-    if goal_source not in GOAL_SOURCES:
-        raise ValueError(f"goal_source must be one of {GOAL_SOURCES}, got {goal_source!r}")
-    if reward_type not in REWARD_TYPES:
-        raise ValueError(f"reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
-    if goal_source == "none" and reward_type != "sparse":
-        raise ValueError(
-            f"goal_source='none' has no subgoal frame to reward; use reward_type='sparse' "
-            f"(got {reward_type!r})"
-        )
-    if reward_type == "shaped":
-        if goal_source != "diffusion":
-            raise ValueError(
-                "reward_type='shaped' shapes by the dream and needs goal_source='diffusion' "
-                f"(got {goal_source!r}; with 'current' the potential −d(I, I) is 0 everywhere)"
-            )
-        if shaping_gamma is None or not 0 < shaping_gamma <= 1:
-            raise ValueError(
-                "reward_type='shaped' needs shaping_gamma, the agent's discount in (0, 1] "
-                f"(got {shaping_gamma!r}); `python -m src.cli rl` passes ppo.gamma / sac.gamma"
-            )
-    if not isinstance(goal_interval, int) or goal_interval < 1:
-        raise ValueError(f"goal_interval must be an int ≥ 1, got {goal_interval!r}")
-    render_modes = DreamerKitchenEnv.metadata["render_modes"]
-    if render_mode not in (None, *render_modes):
-        raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-    resolve_condition(subgoal_condition, None)  # refuses an unknown subgoal_condition

@@ -1,16 +1,17 @@
 """The frame models ``DreamerKitchen-v0`` uses, each behind one contract.
 
-Today there is one: the **subgoal model** (:class:`SubgoalModel`), which imagines the
-frame k steps ahead of the current one, optionally toward a task. The env, the batched
-imagination wrapper (:class:`src.envs.wrappers.BatchedImagination`) and the fit checks
-below read nothing of it beyond this contract, so any object that has it can stand in
-for the shipped :class:`src.diffusion.predictor.SubgoalPredictor` (a test double, a
-recording wrapper, another network).
+- the **subgoal model** (:class:`SubgoalModel`), which imagines the frame k steps ahead
+  of the current one, optionally toward a task. The env, the batched imagination wrapper
+  (:class:`src.envs.wrappers.BatchedImagination`) and the fit checks below read nothing
+  of it beyond this contract, so any object that has it can stand in for the shipped
+  :class:`src.diffusion.predictor.SubgoalPredictor` (a test double, a recording wrapper,
+  another network);
+- the **frame encoder** (:class:`FrameEncoder`), frame → z ∈ R^d, in whose space the env
+  shows and rewards the dream with ``goal_representation="latent"`` or
+  ``potential="latent"``; the shipped one is :class:`src.encoder.FrameEncoderModel` from
+  ``checkpoints/`` (:data:`DEFAULT_ENCODER`, chosen in results/encoder/README.md).
 
-**A second frame model goes here too**: the *frame encoder* (frame → latent vector) that
-a later issue adds gets its own ``Protocol`` in this module, beside :class:`SubgoalModel`,
-with its own settings and fit checks; the env resolves it in the one place where it
-resolves its frame models (``DreamerKitchenEnv._resolve_frame_models``).
+The env resolves both in one place (``DreamerKitchenEnv._resolve_frame_models``).
 
 How the env's subgoal model is loaded is :class:`ImaginationSettings`, built once from
 the env's flat ``make()`` kwargs (``checkpoint``, ``device``, ``sampler``,
@@ -32,6 +33,11 @@ from src.diffusion.predictor import INFERENCE_DEFAULTS, SHIPPED_CHECKPOINT
 from src.utils.shipped import shipped_file
 
 DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINT
+# The frame encoder the env measures in unless told otherwise: the time-contrastive (VIP)
+# one, chosen by `bench encoder` on the held-out episodes and the order stated before
+# measuring (results/encoder/README.md).
+DEFAULT_ENCODER_NAME = "encoder_time_contrastive.safetensors"
+DEFAULT_ENCODER = shipped_file(DEFAULT_ENCODER_NAME)
 # How subgoals are imagined unless the caller says otherwise: the shipped model's
 # inference defaults (chosen with bench sampler and bench env; docs/env.md).
 DEFAULT_SAMPLER = INFERENCE_DEFAULTS["sampler"]
@@ -210,12 +216,82 @@ def subgoal_checkpoint_path(checkpoint: str | None = None) -> Path:
     file name that is no file here but is one of the shipped models (``checkpoints/``, e.g.
     ``subgoal_cpu.safetensors``) is that shipped file, so a config can pin a shipped model
     wherever the project is installed; anything else is a path."""
-    if checkpoint is None:
-        return DEFAULT_CHECKPOINT
-    path = Path(checkpoint)
-    if path.name == checkpoint and not path.exists() and shipped_file(checkpoint).is_file():
-        return shipped_file(checkpoint)
+    return _shipped_or_path(checkpoint, DEFAULT_CHECKPOINT)
+
+
+def encoder_path(encoder: str | None = None) -> Path:
+    """The file the env's ``encoder`` names, as :func:`subgoal_checkpoint_path` resolves a
+    subgoal model's: None is :data:`DEFAULT_ENCODER`, a bare shipped name
+    (``encoder_beta_vae.safetensors``) the shipped file, anything else a path."""
+    return _shipped_or_path(encoder, DEFAULT_ENCODER)
+
+
+def _shipped_or_path(name: str | None, default: Path) -> Path:
+    if name is None:
+        return default
+    path = Path(name)
+    if path.name == name and not path.exists() and shipped_file(name).is_file():
+        return shipped_file(name)
     return path
+
+
+@runtime_checkable
+class FrameEncoder(Protocol):
+    """What the env needs of a frame encoder.
+
+    - ``image_size``: the side of the square frames it takes;
+    - ``latent_dim``: d, the length of z;
+    - ``encode(frames)``: uint8 frames (B, 1, H, W) → z, float32 (B, d); deterministic
+      (the same frame, the same z), so a latent reward HER recomputes is the one ``step``
+      paid.
+    """
+
+    @property
+    def image_size(self) -> int: ...
+
+    @property
+    def latent_dim(self) -> int: ...
+
+    def encode(self, frames: np.ndarray) -> np.ndarray: ...
+
+
+FRAME_ENCODER_MEMBERS = tuple(name for name in vars(FrameEncoder) if not name.startswith("_"))
+
+
+def check_frame_encoder(model: Any, image_size: int) -> None:
+    """Raise a ``TypeError`` naming what ``model`` lacks of :class:`FrameEncoder`, and a
+    ``ValueError`` when it takes frames of another size than the env's ``image_size``."""
+    if not isinstance(model, FrameEncoder):
+        missing = [name for name in FRAME_ENCODER_MEMBERS if not hasattr(model, name)]
+        raise TypeError(
+            f"the frame encoder (a {type(model).__name__}) lacks {', '.join(missing)}: a "
+            "frame_encoder= passed to DreamerKitchen-v0 needs image_size, latent_dim and "
+            "encode(frames) (FrameEncoder, src/envs/frame_models.py)"
+        )
+    if model.image_size != image_size:
+        raise ValueError(
+            f"the frame encoder takes {model.image_size}x{model.image_size} frames but the "
+            f"env renders {image_size}x{image_size}; pass an encoder trained at {image_size} "
+            f"px (encoder=...) or image_size={model.image_size}"
+        )
+
+
+def load_frame_encoder(encoder: str | None = None, device: str = "cpu") -> FrameEncoder:
+    """The frame encoder the env's ``encoder`` names (:func:`encoder_path`), with a clear
+    error when its file is not there."""
+    from src.encoder.encoder import FrameEncoderModel
+
+    path = encoder_path(encoder)
+    if not path.is_file():
+        hint = (
+            "the shipped default encoder is missing from checkpoints/; reinstall from a "
+            "clone that has it, or train one (python -m src.cli fit --config "
+            "configs/encoder/tcn.yaml, then export_encoder)"
+            if encoder is None
+            else "pass encoder= an exported .safetensors (python -m src.cli export_encoder)"
+        )
+        raise FileNotFoundError(f"no frame encoder at {path}: {hint}")
+    return FrameEncoderModel.from_file(path, device=device)
 
 
 def load_subgoal_predictor(

@@ -1,4 +1,5 @@
-"""The paper's dense reward: how far the camera view is from the imagined subgoal."""
+"""The paper's dense reward: how far the camera view is from the imagined subgoal, in
+pixels (the paper's) or in a frame encoder's latent space."""
 
 from __future__ import annotations
 
@@ -32,3 +33,18 @@ def pixel_distance_reward(
 ) -> np.ndarray:
     """−scale · :func:`pixel_distance`: 0 at the subgoal, most negative at its opposite."""
     return -np.float32(scale) * pixel_distance(achieved, desired)
+
+
+def latent_distance(achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+    """‖z − ẑ‖₂ / √d between latent vectors (…, d) of a frame encoder: the latent analogue
+    of :func:`pixel_distance` (a root mean square over the d numbers, as that one is over
+    the H·W pixels), so that a reward scale means the same at any d. Returns (…) float32:
+    0 for equal codes."""
+    achieved = np.asarray(achieved, dtype=np.float32)
+    desired = np.asarray(desired, dtype=np.float32)
+    if achieved.shape != desired.shape:
+        raise ValueError(f"latents differ in shape: {achieved.shape} vs {desired.shape}")
+    if achieved.ndim < 1:
+        raise ValueError(f"expected latents of shape (…, d), got {achieved.shape}")
+    dim = achieved.shape[-1]
+    return np.linalg.norm(achieved - desired, axis=-1) / np.float32(np.sqrt(dim))

@@ -178,18 +178,21 @@ class BatchedImagination(VecEnvWrapper):
         owed = np.zeros(self.num_envs, np.float32)
         due = np.flatnonzero(self.venv.env_method("goal_due"))
         if due.size:
-            frames = observations["achieved_goal"][due, 0]
+            # Asked of the envs, not read from the observation: it may show z(I), or no I.
+            frames = np.stack(self.venv.env_method("current_frame", indices=due.tolist()))
             tasks = (
                 self.venv.env_method("subgoal_task", indices=due.tolist())
                 if self.task_conditioned
                 else None
             )
             goals = self.predictor.predict(
-                np.ascontiguousarray(frames), generator=self.generator, tasks=tasks
+                np.ascontiguousarray(frames[:, 0]), generator=self.generator, tasks=tasks
             )
             for index, goal in zip(due, goals, strict=True):
                 (owed[index],) = self.venv.env_method("set_goal", goal, indices=[int(index)])
-                observations["desired_goal"][index, 0] = goal
+                # The goal as the observation shows it: the dream, or its z.
+                (shown,) = self.venv.env_method("desired_goal", indices=[int(index)])
+                observations["desired_goal"][index] = shown
         return observations, owed
 
     def reset(self):

@@ -23,7 +23,7 @@ from stable_baselines3.common.logger import HParam, Image
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
 from src.rl.runs.checkpoints import save_checkpoint
-from src.rl.evaluations import EVALUATION_COLUMNS, read_evaluations
+from src.rl.evaluations import EVALUATION_COLUMNS, SAMPLED_COLUMNS, read_evaluations
 from src.rl.hparams import flat_hyperparameters, hyperparameter_table
 from src.rl.playback import play_episodes
 from src.rl.records.commits import RunClock
@@ -99,7 +99,9 @@ class SuccessEvalCallback(EveryEnvSteps):
     summing to ``eval/sparse_return``), logged but not a column of the CSV below. Given
     the ``goal_interval`` of an env with goal frames, the first episode gives the image
     ``eval/frames``: current | imagined | reached, the last being the view
-    ``goal_interval`` steps after the subgoal was set.
+    ``goal_interval`` steps after the subgoal was set. With ``sampled``, the same
+    episodes are played a second time with sampled actions: ``eval_sampled/success_rate``
+    and ``eval_sampled/sparse_return``.
 
     Given ``csv_path``, every evaluation is also a row of that CSV (``EVALUATION_COLUMNS``),
     small enough to commit: rewritten atomically each time, and on a resume cut back to
@@ -126,8 +128,10 @@ class SuccessEvalCallback(EveryEnvSteps):
         deterministic: bool = True,
         csv_path: Path | None = None,
         tasks: Sequence[str] = (),
+        sampled: bool = False,
     ) -> None:
         super().__init__(freq)
+        self.sampled = sampled
         self.eval_env = eval_env
         self.tasks = list(tasks)
         self.episodes = episodes
@@ -173,6 +177,15 @@ class SuccessEvalCallback(EveryEnvSteps):
             "eval/sparse_return": float(np.mean(played.sparse_returns)),
             "eval/episode_length": float(np.mean(played.lengths)),
         }
+        if self.sampled:
+            # The same initial states (the eval env is reseeded), actions sampled as the
+            # policy trains with them, from a stream of their own.
+            with own_random_stream(self.model, self.seed):
+                sampled = play_episodes(
+                    self.model, self.eval_env, self.episodes, self.seed, False, lambda *_: False
+                )
+            self.last_result["eval_sampled/success_rate"] = float(np.mean(sampled.successes))
+            self.last_result["eval_sampled/sparse_return"] = float(np.mean(sampled.sparse_returns))
         for key, value in self.last_result.items():
             self.logger.record(key, value)
         for task in self.tasks:
@@ -200,9 +213,13 @@ class SuccessEvalCallback(EveryEnvSteps):
             "episode_length": self.last_result["eval/episode_length"],
             "wall_clock_s": round(elapsed, 3),
         }
+        if self.sampled:
+            row["sampled_success_rate"] = self.last_result["eval_sampled/success_rate"]
+            row["sampled_sparse_return"] = self.last_result["eval_sampled/sparse_return"]
+        columns = EVALUATION_COLUMNS + SAMPLED_COLUMNS * self.sampled
         self._rows = [old for old in self._rows if old["step"] != row["step"]] + [row]
         with atomic_path(self.csv_path, suffix=".csv") as tmp, tmp.open("w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=EVALUATION_COLUMNS)
+            writer = csv.DictWriter(f, fieldnames=columns)
             writer.writeheader()
             writer.writerows(self._rows)
 

@@ -62,6 +62,7 @@ _RESERVED_ENV_KWARGS = {
     "max_episode_steps": "set env.max_episode_steps instead",
     "render_mode": "the evaluation env sets it",
     "predictor": "pass env.kwargs.checkpoint (a file) instead",
+    "frame_encoder": "pass env.kwargs.encoder (a file) instead",
     "external_imagination": "make_dreamer_vec_env sets it",
     # The discount lives in one place: the algorithm's own.
     "shaping_gamma": "the training code sets it from ppo.gamma / sac.gamma",
@@ -164,6 +165,11 @@ class EvalConfig:
     freq: int = 5000  # env steps
     episodes: int = 10
     deterministic: bool = True
+    # true: each evaluation also plays its episodes (the same initial states) with actions
+    # sampled from the policy, as it trains, beside the mean action of deterministic:
+    # columns sampled_success_rate and sampled_sparse_return, eval_sampled/* in
+    # TensorBoard. It doubles an evaluation's cost.
+    sampled: bool = False
     gif_freq: int = 50_000  # env steps between rollout GIFs; 0 turns them off
 
 
@@ -389,6 +395,11 @@ def validate(config: ExperimentConfig) -> None:
         )
     if env.observation_keys is not None:
         validate_observation_keys(env)
+    if config.eval.sampled and not config.eval.deterministic:
+        raise ValueError(
+            "eval.sampled adds a sampled-action evaluation beside the mean-action one; with "
+            "eval.deterministic false the evaluation samples already: set one of the two"
+        )
     if config.algo == "ppo":
         if config.ppo.batch_size > config.ppo.n_steps * env.n_envs:
             raise ValueError(
@@ -405,6 +416,11 @@ def validate(config: ExperimentConfig) -> None:
             raise ValueError(
                 "sac.her needs the goal-conditioned Dict observation: "
                 f"env.id {DREAMER_KITCHEN_ID} with env.observation 'dict'"
+            )
+        if config.sac.her and not env.kwargs.get("include_achieved_goal", True):
+            raise ValueError(
+                "sac.her relabels with the achieved goal: leave env.kwargs."
+                "include_achieved_goal true"
             )
         if config.sac.her and env.kwargs.get("reward_type") == "shaped":
             raise ValueError(
@@ -426,12 +442,15 @@ def validate_observation_keys(env: EnvConfig) -> None:
         raise ValueError(f"env.observation_keys must name distinct keys, got {keys}")
     frames = env.kwargs.get("goal_source") != "none"
     state = env.kwargs.get("include_state", True) or not frames
+    achieved = frames and env.kwargs.get("include_achieved_goal", True)
+    present = {"observation": state, "achieved_goal": achieved, "desired_goal": frames}
     for key in keys:
-        if (key == "observation" and not state) or (key != "observation" and not frames):
+        if not present[key]:
             raise ValueError(
                 f"env.observation_keys: the env has no {key!r} with env.kwargs "
                 f"goal_source={env.kwargs.get('goal_source')!r}, "
-                f"include_state={env.kwargs.get('include_state', True)!r}"
+                f"include_state={env.kwargs.get('include_state', True)!r}, "
+                f"include_achieved_goal={env.kwargs.get('include_achieved_goal', True)!r}"
             )
 
 

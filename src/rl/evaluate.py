@@ -15,6 +15,11 @@ episode did (``tasks_done``) and the fraction of episodes that did each task
 (``task_completion``: what tells a multi-task policy's partial progress apart);
 ``--gif`` writes the first ``--gif_episodes`` episodes (for DreamerKitchen-v0: current |
 imagined subgoal). Prints a table of episodes, then one JSON line.
+
+An exported policy dreams with the subgoal model it was trained with: its YAML names the
+file (``env.kwargs.checkpoint``) and records its SHA-256 (and its ``.json``'s) in its
+header, and :func:`check_subgoal_model` refuses to play it when the file it resolves to
+has another hash (a later change of the env's default, a retrained or damaged file).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from src.rl.config import DREAMER_KITCHEN_ID, ExperimentConfig, parse_config
 from src.rl.factories import EVAL_SEED_OFFSET, build_model, make_env
 from src.rl.playback import play_episodes
+from src.rl.records.fingerprint import file_sha256, model_files
 from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
@@ -40,6 +46,17 @@ from src.utils.shipped import shipped_file
 RUN_MODEL = re.compile(r"model_(\d+)")
 # The trained agent that ships with the project (checkpoints/README.md says which run).
 SHIPPED_POLICY = shipped_file("ppo_dreamer_kettle.zip")
+# The subgoal model an exported policy dreams with, in its YAML's header (export_policy
+# writes it), one line per file: ``# sha256 <hex> <file name>``. A comment, not a key:
+# the config's keys are checked (src/rl/config.py refuses one it does not know, and
+# env.kwargs are the env's own parameters), so the record sits beside them, where
+# parse_config leaves it alone. The check lives here, not in src/rl/playback.py, which
+# training loads (its bytes are part of every run's fingerprint); only playing back
+# and exporting load this module.
+MODEL_RECORD_HEADING = "# subgoal model (env.kwargs.checkpoint), checked by sha256 before playing:"
+MODEL_RECORD_LINE = re.compile(r"^#\s+sha256 ([0-9a-f]{64})\s+(\S.*?)\s*$", re.MULTILINE)
+# When the env's default model changed from subgoal_cpu (src/diffusion/predictor.py).
+DEFAULT_MODEL_CHANGED = "2026-12-24"
 
 
 def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Path | None]:
@@ -72,6 +89,71 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
     return Path(model), config, normalization
 
 
+def model_record_lines(files: list[Path]) -> list[str]:
+    """The header lines that record ``files`` (a subgoal model's weights and the .json
+    beside them, as :func:`model_files` lists them) by name and SHA-256."""
+    return [MODEL_RECORD_HEADING] + [f"# sha256 {file_sha256(path)} {path.name}" for path in files]
+
+
+def read_model_record(text: str) -> dict[str, str] | None:
+    """{file name: sha256} of the record in a policy YAML's ``text``; None without one."""
+    found = {name: sha for sha, name in MODEL_RECORD_LINE.findall(text)}
+    return found or None
+
+
+def check_subgoal_model(experiment: ExperimentConfig, config_path: Path, model_path: Path) -> None:
+    """Refuse to play the policy ``model_path`` under ``config_path`` with another subgoal
+    model than the one its YAML records (names and SHA-256 of the model's files): a
+    ``ValueError`` naming the file, the hash recorded and the hash found, and the fix.
+
+    A config that records none (a run's own ``config.yaml``, which plays with what it
+    names) is not checked, with one exception: an exported policy's own ``<name>.yaml``
+    that names no model either was exported when the env's default was another model
+    (subgoal_cpu until :data:`DEFAULT_MODEL_CHANGED`), so it would dream with a model it
+    was not trained with; it is refused, with the line to add."""
+    files = model_files(experiment)
+    if not files:
+        return  # a policy that imagines nothing
+    record = read_model_record(config_path.read_text())
+    if record is None:
+        exported = Path(config_path).resolve() == Path(model_path).with_suffix(".yaml").resolve()
+        if exported and not experiment.env.kwargs.get("checkpoint"):
+            from src.diffusion.predictor import SHIPPED_MODEL_NAME, TEACHER_MODEL_NAME
+
+            raise ValueError(
+                f"{config_path} names no subgoal model (env.kwargs.checkpoint) and records "
+                "none: it was exported when the env's default was another model "
+                f"({TEACHER_MODEL_NAME} until {DEFAULT_MODEL_CHANGED}), and would now dream "
+                f"with today's default, {SHIPPED_MODEL_NAME}. Fix: name the model it was "
+                f"trained with under env.kwargs in {config_path} (checkpoint: "
+                f"{TEACHER_MODEL_NAME}, if it was trained before {DEFAULT_MODEL_CHANGED}), "
+                "or export it again from its run (python -m src.cli export_policy), which "
+                "records the model's name and hash"
+            )
+        return
+    for path in files:
+        expected = record.get(path.name)
+        if expected is None:
+            recorded = ", ".join(sorted(record))
+            raise ValueError(
+                f"{config_path} records the subgoal model {recorded}, but its env loads "
+                f"{path}: the policy would dream with another model than it was exported "
+                f"with. Fix: set env.kwargs.checkpoint in {config_path} to the recorded model "
+                "(a bare shipped name such as subgoal_cpu.safetensors names the shipped file)"
+            )
+        found = file_sha256(path)
+        if found != expected:
+            state = "is missing" if found is None else f"has sha256 {found}"
+            raise ValueError(
+                f"{config_path}: the subgoal model file {path} {state}, but the policy was "
+                f"exported with sha256 {expected}: it would dream with another model than "
+                "it was trained with. Fix: put back the file of that hash (in a clone of the "
+                f"project: git checkout -- {path}), or point env.kwargs.checkpoint in "
+                f"{config_path} at a copy of it; only if the policy was trained with this "
+                "file, export it again (python -m src.cli export_policy)"
+            )
+
+
 def load_policy(
     policy: Path, seed: int, config: Path | None = None, reward_type: str | None = None
 ) -> tuple[BaseAlgorithm, VecEnv, ExperimentConfig, Path]:
@@ -80,9 +162,11 @@ def load_policy(
     zip's policy weights: a policy file someone handed over runs no code when it is
     loaded (SB3's own ``.load`` unpickles). ``reward_type`` scores it by another of
     DreamerKitchen-v0's rewards than it trained on: the reward changes nothing the policy
-    sees, so it acts as in its own env. ``ValueError`` names what is missing or wrong."""
+    sees, so it acts as in its own env. The subgoal model its config records is checked
+    first (:func:`check_subgoal_model`). ``ValueError`` names what is missing or wrong."""
     model_path, config_path, normalization = policy_files(Path(policy), config)
     experiment, _ = parse_config(["--config", str(config_path)])
+    check_subgoal_model(experiment, config_path, model_path)
     if reward_type is not None:
         if experiment.env.id != DREAMER_KITCHEN_ID:
             raise ValueError(

@@ -8,6 +8,9 @@ from pathlib import Path
 
 EVALUATIONS_CSV = "evaluations.csv"
 EVALUATION_COLUMNS = ("step", "success_rate", "sparse_return", "episode_length", "wall_clock_s")
+# Written after those by a run that also plays its evaluation episodes with sampled actions
+# (eval.sampled); a run that does not has no such columns.
+SAMPLED_COLUMNS = ("sampled_success_rate", "sampled_sparse_return")
 
 
 def read_evaluations(path: Path) -> list[dict[str, float]]:

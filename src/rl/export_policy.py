@@ -14,7 +14,17 @@ Writes three files side by side:
 
 The policy is loaded into the model its config builds before anything is written, so a
 checkpoint that does not fit its config is refused. A subgoal model named in the config
-(``env.kwargs.checkpoint``) must travel with the policy; the default, shipped one does.
+(``env.kwargs.checkpoint``) must travel with the policy; a shipped one does.
+
+The YAML names the subgoal model the policy dreams with and records its hash, so that a
+later change of the env's default never changes what an exported policy dreams:
+``env.kwargs.checkpoint`` is set to the default's bare shipped name where the config
+named none, and the header records the SHA-256 of the model's file and of the ``.json``
+beside it (``evaluate``, ``quickstart`` and everything that loads the policy through
+:func:`src.rl.evaluate.load_policy` refuse it when the file they find has another). A run
+that recorded the model it trained with (its ``fingerprint.json``) is refused when its
+config now resolves to another file: a run trained before a change of the default,
+whose config names none, gets the fix in the error.
 """
 
 from __future__ import annotations
@@ -27,10 +37,46 @@ from pathlib import Path
 import yaml
 from jsonargparse import ArgumentParser
 
-from src.rl.runs.checkpoints import save_policy
-from src.rl.evaluate import RUN_MODEL, load_policy, policy_files
+from src.rl.evaluate import (
+    DEFAULT_MODEL_CHANGED,
+    RUN_MODEL,
+    load_policy,
+    model_record_lines,
+    policy_files,
+)
 from src.rl.records.commits import read_run_commits
+from src.rl.records.fingerprint import (
+    FINGERPRINT_FILE,
+    file_sha256,
+    model_files,
+    read_fingerprints,
+)
+from src.rl.runs.checkpoints import save_policy
 from src.utils.io import atomic_path
+
+
+def check_trained_model(run_dir: Path | None, files: list[Path]) -> None:
+    """``ValueError`` when the run ``run_dir`` recorded (its ``fingerprint.json``) that it
+    trained with another subgoal model than ``files``, the model its config resolves to
+    now; nothing to check without a run or its record."""
+    recorded = read_fingerprints(run_dir / FINGERPRINT_FILE) if run_dir is not None else None
+    if recorded is None:
+        return
+    found = {path.suffix.lstrip("."): file_sha256(path) for path in files} or None
+    for fingerprint in recorded.hashes:
+        model = recorded.parts[fingerprint].get("model")
+        if model != found:
+            from src.diffusion.predictor import TEACHER_MODEL_NAME
+
+            raise ValueError(
+                f"{run_dir} trained with the subgoal model of sha256 {model} "
+                f"({run_dir / FINGERPRINT_FILE}), but its config now resolves to "
+                f"{', '.join(map(str, files))} (sha256 {found}); the export would dream "
+                "with another model. Fix: pass --config a copy of its config whose "
+                "env.kwargs.checkpoint names the model it trained with (checkpoint: "
+                f"{TEACHER_MODEL_NAME} for a run that relied on the default before "
+                f"{DEFAULT_MODEL_CHANGED})"
+            )
 
 
 def export_policy(
@@ -45,6 +91,8 @@ def export_policy(
     model, env, experiment, _ = load_policy(policy, seed=0, config=config)
     env.close()
     run_dir = model_path.parent.parent if RUN_MODEL.fullmatch(model_path.stem) else None
+    subgoal_files = model_files(experiment)  # [] for a policy that imagines nothing
+    check_trained_model(run_dir, subgoal_files)
     commits = read_run_commits(run_dir) if run_dir is not None else []
     source = {"model": str(model_path), "step": int(model.num_timesteps), "commits": commits}
 
@@ -70,6 +118,19 @@ def export_policy(
         f"# from {model_path} (step {source['step']}),\n"
         f"# trained from commit(s) {', '.join(commits) or 'unknown'}.\n"
     )
+    if subgoal_files:
+        # Named, so that a later default does not change it: the default's bare shipped
+        # name where the config named none (it resolves wherever the project is installed).
+        kwargs = values.setdefault("env", {}).setdefault("kwargs", {})
+        named = experiment.env.kwargs.get("checkpoint")  # the config's, its bases' included
+        kwargs["checkpoint"] = named or subgoal_files[0].name
+        if not named:
+            header += (
+                f"# env.kwargs.checkpoint {subgoal_files[0].name}: the env's default when "
+                "exported (the config named none).\n"
+            )
+        header += "".join(f"{line}\n" for line in model_record_lines(subgoal_files))
+        written["subgoal_model"] = {path.name: file_sha256(path) for path in subgoal_files}
     with atomic_path(out.with_suffix(".yaml"), suffix=".yaml") as tmp:
         tmp.write_text(header + yaml.safe_dump(values, sort_keys=False))
     written["config"] = str(out.with_suffix(".yaml"))

@@ -202,6 +202,7 @@ def run_callbacks(
             clock,
             goal_interval=goal_interval_of(config),
             deterministic=config.eval.deterministic,
+            sampled=config.eval.sampled,
             csv_path=run_dir / EVALUATIONS_CSV,
             tasks=config.env.tasks,
         ),

@@ -47,7 +47,7 @@ from src.rl.records.fingerprint import (
     kept_starts,
     read_fingerprints,
 )
-from src.study.curves import RUN_CSV_COLUMNS, _round, load_run
+from src.study.curves import RUN_COLUMNS, _round, load_run, run_columns
 from src.study.sweep_config import SweepConfig, Trial
 from src.utils.io import atomic_path
 from src.utils.report import format_table
@@ -113,13 +113,14 @@ def read_attempts(directory: Path) -> list[Attempt]:
 def _csv_text(rows: list[dict[str, float]]) -> str:
     """Rows as compare writes a per-run CSV (int steps, 6 significant digits)."""
     handle = io.StringIO()
-    writer = csv.DictWriter(handle, fieldnames=RUN_CSV_COLUMNS, lineterminator="\n")
+    columns = run_columns(rows)
+    writer = csv.DictWriter(handle, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
     for row in rows:
         writer.writerow(
             {
                 column: int(row["step"]) if column == "step" else _round(float(row[column]))
-                for column in RUN_CSV_COLUMNS
+                for column in columns
             }
         )
     return handle.getvalue()
@@ -174,7 +175,7 @@ def run_rows(variant: str, seed: int, run_dir: Path) -> list[dict[str, float]]:
     if run is None:
         return []
     return [
-        {column: run.evaluations[column][index] for column in RUN_CSV_COLUMNS}
+        {column: run.evaluations[column][index] for column in RUN_COLUMNS}
         for index in range(len(run.steps))
     ]
 

@@ -111,6 +111,7 @@ from src.study.curves import (  # noqa: F401
     find_runs,
     load_run,
     metric_noun,
+    run_columns,
     run_csv_path,
     run_directory,
     run_scores,
@@ -168,7 +169,10 @@ def tensorboard_run(run: Run) -> RunScalars:
     hyperparameters: dict[str, str | int] = {"variant": run.variant}
     if SEED_DIR.fullmatch(run.name):
         hyperparameters["seed"] = int(run.name.removeprefix("seed"))
+    # The columns its per-run CSV has: no sampled-action tags for a run without them.
+    columns = run_columns([run.evaluations])
     tags = {**TAGS, ROLLOUT_SUCCESS: ROLLOUT_SUCCESS_TAG}
+    tags = {column: tag for column, tag in tags.items() if column in columns}
     return RunScalars(
         name=f"{run.variant}/{run.name}",
         hparams=hyperparameters,

@@ -10,12 +10,17 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from src.rl.evaluations import EVALUATION_COLUMNS, EVALUATIONS_CSV, read_evaluations
+from src.rl.evaluations import (
+    EVALUATION_COLUMNS,
+    EVALUATIONS_CSV,
+    SAMPLED_COLUMNS,
+    read_evaluations,
+)
 from src.utils.io import atomic_path
 
 # src.rl.records.fingerprint (through src.utils.precision) and src.study.tensorboard_export
@@ -31,6 +36,8 @@ TAGS = {
     "sparse_return": "eval/sparse_return",
     "episode_length": "eval/episode_length",
     "wall_clock_s": "time/elapsed_s",
+    "sampled_success_rate": "eval_sampled/success_rate",
+    "sampled_sparse_return": "eval_sampled/sparse_return",
 }
 # The second success measure: SB3's training-rollout success (``rollout/success_rate``:
 # the kitchen's success test over the last 100 training episodes, actions sampled as PPO
@@ -39,16 +46,22 @@ TAGS = {
 ROLLOUT_SUCCESS = "rollout_success_rate"
 ROLLOUT_SUCCESS_TAG = "rollout/success_rate"
 RUN_CSV_COLUMNS = (*EVALUATION_COLUMNS, ROLLOUT_SUCCESS)
+# What a Run holds: the per-run CSV's columns and the sampled-action ones (eval.sampled),
+# which a per-run CSV has only where its run played them (run_columns), so the CSVs of
+# runs from before them read and write as they were.
+RUN_COLUMNS = (*RUN_CSV_COLUMNS, *SAMPLED_COLUMNS)
 SPARSE_RETURN = "sparse_return"
+SAMPLED_SUCCESS = "sampled_success_rate"
 # Each metric compare can take its figures over (``--metric``, a per-run CSV column) → its
-# label. The first two are success rates, in [0, 1] (RATE_METRICS); the sparse return is
+# label. Three are success rates, in [0, 1] (RATE_METRICS); the sparse return is
 # the tasks completed per evaluation episode, 0 to the number of tasks.
 SUCCESS_METRICS = {
     "success_rate": "eval success rate (sparse)",
     ROLLOUT_SUCCESS: "training-rollout success (last 100 episodes)",
     SPARSE_RETURN: "tasks completed per evaluation episode (sparse return)",
+    SAMPLED_SUCCESS: "eval success rate, sampled actions (sparse)",
 }
-RATE_METRICS = ("success_rate", ROLLOUT_SUCCESS)
+RATE_METRICS = ("success_rate", ROLLOUT_SUCCESS, SAMPLED_SUCCESS)
 # steps_to_threshold's threshold for a success rate when none is given; the sparse return
 # has none (a number of tasks is the study's choice).
 RATE_THRESHOLD = 0.9
@@ -98,7 +111,7 @@ class Run:
 
     variant: str
     name: str
-    evaluations: dict[str, np.ndarray]  # RUN_CSV_COLUMNS → (T,), NaN where not logged
+    evaluations: dict[str, np.ndarray]  # RUN_COLUMNS → (T,), NaN where not logged
     metric: str = "success_rate"
     # None for a run that records none.
     fingerprints: RunFingerprints | None = None
@@ -250,9 +263,20 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
             [row.get(column, math.nan) for row in rows],
             dtype=np.int64 if column == "step" else float,
         )
-        for column in RUN_CSV_COLUMNS
+        for column in RUN_COLUMNS
     }
     return Run(variant, name, evaluations)
+
+
+def run_columns(tables: list[dict[str, Any]]) -> list[str]:
+    """The columns of a per-run CSV of ``tables`` (its rows, or a Run's evaluations):
+    :data:`RUN_CSV_COLUMNS`, and the sampled-action ones where any table has a value in
+    them (NaN is none)."""
+
+    def has(column: str) -> bool:
+        return any(not np.isnan(np.asarray(t.get(column, math.nan), float)).all() for t in tables)
+
+    return [*RUN_CSV_COLUMNS, *(column for column in SAMPLED_COLUMNS if has(column))]
 
 
 def common_budget(runs: list[Run]) -> tuple[float, float]:
@@ -289,14 +313,16 @@ def write_run_csv(run: Run, path: Path) -> None:
     there when the run records none)."""
     from src.rl.records.fingerprint import fingerprint_path, write_fingerprints
 
+    columns = run_columns([run.evaluations])
     with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=RUN_CSV_COLUMNS)
+        writer = csv.DictWriter(handle, fieldnames=columns)
         writer.writeheader()
         for index in range(len(run.steps)):
             writer.writerow(
                 {
                     column: int(values[index]) if column == "step" else _round(float(values[index]))
                     for column, values in run.evaluations.items()
+                    if column in columns
                 }
             )
     if run.fingerprints is not None:

@@ -11,14 +11,17 @@ Every ``rl`` run writes ``fingerprint.json`` into its run directory when trainin
   seeds share a fingerprint), the variant's name, ``total_timesteps`` (a run's curve up
   to a step does not depend on where it will stop; ``compare`` cuts every run at a common
   budget), ``checkpoint_freq`` (saving reads the state, draws nothing), where the run
-  goes and how it is shown (``output_dir``, ``resume``, ``progress_bar``), the path of
-  the subgoal model (its bytes are the ``model`` part) and the other algorithm's
-  settings (``sac`` in a PPO run, ``ppo`` in a SAC run). The evaluation settings stay in,
-  GIFs' included: they decide what is measured (evaluations draw from a generator of
-  their own, so they no longer change what training draws).
+  goes and how it is shown (``output_dir``, ``resume``, ``progress_bar``), the paths of
+  the subgoal model and of the frame encoder (their bytes are the ``model`` part) and
+  the other algorithm's settings (``sac`` in a PPO run, ``ppo`` in a SAC run). The
+  evaluation settings stay in, GIFs' included: they decide what is measured
+  (evaluations draw from a generator of their own, so they no longer change what
+  training draws).
 - ``model``: the SHA-256 of the subgoal model the env loads (``env.kwargs.checkpoint``,
   resolved as the env resolves it: default the shipped model) and of the JSON config
-  beside a ``.safetensors`` export; null for variants that imagine nothing.
+  beside a ``.safetensors`` export, and for a variant that measures in a latent those
+  of its frame encoder (``env.kwargs.encoder``, keys ``encoder_safetensors`` and
+  ``encoder_json``); null for variants that read no model.
 - ``source``: the SHA-256 of each of the project's modules (``src/``) loaded when training
   starts, less those that only launch, report or record (:data:`NOT_LEARNING`), so
   that ``python -m src.cli rl`` and a sweep's trial of the same code agree. A change that
@@ -179,6 +182,10 @@ def loaded_learning_sources() -> list[str]:
     return sorted(paths)
 
 
+# The env kwargs that name a model file: its bytes are the model part, not its path.
+MODEL_PATH_KWARGS = ("checkpoint", "encoder")
+
+
 def _env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
     """``env.kwargs`` completed with the env class's defaults, less the ones the training
     code sets and the model's path."""
@@ -187,9 +194,9 @@ def _env_kwargs(config: ExperimentConfig) -> dict[str, Any]:
         for name, parameter in inspect.signature(env_class(config.env.id)).parameters.items()
         if parameter.default is not inspect.Parameter.empty
         and name not in _RESERVED_ENV_KWARGS
-        and name != "checkpoint"
+        and name not in MODEL_PATH_KWARGS
     }
-    given = {key: value for key, value in config.env.kwargs.items() if key != "checkpoint"}
+    given = {k: v for k, v in config.env.kwargs.items() if k not in MODEL_PATH_KWARGS}
     # Round-trip through JSON: tuples and lists of defaults read alike.
     return json.loads(json.dumps({**defaults, **given}, default=str))
 
@@ -214,6 +221,30 @@ def model_files(config: ExperimentConfig) -> list[Path]:
 
     path = subgoal_checkpoint_path(kwargs.get("checkpoint") or None)
     return [path, path.with_suffix(".json")] if path.suffix == ".safetensors" else [path]
+
+
+def encoder_files(config: ExperimentConfig) -> list[Path]:
+    """The frame-encoder files (weights and JSON) the env of ``config`` reads: [] for a
+    variant that measures nothing in a latent."""
+    if config.env.id != DREAMER_KITCHEN_ID:
+        return []
+    kwargs = _env_kwargs(config)
+    if "latent" not in (kwargs["goal_representation"], kwargs["potential"]):
+        return []
+    from src.envs.frame_models import encoder_path
+
+    path = encoder_path(config.env.kwargs.get("encoder") or None)
+    return [path, path.with_suffix(".json")]
+
+
+def model_part(config: ExperimentConfig) -> dict[str, str | None] | None:
+    """The ``model`` part: the SHA-256 of each model file the env reads, by suffix for the
+    subgoal model (as runs recorded it before there was an encoder) and ``encoder_<suffix>``
+    for the frame encoder; None for a variant that reads none."""
+    part = {path.suffix.lstrip("."): file_sha256(path) for path in model_files(config)}
+    for path in encoder_files(config):
+        part[f"encoder_{path.suffix.lstrip('.')}"] = file_sha256(path)
+    return part or None
 
 
 def imagination_precision(config: ExperimentConfig) -> str | None:
@@ -246,10 +277,9 @@ def fingerprint_parts(
     """The five parts for a run of ``config`` whose first layers run in
     ``first_layer_dtype`` (as resolved), with the bytes of ``sources`` (``src/…`` paths)
     as they are now in this checkout."""
-    files = model_files(config)
     return {
         "config": learning_config(config),
-        "model": {path.suffix.lstrip("."): file_sha256(path) for path in files} or None,
+        "model": model_part(config),
         "source": {path: file_sha256(SOURCE_ROOT.parent / path) for path in sources},
         "versions": versions(),
         "precision": {
@@ -433,7 +463,7 @@ def record_run_fingerprint(
     parts = fingerprint_parts(config, first_layer_dtype, sources)
     fingerprint = digest(parts)
     checkout = SOURCE_ROOT.parent
-    read = [checkout / path for path in sources] + model_files(config)
+    read = [checkout / path for path in sources] + model_files(config) + encoder_files(config)
     uncommitted = uncommitted_files(read, checkout)
     start = {
         "step": step,

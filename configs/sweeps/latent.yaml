@@ -1,0 +1,69 @@
+# Does dreaming help once the policy can read the dream (issue 51)? The pre-registered
+# plan, hypotheses and rule: results/latent/PLAN.md.
+#
+#   python -m src.cli sweep --config configs/sweeps/latent.yaml [--address HOST:6379]
+#
+# - The main comparison, 5 seeds each (stage 0, seed by seed): ppo_state (the baseline),
+#   ppo_dreamer (the paper's variant, rerun at this study's code: a one-commit Figure 4
+#   row), ppo_image_latent (z of the present: the control), ppo_dreamer_latent (z of the
+#   dream) and ppo_dreamer_latent_shaped (z of the dream plus latent-potential shaping).
+# - The paper's Figure 1 in latent space, 3 seeds each (stage 1): sac_state and
+#   sac_her_dreamer_latent.
+# - Exploratory, the paper's future work 1, 3 seeds each if time allows (stage 2):
+#   ppo_vision and ppo_vision_dreamer.
+# - Figure 4's protocol: kettle, 280-step episodes, evaluation on 10 episodes every
+#   16,384 steps (all from the configs), 150k env steps (PPO runs finish their last
+#   2,048-step rollout: 151,552). Every evaluation also plays its 10 episodes with
+#   sampled actions (eval.sampled, below): the mean-action evaluation is the primary one.
+# - Dreams from the env's default subgoal model (subgoal_patch2_distill, float32, ONNX
+#   Runtime); the latent variants' encoder is pinned in configs/rl/overlays/latent.yaml.
+# - Every run from one commit, the one that commits results/latent/PLAN.md, run from a
+#   checkout pinned at it (docs/sweeps.md), on one CPU kind (sweep refuses another).
+# - One trial at a time (2 CPUs each). Rerun the command to continue after an
+#   interruption: finished runs are skipped, interrupted ones resume from their last
+#   checkpoint.
+# - Results: results/latent/; full runs and checkpoints stay in runs/latent/, out of git.
+study: latent
+total_timesteps: 150000
+variants:
+  - config: configs/rl/ppo_state.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_dreamer_latent.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_image_latent.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_dreamer_latent_shaped.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/ppo_dreamer.yaml
+    seeds: [0, 1, 2, 3, 4]
+  - config: configs/rl/sac_state.yaml
+    seeds: [0, 1, 2]
+    stage: 1
+  - config: configs/rl/sac_her_dreamer_latent.yaml
+    seeds: [0, 1, 2]
+    stage: 1
+  - config: configs/rl/ppo_vision.yaml
+    seeds: [0, 1, 2]
+    stage: 2
+  - config: configs/rl/ppo_vision_dreamer.yaml
+    seeds: [0, 1, 2]
+    stage: 2
+overrides:
+  eval.sampled: true
+cpus_per_trial: 2
+output_root: runs/latent
+results_dir: results
+threshold: 0.9
+baseline: ppo_state
+attempts: first_to_budget
+# results/latent/PLAN.md's rule ("What counts as helps", fixed before the first run),
+# which compare applies to P(AUC > ppo_state) on the mean-action evaluations' success:
+# helps when the interval's lower bound is above 0.5 and the training rollouts point the
+# same way (their P's point estimate above 0.5), hurts when its upper bound is below 0.5.
+# H2 reads the same rule against ppo_image_latent, H4 against sac_state (compare
+# --baseline ... with these as flags); the vision pair decides nothing.
+verdict:
+  helps_above: 0.5
+  hurts_below: 0.5
+  confirm_metric: rollout_success_rate
+  exploratory: [ppo_vision, ppo_vision_dreamer]

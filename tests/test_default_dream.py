@@ -139,7 +139,7 @@ def test_a_policy_whose_pin_was_dropped_is_refused(tmp_path):
     config = zip_path.with_suffix(".yaml")
     lines = [line for line in config.read_text().splitlines() if "checkpoint:" not in line]
     config.write_text("\n".join(lines) + "\n")
-    with pytest.raises(ValueError, match=f"its env loads {DEFAULT_CHECKPOINT}"):
+    with pytest.raises(ValueError, match=f"its env loads the subgoal model {DEFAULT_CHECKPOINT}"):
         load_policy(zip_path, seed=0)
 
     # An export from before the record that names no model relied on the old default.

@@ -342,3 +342,36 @@ def test_her_relabels_latent_goals_with_the_reward_step_pays(tiny_models, tiny_e
     relabelled = [not np.isclose(stored, goal, atol=1e-6).all(1).any() for goal in desired]
     assert 0 < sum(relabelled) < len(relabelled)
     venv.close()
+
+
+def test_an_exported_latent_policy_pins_its_encoder_by_hash(
+    tiny_models, tiny_encoder_files, tmp_path
+):
+    """export_policy records the frame encoder beside the subgoal model, and a policy
+    whose encoder file has another hash than the one recorded is refused."""
+    import shutil
+
+    from src.rl.evaluate import load_policy
+    from src.rl.export_policy import export_policy
+    from src.rl.records.fingerprint import file_sha256
+    from src.rl.train import main
+
+    run_dir = tmp_path / "run"
+    encoder = tmp_path / "encoder.safetensors"  # a copy the test may spoil
+    shutil.copy(tiny_encoder_files[32], encoder)
+    shutil.copy(tiny_encoder_files[32].with_suffix(".json"), encoder.with_suffix(".json"))
+    args = _latent_args("ppo_dreamer_latent", tiny_models, tiny_encoder_files)
+    args[args.index(str(tiny_encoder_files[32]))] = str(encoder)
+    assert main([*args, "--output_dir", str(run_dir)]) == 0
+    out = tmp_path / "policy.zip"
+    written = export_policy(run_dir, out)
+    assert written["frame_encoder"] == {
+        encoder.name: file_sha256(encoder),
+        encoder.with_suffix(".json").name: file_sha256(encoder.with_suffix(".json")),
+    }
+    text = out.with_suffix(".yaml").read_text()
+    assert f"# sha256 {file_sha256(encoder)} {encoder.name}" in text
+    load_policy(out, seed=0)[1].close()  # the recorded files: it plays
+    encoder.write_bytes(encoder.read_bytes()[:-4] + b"\0\0\0\0")
+    with pytest.raises(ValueError, match="the frame encoder file .* has sha256"):
+        load_policy(out, seed=0)

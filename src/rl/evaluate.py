@@ -37,7 +37,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from src.rl.config import DREAMER_KITCHEN_ID, ExperimentConfig, parse_config
 from src.rl.factories import EVAL_SEED_OFFSET, build_model, make_env
 from src.rl.playback import play_episodes
-from src.rl.records.fingerprint import file_sha256, model_files
+from src.rl.records.fingerprint import encoder_files, file_sha256, model_files
 from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
@@ -103,8 +103,9 @@ def read_model_record(text: str) -> dict[str, str] | None:
 
 def check_subgoal_model(experiment: ExperimentConfig, config_path: Path, model_path: Path) -> None:
     """Refuse to play the policy ``model_path`` under ``config_path`` with another subgoal
-    model than the one its YAML records (names and SHA-256 of the model's files): a
-    ``ValueError`` naming the file, the hash recorded and the hash found, and the fix.
+    model, or frame encoder, than the one its YAML records (names and SHA-256 of the
+    model's files): a ``ValueError`` naming the file, the hash recorded and the hash
+    found, and the fix.
 
     A config that records none (a run's own ``config.yaml``, which plays with what it
     names) is not checked, with one exception: an exported policy's own ``<name>.yaml``
@@ -112,12 +113,13 @@ def check_subgoal_model(experiment: ExperimentConfig, config_path: Path, model_p
     (subgoal_cpu until :data:`DEFAULT_MODEL_CHANGED`), so it would dream with a model it
     was not trained with; it is refused, with the line to add."""
     files = model_files(experiment)
-    if not files:
-        return  # a policy that imagines nothing
+    encoder = encoder_files(experiment)  # a latent variant's frame encoder, checked alike
+    if not files and not encoder:
+        return  # a policy that reads no model
     record = read_model_record(config_path.read_text())
     if record is None:
         exported = Path(config_path).resolve() == Path(model_path).with_suffix(".yaml").resolve()
-        if exported and not experiment.env.kwargs.get("checkpoint"):
+        if exported and files and not experiment.env.kwargs.get("checkpoint"):
             from src.diffusion.predictor import SHIPPED_MODEL_NAME, TEACHER_MODEL_NAME
 
             raise ValueError(
@@ -131,24 +133,28 @@ def check_subgoal_model(experiment: ExperimentConfig, config_path: Path, model_p
                 "records the model's name and hash"
             )
         return
-    for path in files:
+    for path in files + encoder:
+        what, kwarg = (
+            ("frame encoder", "encoder") if path in encoder else ("subgoal model", "checkpoint")
+        )
         expected = record.get(path.name)
         if expected is None:
             recorded = ", ".join(sorted(record))
             raise ValueError(
-                f"{config_path} records the subgoal model {recorded}, but its env loads "
-                f"{path}: the policy would dream with another model than it was exported "
-                f"with. Fix: set env.kwargs.checkpoint in {config_path} to the recorded model "
-                "(a bare shipped name such as subgoal_cpu.safetensors names the shipped file)"
+                f"{config_path} records the model files {recorded}, but its env loads the "
+                f"{what} {path}: the policy would run with another model than it was "
+                f"exported with. Fix: set env.kwargs.{kwarg} in {config_path} to the recorded "
+                "file (a bare shipped name such as subgoal_cpu.safetensors names the shipped "
+                "file)"
             )
         found = file_sha256(path)
         if found != expected:
             state = "is missing" if found is None else f"has sha256 {found}"
             raise ValueError(
-                f"{config_path}: the subgoal model file {path} {state}, but the policy was "
-                f"exported with sha256 {expected}: it would dream with another model than "
+                f"{config_path}: the {what} file {path} {state}, but the policy was "
+                f"exported with sha256 {expected}: it would run with another model than "
                 "it was trained with. Fix: put back the file of that hash (in a clone of the "
-                f"project: git checkout -- {path}), or point env.kwargs.checkpoint in "
+                f"project: git checkout -- {path}), or point env.kwargs.{kwarg} in "
                 f"{config_path} at a copy of it; only if the policy was trained with this "
                 "file, export it again (python -m src.cli export_policy)"
             )

@@ -47,22 +47,26 @@ from src.rl.evaluate import (
 from src.rl.records.commits import read_run_commits
 from src.rl.records.fingerprint import (
     FINGERPRINT_FILE,
+    encoder_files,
     file_sha256,
     model_files,
+    model_part,
     read_fingerprints,
 )
 from src.rl.runs.checkpoints import save_policy
 from src.utils.io import atomic_path
 
 
-def check_trained_model(run_dir: Path | None, files: list[Path]) -> None:
+def check_trained_model(run_dir: Path | None, experiment) -> None:
     """``ValueError`` when the run ``run_dir`` recorded (its ``fingerprint.json``) that it
-    trained with another subgoal model than ``files``, the model its config resolves to
-    now; nothing to check without a run or its record."""
+    trained with other model files (the subgoal model, and a latent variant's frame
+    encoder) than those ``experiment``, its config, resolves to now; nothing to check
+    without a run or its record."""
     recorded = read_fingerprints(run_dir / FINGERPRINT_FILE) if run_dir is not None else None
     if recorded is None:
         return
-    found = {path.suffix.lstrip("."): file_sha256(path) for path in files} or None
+    found = model_part(experiment)
+    files = model_files(experiment) + encoder_files(experiment)
     for fingerprint in recorded.hashes:
         model = recorded.parts[fingerprint].get("model")
         if model != found:
@@ -92,7 +96,8 @@ def export_policy(
     env.close()
     run_dir = model_path.parent.parent if RUN_MODEL.fullmatch(model_path.stem) else None
     subgoal_files = model_files(experiment)  # [] for a policy that imagines nothing
-    check_trained_model(run_dir, subgoal_files)
+    encoder = encoder_files(experiment)  # [] for a policy that reads no latent
+    check_trained_model(run_dir, experiment)
     commits = read_run_commits(run_dir) if run_dir is not None else []
     source = {"model": str(model_path), "step": int(model.num_timesteps), "commits": commits}
 
@@ -129,7 +134,15 @@ def export_policy(
                 f"# env.kwargs.checkpoint {subgoal_files[0].name}: the env's default when "
                 "exported (the config named none).\n"
             )
-        header += "".join(f"{line}\n" for line in model_record_lines(subgoal_files))
+    if encoder:
+        # The frame encoder likewise, by name and hash.
+        kwargs = values.setdefault("env", {}).setdefault("kwargs", {})
+        kwargs["encoder"] = experiment.env.kwargs.get("encoder") or encoder[0].name
+        written["frame_encoder"] = {path.name: file_sha256(path) for path in encoder}
+    if subgoal_files or encoder:
+        lines = model_record_lines(subgoal_files + encoder)
+        header += "".join(f"{line}\n" for line in lines)
+    if subgoal_files:
         written["subgoal_model"] = {path.name: file_sha256(path) for path in subgoal_files}
     with atomic_path(out.with_suffix(".yaml"), suffix=".yaml") as tmp:
         tmp.write_text(header + yaml.safe_dump(values, sort_keys=False))

@@ -398,3 +398,40 @@ def test_code_versions_follow_a_list_of_bases_as_parse_config_does(tmp_path):
         "env": {"max_episode_steps": 600, "n_envs": 2},
     }
     assert variant_config(git, commit, "configs/rl/broken.yaml", {}) is None
+
+
+def test_code_versions_reads_the_default_subgoal_model_of_each_commit(tmp_path):
+    """A config that names no model loaded the default of its own commit: the file that
+    commit's predictor.py names, subgoal_cpu before that name existed."""
+    import subprocess
+
+    from src.study.code_versions import SHIPPED_MODEL, Git, default_model_at, model_blobs
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(tmp_path), *args], capture_output=True, text=True, check=True
+        ).stdout.strip()
+
+    git("init", "-q")
+    git("config", "user.email", "t@example.com")
+    git("config", "user.name", "t")
+    predictor = tmp_path / "src" / "diffusion" / "predictor.py"
+    predictor.parent.mkdir(parents=True)
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "other.safetensors").write_bytes(b"weights")
+    predictor.write_text("# before the name\n")
+    git("add", "-A")
+    git("commit", "-q", "-m", "old")
+    old = git("rev-parse", "HEAD")
+    predictor.write_text('SHIPPED_MODEL_NAME = "other.safetensors"\n')
+    git("commit", "-q", "-am", "new")
+    new = git("rev-parse", "HEAD")
+    repo = Git(tmp_path)
+    assert default_model_at(repo, old) == SHIPPED_MODEL
+    assert default_model_at(repo, new) == "checkpoints/other.safetensors"
+    blobs = model_blobs(repo, new, {"env": {"id": "DreamerKitchen-v0", "kwargs": {}}})
+    assert blobs["checkpoints/other.safetensors"] == repo.blob_id(
+        new, "checkpoints/other.safetensors"
+    )
+    named = {"env": {"kwargs": {"checkpoint": "other.safetensors"}}}  # a bare shipped name
+    assert model_blobs(repo, new, named)["checkpoints/other.safetensors"] is not None

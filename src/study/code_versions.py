@@ -34,7 +34,12 @@ from src.rl.config import BASE_KEY, base_names, merge_configs
 from src.rl.records.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_source
 
 ENTRY = "src/rl/train.py"
+# The env's default subgoal model at a commit: the file src/diffusion/predictor.py names
+# there (SHIPPED_MODEL_NAME), else, before that name existed, subgoal_cpu, the default of
+# every commit until 2026-12-24.
 SHIPPED_MODEL = "checkpoints/subgoal_cpu.safetensors"
+PREDICTOR = "src/diffusion/predictor.py"
+SHIPPED_MODEL_NAME = re.compile(r'^SHIPPED_MODEL_NAME = "([^"]+)"', re.MULTILINE)
 DREAMER_ID = "DreamerKitchen-v0"
 MODULE_STRING = re.compile(r"src(\.\w+)+(:\w+)?")
 # Functions that only write and read a run's commits.txt, in callbacks.py before they
@@ -290,11 +295,20 @@ def model_blobs(git: Git, commit: str, config: dict | None) -> dict[str, str | N
     imagines = kwargs.get("goal_source", "diffusion") == "diffusion"
     if env.get("id", DREAMER_ID) != DREAMER_ID or not imagines:
         return None
-    weights = str(kwargs.get("checkpoint") or SHIPPED_MODEL)
+    weights = str(kwargs.get("checkpoint") or default_model_at(git, commit))
+    if "/" not in weights and git.blob_id(commit, weights) is None:
+        weights = f"checkpoints/{weights}"  # a bare shipped name, as the env resolves it
     paths = [weights]
     if weights.endswith(".safetensors"):
         paths.append(weights.removesuffix(".safetensors") + ".json")
     return {path: git.blob_id(commit, path) for path in paths}
+
+
+def default_model_at(git: Git, commit: str) -> str:
+    """The path of the env's default subgoal model at ``commit``."""
+    blob = git.blob_id(commit, PREDICTOR)
+    named = SHIPPED_MODEL_NAME.search(git.blob(blob)) if blob else None
+    return f"checkpoints/{named[1]}" if named else SHIPPED_MODEL
 
 
 def changed_files(old: dict[str, dict[str, str]], new: dict[str, dict[str, str]]) -> list[str]:

@@ -17,7 +17,8 @@
 #   sampled actions (eval.sampled, below): the mean-action evaluation is the primary one.
 # - Dreams from the env's default subgoal model (subgoal_patch2_distill, float32, ONNX
 #   Runtime); the latent variants' encoder is pinned in configs/rl/overlays/latent.yaml.
-# - Every run from one commit, the one that commits results/latent/PLAN.md, run from a
+# - Every run from one commit, de6e3c5 (the one that committed results/latent/PLAN.md
+#   before the first run), run from a
 #   checkout pinned at it (docs/sweeps.md), on one CPU kind (sweep refuses another).
 # - One trial at a time (2 CPUs each). Rerun the command to continue after an
 #   interruption: finished runs are skipped, interrupted ones resume from their last

@@ -164,9 +164,9 @@ def test_a_variant_without_the_current_frame_renders_only_when_it_dreams(
     # One frame at the reset, one at each of the two refreshes: not one a step.
     assert len(renders) == 3
     env.close()
-    # Asking for a frame the state shows the same: the dream of the kitchen as it is.
     pixels = _make(tiny_predictor, None, reward_type="sparse")
     assert pixels.unwrapped._frame_every_step  # the paper's env renders every step
+    pixels.close()
 
 
 def test_latent_options_that_cannot_work_are_refused(tiny_predictor, tiny_encoder):

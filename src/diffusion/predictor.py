@@ -51,7 +51,8 @@ RUNTIMES = ("auto", "torch", "onnx")
 # (0.317 against 0.228 × ppo_state), 2.0 dB higher PSNR and test-split task direction
 # 0.81; its validation direction, 0.787, is one state of 61 below the 0.8 asked (the
 # teacher's own is 0.803). A policy trained with another model pins it by name and
-# hash (env.kwargs.checkpoint and the sha256 lines export_policy writes: src/rl/playback.py).
+# hash (env.kwargs.checkpoint and the sha256 lines export_policy writes; checked by
+# src/rl/evaluate.py).
 SHIPPED_MODEL_NAME = "subgoal_patch2_distill.safetensors"
 # The default until 2026-12-24, the task-conditioned `cpu` preset: the teacher the default
 # learned its task conditioning from, the network bench subgoal_nets' cheaper candidates

@@ -201,6 +201,13 @@ def test_export_policy_refuses_a_run_that_trained_with_another_model(tmp_path, c
     assert err.startswith("error: ") and f"checkpoint: {TEACHER_MODEL_NAME}" in err
     assert file_sha256(TEACHER_CHECKPOINT) in err and file_sha256(DEFAULT_CHECKPOINT) in err
     assert not out.exists()
+    # Playing it is refused alike, from its run directory or its checkpoint, before any
+    # episode: it would act toward dreams of a model it never saw.
+    latest = {"model": "model_000000008.zip", "normalization": "normalization_000000008.npz"}
+    (checkpoints / "latest.json").write_text(json.dumps(latest))
+    for policy in (run_dir, checkpoints / "model_000000008.zip"):
+        with pytest.raises(ValueError, match="would dream with another model"):
+            load_policy(policy, seed=0)
 
     # Told the model it trained with, it exports, pinned to that model.
     assert export_main([*argv, "--config", str(SHIPPED_CONFIG)]) == 0

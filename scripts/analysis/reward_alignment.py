@@ -96,6 +96,26 @@ class _SparseSteps(VecEnvWrapper):
         return observations, rewards, dones, infos
 
 
+_UNSET = object()
+
+
+def _env_differences(policy_env, config_env) -> list[str]:
+    """What of the env a policy trained in differs from the config's, one phrase a
+    difference (``env.kwargs.checkpoint: 'a' for the policy, unset in the config``): a
+    key left out on one side is the env's default there, which may not be the default the
+    policy trained with (the default subgoal model changed on 2026-12-24)."""
+    if policy_env.id != config_env.id:
+        return [f"env.id: {policy_env.id} for the policy, {config_env.id} in the config"]
+    ours, theirs = policy_env.kwargs, config_env.kwargs
+    differences = []
+    for key in sorted(set(ours) | set(theirs)):
+        if ours.get(key, _UNSET) != theirs.get(key, _UNSET):
+            mine = repr(ours[key]) if key in ours else "unset"
+            other = repr(theirs[key]) if key in theirs else "unset"
+            differences.append(f"env.kwargs.{key}: {mine} for the policy, {other} in the config")
+    return differences
+
+
 def _play(model, env, episodes: int, seed: int, deterministic: bool = False):
     """The episodes played, and per episode the sparse task reward of each step."""
     recorder = _SparseSteps(env)
@@ -163,33 +183,38 @@ def main() -> None:
         config, _ = parse_config(["--config", args.config, *overrides])
     except ValueError as error:
         raise SystemExit(f"error: {error}") from None
+    reward_type = config.env.kwargs.get("reward_type")
     for policy in args.policies:  # before minutes of baselines, not after
         try:
-            policy_files(Path(policy))
+            _, policy_config, _ = policy_files(Path(policy))
+            trained, _ = parse_config(["--config", str(policy_config)])
         except ValueError as error:
             raise SystemExit(f"error: {error}") from None
+        # Scored by the config's reward (load_policy's reward_type), so that is no difference.
+        if reward_type is not None:
+            trained.env.kwargs = {**trained.env.kwargs, "reward_type": reward_type}
+        differences = _env_differences(trained.env, config.env)
+        if differences:
+            raise SystemExit(
+                f"error: {policy} was trained in another env than {args.config} "
+                f"({'; '.join(differences)}), so the baselines would play other dreams "
+                "or rewards than it; pass the config it was trained with as --config: "
+                "its variant's, its run's config.yaml, or an exported policy's own .yaml "
+                "(checkpoints/ppo_dreamer_kettle.yaml for the shipped agent)"
+            )
     played, sparse = {}, {}
     for kind in ("expert", "still", "random"):
         env = make_env(config, 1, args.seed, evaluation=True)
         actor = _Scripted(env, kind, args.seed, config.env.tasks)
         played[kind], sparse[kind] = _play(actor, env, args.episodes, args.seed)
         print(f"{kind}: done", flush=True)
-    reward_type = config.env.kwargs.get("reward_type")
     for policy in args.policies:
         try:
             # Scored by the config's reward, whatever reward the policy trained on.
             loaded = load_policy(Path(policy), args.seed, reward_type=reward_type)
-            model, env, experiment, _ = loaded
+            model, env, _, _ = loaded
         except ValueError as error:  # a missing file, a config that does not fit
             raise SystemExit(f"error: {error}") from None
-        if (experiment.env.id, experiment.env.kwargs) != (config.env.id, config.env.kwargs):
-            env.close()
-            raise SystemExit(
-                f"error: {policy} was trained in another env than {args.config} "
-                f"({experiment.env.id} {experiment.env.kwargs} against {config.env.id} "
-                f"{config.env.kwargs}), so it would act on other frames or rewards; "
-                "pass --config of its variant"
-            )
         deterministic = args.deterministic == "true"
         played[policy], sparse[policy] = _play(model, env, args.episodes, args.seed, deterministic)
         print(f"{policy}: done", flush=True)

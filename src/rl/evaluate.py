@@ -37,7 +37,14 @@ from stable_baselines3.common.vec_env import VecEnv
 from src.rl.config import DREAMER_KITCHEN_ID, ExperimentConfig, parse_config
 from src.rl.factories import EVAL_SEED_OFFSET, build_model, make_env
 from src.rl.playback import play_episodes
-from src.rl.records.fingerprint import encoder_files, file_sha256, model_files
+from src.rl.records.fingerprint import (
+    FINGERPRINT_FILE,
+    encoder_files,
+    file_sha256,
+    model_files,
+    model_part,
+    read_fingerprints,
+)
 from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
@@ -160,6 +167,40 @@ def check_subgoal_model(experiment: ExperimentConfig, config_path: Path, model_p
             )
 
 
+def run_of(model_path: Path) -> Path | None:
+    """The run directory a policy's model zip is a checkpoint of (``<run>/checkpoints/
+    model_<step>.zip``); None for an exported policy."""
+    return model_path.parent.parent if RUN_MODEL.fullmatch(model_path.stem) else None
+
+
+def check_trained_model(run_dir: Path | None, experiment) -> None:
+    """``ValueError`` when the run ``run_dir`` recorded (its ``fingerprint.json``) that it
+    trained with other model files (the subgoal model, and a latent variant's frame
+    encoder) than those ``experiment``, its config, resolves to now; nothing to check
+    without a run or its record."""
+    recorded = read_fingerprints(run_dir / FINGERPRINT_FILE) if run_dir is not None else None
+    if recorded is None:
+        return
+    found = model_part(experiment)
+    files = model_files(experiment) + encoder_files(experiment)
+    resolved = f"{', '.join(map(str, files))} (sha256 {found})" if files else "no model"
+    for fingerprint in recorded.hashes:
+        model = recorded.parts[fingerprint].get("model")
+        if model != found:
+            from src.diffusion.predictor import TEACHER_MODEL_NAME
+
+            raise ValueError(
+                f"{run_dir} trained with the subgoal model of sha256 {model} "
+                f"({run_dir / FINGERPRINT_FILE}), but its config now resolves to "
+                f"{resolved}; playing or exporting it "
+                "would dream with another model than it learned with. Fix: pass --config a "
+                "copy of its config whose env.kwargs.checkpoint names the model it trained "
+                "with (checkpoint: "
+                f"{TEACHER_MODEL_NAME} for a run that relied on the default before "
+                f"{DEFAULT_MODEL_CHANGED})"
+            )
+
+
 def load_policy(
     policy: Path, seed: int, config: Path | None = None, reward_type: str | None = None
 ) -> tuple[BaseAlgorithm, VecEnv, ExperimentConfig, Path]:
@@ -169,7 +210,9 @@ def load_policy(
     loaded (SB3's own ``.load`` unpickles). ``reward_type`` scores it by another of
     DreamerKitchen-v0's rewards than it trained on: the reward changes nothing the policy
     sees, so it acts as in its own env. The subgoal model its config records is checked
-    first (:func:`check_subgoal_model`). ``ValueError`` names what is missing or wrong."""
+    first (:func:`check_subgoal_model`), and a run's checkpoint against the model files its
+    run recorded (:func:`check_trained_model`). ``ValueError`` names what is missing or
+    wrong."""
     model_path, config_path, normalization = policy_files(Path(policy), config)
     experiment, _ = parse_config(["--config", str(config_path)])
     check_subgoal_model(experiment, config_path, model_path)
@@ -180,6 +223,7 @@ def load_policy(
                 f"only a {DREAMER_KITCHEN_ID} policy can be scored by another reward"
             )
         experiment.env.kwargs = {**experiment.env.kwargs, "reward_type": reward_type}
+    check_trained_model(run_of(model_path), experiment)
     if experiment.env.normalize and normalization is None:
         raise ValueError(
             f"{config_path} trains with VecNormalize but {policy} has no saved "

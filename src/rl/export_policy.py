@@ -24,7 +24,8 @@ beside it (``evaluate``, ``quickstart`` and everything that loads the policy thr
 :func:`src.rl.evaluate.load_policy` refuse it when the file they find has another). A run
 that recorded the model it trained with (its ``fingerprint.json``) is refused when its
 config now resolves to another file: a run trained before a change of the default,
-whose config names none, gets the fix in the error.
+whose config names none, gets the fix in the error
+(:func:`src.rl.evaluate.check_trained_model`, which ``evaluate`` applies alike).
 """
 
 from __future__ import annotations
@@ -38,49 +39,15 @@ import yaml
 from jsonargparse import ArgumentParser
 
 from src.rl.evaluate import (
-    DEFAULT_MODEL_CHANGED,
-    RUN_MODEL,
     load_policy,
     model_record_lines,
     policy_files,
+    run_of,
 )
 from src.rl.records.commits import read_run_commits
-from src.rl.records.fingerprint import (
-    FINGERPRINT_FILE,
-    encoder_files,
-    file_sha256,
-    model_files,
-    model_part,
-    read_fingerprints,
-)
+from src.rl.records.fingerprint import encoder_files, file_sha256, model_files
 from src.rl.runs.checkpoints import save_policy
 from src.utils.io import atomic_path
-
-
-def check_trained_model(run_dir: Path | None, experiment) -> None:
-    """``ValueError`` when the run ``run_dir`` recorded (its ``fingerprint.json``) that it
-    trained with other model files (the subgoal model, and a latent variant's frame
-    encoder) than those ``experiment``, its config, resolves to now; nothing to check
-    without a run or its record."""
-    recorded = read_fingerprints(run_dir / FINGERPRINT_FILE) if run_dir is not None else None
-    if recorded is None:
-        return
-    found = model_part(experiment)
-    files = model_files(experiment) + encoder_files(experiment)
-    for fingerprint in recorded.hashes:
-        model = recorded.parts[fingerprint].get("model")
-        if model != found:
-            from src.diffusion.predictor import TEACHER_MODEL_NAME
-
-            raise ValueError(
-                f"{run_dir} trained with the subgoal model of sha256 {model} "
-                f"({run_dir / FINGERPRINT_FILE}), but its config now resolves to "
-                f"{', '.join(map(str, files))} (sha256 {found}); the export would dream "
-                "with another model. Fix: pass --config a copy of its config whose "
-                "env.kwargs.checkpoint names the model it trained with (checkpoint: "
-                f"{TEACHER_MODEL_NAME} for a run that relied on the default before "
-                f"{DEFAULT_MODEL_CHANGED})"
-            )
 
 
 def export_policy(
@@ -94,10 +61,9 @@ def export_policy(
     model_path, config_path, normalization = policy_files(Path(policy), config)
     model, env, experiment, _ = load_policy(policy, seed=0, config=config)
     env.close()
-    run_dir = model_path.parent.parent if RUN_MODEL.fullmatch(model_path.stem) else None
+    run_dir = run_of(model_path)
     subgoal_files = model_files(experiment)  # [] for a policy that imagines nothing
     encoder = encoder_files(experiment)  # [] for a policy that reads no latent
-    check_trained_model(run_dir, experiment)
     commits = read_run_commits(run_dir) if run_dir is not None else []
     source = {"model": str(model_path), "step": int(model.num_timesteps), "commits": commits}
 

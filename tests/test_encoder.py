@@ -305,7 +305,8 @@ def test_linear_probe_r2_is_one_on_linear_data_and_low_on_noise():
     # beside a minimum range, not an R² of minus millions.
     jitter = 1e-4 * rng.normal(size=(40, 1))
     assert linear_probe_r2(x_train, np.full((60, 1), 0.5), x_test, jitter)[0] < -1e3
-    assert np.isnan(linear_probe_r2(x_train, np.full((60, 1), 0.5), x_test, jitter, min_range=0.01)[0])
+    flat = np.full((60, 1), 0.5)
+    assert np.isnan(linear_probe_r2(x_train, flat, x_test, jitter, min_range=0.01)[0])
 
 
 def test_spearman_of_monotone_sequences_and_ties():

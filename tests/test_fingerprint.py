@@ -386,7 +386,8 @@ def test_code_versions_follow_a_list_of_bases_as_parse_config_does(tmp_path):
     _write(repo, {
         "configs/rl/base.yaml": "algo: ppo\nppo:\n  gamma: 0.99\n  n_steps: 1024\nseed: 1\n",
         "configs/rl/overlays/long.yaml": "ppo:\n  n_steps: 4096\nenv:\n  max_episode_steps: 600\n",
-        "configs/rl/v.yaml": "base: [base.yaml, overlays/long.yaml]\nvariant: v\nppo:\n  gamma: 0.9\n",
+        "configs/rl/v.yaml":
+            "base: [base.yaml, overlays/long.yaml]\nvariant: v\nppo:\n  gamma: 0.9\n",
         "configs/rl/broken.yaml": "base: [base.yaml, missing.yaml]\nvariant: b\n",
     })  # fmt: skip
     commit = _commit(repo)

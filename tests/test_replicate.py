@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from src import cli
-from src.study import replicate, sweep
 from src.rl.train import main as rl_main
+from src.study import replicate, sweep
 
 REPO = Path(__file__).resolve().parents[1]
 SMOKE = REPO / "configs" / "sweeps" / "smoke.yaml"

@@ -115,7 +115,6 @@ class Episode:
     completions: dict[str, int]
 
 
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m src.cli bench encoder", description=__doc__.split("\n\n")[0]

@@ -41,8 +41,8 @@ from typing import Any
 
 import torch
 
-from src.bench.options import non_negative_int, positive_int
 from src.bench.held_out import HeldOutPairs, load_held_out_pairs, spread
+from src.bench.options import non_negative_int, positive_int
 from src.diffusion.cost import dream_gflop, interleaved_ms, predict_call
 from src.diffusion.metrics import (
     intensities,
@@ -73,8 +73,6 @@ UNSET = object()
 
 def _episode_count(value: str) -> int | None:
     return None if value.lower() in ("all", "null", "none") else int(value)
-
-
 
 
 def _parser() -> argparse.ArgumentParser:

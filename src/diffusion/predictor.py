@@ -19,7 +19,6 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from src.utils.lightning_checkpoint import read_lightning_checkpoint
 from src.diffusion.sampling import (
     SAMPLERS,
     check_prediction_target,
@@ -29,6 +28,7 @@ from src.diffusion.sampling import (
 from src.diffusion.unet import ConditionalUNet
 from src.utils.frames import frames_to_unit_range, unit_range_to_frames
 from src.utils.io import atomic_path
+from src.utils.lightning_checkpoint import read_lightning_checkpoint
 from src.utils.precision import bfloat16_is_native
 from src.utils.shipped import shipped_file
 
@@ -226,7 +226,8 @@ class SubgoalPredictor:
 
         ``precision="bf16"`` runs the network under bfloat16 autocast (faster on CPUs
         with bfloat16 units, far slower on CPUs without them: docs/performance.md,
-        "Precision"); ``"auto"`` chooses it only where the device has them. The sampler's arithmetic stays in float32.
+        "Precision"); ``"auto"`` chooses it only where the device has them. The
+        sampler's arithmetic stays in float32.
         ``runtime="onnx"`` runs the network with ONNX Runtime (float32, CPU); ``"auto"``
         chooses it wherever it can run."""
         path = Path(path)

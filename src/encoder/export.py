@@ -21,9 +21,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import torch
-
-from src.utils.lightning_checkpoint import read_lightning_checkpoint
 from src.diffusion.predictor import DATA_CONFIG_KEYS
 from src.encoder.encoder import (
     CHECKPOINT_KEY,
@@ -32,6 +29,7 @@ from src.encoder.encoder import (
     file_sha256,
 )
 from src.encoder.nets import build_encoder_net
+from src.utils.lightning_checkpoint import read_lightning_checkpoint
 
 EMA_ENCODER_PREFIX = "ema.module.encoder."
 

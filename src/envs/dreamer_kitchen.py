@@ -103,9 +103,10 @@ class DreamerKitchenEnv(gym.Env):
     loading ``encoder``; with ``external_imagination=True`` the env holds no subgoal model
     and a vectorised wrapper supplies subgoals in one batch for all envs (see
     :meth:`goal_due`, :meth:`subgoal_task`, :meth:`current_frame`, :meth:`set_goal`,
-    :meth:`desired_goal`), while the env keeps its frame encoder. ``render_preset`` defaults to the one the
-    model was trained on (else the project's default). ``sampler_precision`` is "auto",
-    "32" or "bf16" (32 as a number too: YAML and the command line read it so);
+    :meth:`desired_goal`), while the env keeps its frame encoder. ``render_preset``
+    defaults to the one the model was trained on (else the project's default).
+    ``sampler_precision`` is "auto", "32" or "bf16" (32 as a number too: YAML and the
+    command line read it so);
     ``sampler_runtime`` "auto", "torch" or "onnx", what runs the subgoal network.
     :meth:`get_state` and :meth:`set_state` read out and put back the episode in
     progress, for an exact resume.

@@ -22,11 +22,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HParam, Image
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
-from src.rl.runs.checkpoints import save_checkpoint
 from src.rl.evaluations import EVALUATION_COLUMNS, SAMPLED_COLUMNS, read_evaluations
 from src.rl.hparams import flat_hyperparameters, hyperparameter_table
 from src.rl.playback import play_episodes
 from src.rl.records.commits import RunClock
+from src.rl.runs.checkpoints import save_checkpoint
 from src.utils.io import atomic_path
 from src.utils.panels import side_by_side, write_gif
 

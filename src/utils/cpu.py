@@ -3,8 +3,8 @@ instruction-set features that pick the kernels torch, oneDNN and ONNX Runtime ru
 
 Two machines of one **CPU kind** (same vendor, same features of :data:`ISA_FEATURES`)
 run the same kernels; across kinds the same seed and code can train another run
-(measured: docs/design.md, "CPUs differ"). The model name is recorded beside the kind, not in it: on a virtual
-machine it is often generic ("AMD EPYC") and names no feature.
+(measured: docs/design.md, "CPUs differ"). The model name is recorded beside the kind,
+not in it: on a virtual machine it is often generic ("AMD EPYC") and names no feature.
 
 Read from ``/proc/cpuinfo`` (Linux) without importing torch, so that ``compare`` can
 describe a kind without it.

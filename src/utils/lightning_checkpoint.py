@@ -37,8 +37,5 @@ def read_lightning_checkpoint(
             f"truncated or damaged ({reason})"
         ) from error
     if not isinstance(checkpoint, Mapping) or key not in checkpoint:
-        raise ValueError(
-            f"{path} is not a {kind} checkpoint: it has no {key!r} entry ({origin})"
-        )
+        raise ValueError(f"{path} is not a {kind} checkpoint: it has no {key!r} entry ({origin})")
     return checkpoint
-

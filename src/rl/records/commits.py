@@ -7,8 +7,8 @@ import math
 import time
 from pathlib import Path
 
-from src.utils.io import atomic_path
 from src.rl.records.git import git_commit
+from src.utils.io import atomic_path
 
 # The code each start of a run ran: "<step it started from> <git commit>" per line.
 RUN_COMMITS = "commits.txt"

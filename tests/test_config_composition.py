@@ -319,3 +319,25 @@ def test_code_versions_read_a_variant_over_its_bases(tmp_path):
         {"gamma": 0.9, "n_steps": 32},
     ]
     assert configs[0]["algo"] == "ppo" and "base" not in configs[0]
+
+
+@pytest.mark.parametrize("study", ["figure4", "shaping", "four_tasks"])
+def test_the_finished_studies_sweeps_dream_with_the_model_their_runs_dreamed_with(
+    study, monkeypatch
+):
+    """Their runs dreamed with subgoal_cpu (each PLAN.md or README), the env's default
+    until it became subgoal_patch2_distill: a rerun of their sweep must dream with it too,
+    so every trial that imagines pins it; the others load no model."""
+    from src.diffusion.predictor import TEACHER_MODEL_NAME
+    from src.rl.records.fingerprint import model_files
+
+    monkeypatch.chdir(REPO)  # the variants' paths in a sweep are relative to the checkout
+    config, _, _ = sweep.parse(["--config", str(REPO / "configs" / "sweeps" / f"{study}.yaml")])
+    dreaming = 0
+    for spec in config.variants:
+        argv, _ = sweep.trial_options(config, spec, spec.seeds[0])
+        files = model_files(parse_config(argv)[0])
+        if files:
+            dreaming += 1
+            assert files[0].name == TEACHER_MODEL_NAME, spec.config
+    assert dreaming > 0

@@ -5,7 +5,8 @@
 # - Subgoals from the env's default model (checkpoints/subgoal_patch2_distill.safetensors
 #   since 2026-12-24, 64 px; before, subgoal_cpu.safetensors, which the runs of
 #   results/figure4, shaping and four_tasks dreamed with: their PLAN.md and
-#   fingerprints name it); another one with --env.kwargs.checkpoint PATH. A new subgoal every 5 steps, the
+#   fingerprints name it, and their sweeps pin it); another one with
+#   --env.kwargs.checkpoint PATH. A new subgoal every 5 steps, the
 #   horizon the model was trained to imagine (pairs k = 5), toward the task in progress,
 #   imagined with the env's default sampler and steps (docs/env.md, bench sampler), in
 #   float32 (below).

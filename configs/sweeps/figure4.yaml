@@ -9,9 +9,10 @@
 #   as input, sparse reward), ppo_dreamer_reward (pixel reward, no subgoal in the input),
 #   ppo_dreamer_sparse (pixel + sparse reward); each config's header says what it isolates.
 # - The off-policy pair, 2 seeds each as in the paper: sac_state, sac_her_dreamer.
-# - Kettle, 280-step episodes, the paper's PPO hyperparameters, subgoals from the shipped
-#   default model (subgoal_cpu then; the env's default is subgoal_patch2_distill since
-#   2026-12-24: a rerun dreams with it, and its fingerprint says so): all as in the configs, so no overrides here. 150k env steps each
+# - Kettle, 280-step episodes, the paper's PPO hyperparameters, subgoals from
+#   subgoal_cpu, the env's default model then, pinned below for every variant that dreams
+#   (the default is subgoal_patch2_distill since 2026-12-24); the rest as in the configs.
+#   150k env steps each
 #   (PPO runs finish their last 2,048-step rollout: 151,552), evaluated every 16,384 steps
 #   on 10 episodes, ≤ 20 % of the training steps (see the configs).
 # - Each PPO trial steps 2 envs in 2 worker processes (the configs' env.n_envs), so a
@@ -34,22 +35,29 @@ variants:
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer.yaml
     seeds: [0, 1, 2, 3, 4]
+    # The model this study's runs dreamed with (its PLAN/README); the env's default
+    # became subgoal_patch2_distill on 2026-12-24.
+    overrides: &dreamed_with {env.kwargs.checkpoint: subgoal_cpu.safetensors}
   - config: configs/rl/ppo_image.yaml
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer_input.yaml
     seeds: [0, 1, 2]
+    overrides: *dreamed_with
     stage: 1
   - config: configs/rl/ppo_dreamer_reward.yaml
     seeds: [0, 1, 2]
+    overrides: *dreamed_with
     stage: 1
   - config: configs/rl/ppo_dreamer_sparse.yaml
     seeds: [0, 1, 2]
+    overrides: *dreamed_with
     stage: 1
   - config: configs/rl/sac_state.yaml
     seeds: [0, 1]
     stage: 2
   - config: configs/rl/sac_her_dreamer.yaml
     seeds: [0, 1]
+    overrides: *dreamed_with
     # Its own stage, after sac_state's seeds: a sac_her_dreamer seed outlasts a 3 h
     # session, and a session's machine may come without runs/ (its checkpoints), so the
     # far shorter sac_state seeds (results/figure4/README.md) are not queued behind one.

@@ -27,16 +27,22 @@ variants:
     seeds: [0, 1, 2]
   - config: configs/rl/ppo_dreamer_input_four_tasks.yaml
     seeds: [0, 1, 2]
+    # The model this study's runs dreamed with (its PLAN/README); the env's default
+    # became subgoal_patch2_distill on 2026-12-24.
+    overrides: &dreamed_with {env.kwargs.checkpoint: subgoal_cpu.safetensors}
   - config: configs/rl/ppo_dreamer_shaped_four_tasks.yaml
     seeds: [0, 1, 2]
+    overrides: *dreamed_with
   - config: configs/rl/ppo_state_four_tasks.yaml
     seeds: [3, 4]
     stage: 1
   - config: configs/rl/ppo_dreamer_input_four_tasks.yaml
     seeds: [3, 4]
+    overrides: *dreamed_with
     stage: 1
   - config: configs/rl/ppo_dreamer_shaped_four_tasks.yaml
     seeds: [3, 4]
+    overrides: *dreamed_with
     stage: 1
 cpus_per_trial: 2
 output_root: runs/four_tasks

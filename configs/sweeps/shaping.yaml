@@ -13,8 +13,9 @@
 #   results/figure4/, and land in their own output_root (runs/shaping/), so no run of
 #   another study is taken for a finished one.
 # - Figure 4's protocol: kettle, 280-step episodes, the paper's PPO hyperparameters,
-#   subgoals from the shipped default model (subgoal_cpu then, results/shaping/PLAN.md;
-#   the env's default since 2026-12-24 is subgoal_patch2_distill), evaluation on 10 episodes every 16,384
+#   subgoals from subgoal_cpu (results/shaping/PLAN.md), the default model then, pinned
+#   below for every variant that dreams (the env's default since 2026-12-24 is
+#   subgoal_patch2_distill), evaluation on 10 episodes every 16,384
 #   steps (all from the configs), 150k env steps (PPO runs finish their last
 #   2,048-step rollout: 151,552).
 # - Each PPO trial steps 2 envs in 2 worker processes, so on this 2-core machine one trial
@@ -30,10 +31,15 @@ variants:
     seeds: [0, 1, 2, 3, 4]
   - config: configs/rl/ppo_dreamer_input.yaml
     seeds: [0, 1, 2, 3, 4]
+    # The model this study's runs dreamed with (its PLAN/README); the env's default
+    # became subgoal_patch2_distill on 2026-12-24.
+    overrides: &dreamed_with {env.kwargs.checkpoint: subgoal_cpu.safetensors}
   - config: configs/rl/ppo_dreamer_shaped.yaml
     seeds: [0, 1, 2, 3, 4]
+    overrides: *dreamed_with
   - config: configs/rl/ppo_state_shaped.yaml
     seeds: [0, 1, 2]
+    overrides: *dreamed_with
     stage: 1
 cpus_per_trial: 2
 output_root: runs/shaping

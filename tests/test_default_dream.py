@@ -26,7 +26,7 @@ from src.diffusion.predictor import (
 from src.envs.frame_models import DEFAULT_CHECKPOINT, ImaginationSettings
 from src.rl.config import parse_config
 from src.rl.evaluate import SHIPPED_POLICY, load_policy, read_model_record
-from src.rl.records.fingerprint import file_sha256
+from src.utils.io import file_sha256
 from src.utils.shipped import shipped_file
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")

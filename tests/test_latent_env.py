@@ -299,8 +299,8 @@ def test_latent_variants_train_and_fingerprint_their_encoder(
     import json
 
     from src.rl.evaluations import SAMPLED_COLUMNS, read_evaluations
-    from src.rl.records.fingerprint import file_sha256
     from src.rl.train import main
+    from src.utils.io import file_sha256
 
     run_dir = tmp_path / variant
     args = [*_latent_args(variant, tiny_models, tiny_encoder_files), "--eval.sampled", "true"]
@@ -353,8 +353,8 @@ def test_an_exported_latent_policy_pins_its_encoder_by_hash(
 
     from src.rl.evaluate import load_policy
     from src.rl.export_policy import export_policy
-    from src.rl.records.fingerprint import file_sha256
     from src.rl.train import main
+    from src.utils.io import file_sha256
 
     run_dir = tmp_path / "run"
     encoder = tmp_path / "encoder.safetensors"  # a copy the test may spoil

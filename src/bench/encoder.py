@@ -55,7 +55,7 @@ from src.bench.options import positive_int
 from src.data.datamodule import FramePairDataModule
 from src.data.episodes import iter_kitchen_episodes, load_minari_dataset
 from src.diffusion.cost import interleaved_ms
-from src.encoder.encoder import FrameEncoderModel, file_sha256
+from src.encoder.encoder import FrameEncoderModel
 from src.encoder.measures import (
     GOALS,
     PixelPCA,
@@ -75,6 +75,7 @@ from src.kitchen.env import make_franka_kitchen
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer
 from src.kitchen.state import observation_to_qpos, observation_to_qvel
 from src.kitchen.tasks import NO_TASK, first_completion_steps, tasks_in_progress
+from src.utils.io import file_sha256
 from src.utils.precision import cpu_description
 from src.utils.report import emit_report, format_table
 

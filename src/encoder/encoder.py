@@ -9,7 +9,6 @@ else; :mod:`src.encoder.export` writes them from a training checkpoint.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -35,15 +34,6 @@ CHECKPOINT_KEY = "frame_encoder"
 PREFERENCE_ORDER = ("time_contrastive", "beta_vae", "autoencoder", "unet_pooled")
 # Frames encoded per forward pass: bounds the memory of encoding a whole episode.
 ENCODE_BATCH = 256
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 of a file's bytes (what a benchmark records of each encoder it scores)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def config_path(weights_path: str | Path) -> Path:

@@ -26,9 +26,9 @@ from src.encoder.encoder import (
     CHECKPOINT_KEY,
     ENCODER_FORMAT,
     FrameEncoderModel,
-    file_sha256,
 )
 from src.encoder.nets import build_encoder_net
+from src.utils.io import file_sha256
 from src.utils.lightning_checkpoint import read_lightning_checkpoint
 
 EMA_ENCODER_PREFIX = "ema.module.encoder."

@@ -34,9 +34,10 @@ from torch import nn
 from src.diffusion.module import ExponentialMovingAverage
 from src.diffusion.predictor import DATA_CONFIG_KEYS, SubgoalPredictor
 from src.encoder.data import SEGMENT_KEYS
-from src.encoder.encoder import CHECKPOINT_KEY, ENCODER_FORMAT, FrameEncoderModel, file_sha256
+from src.encoder.encoder import CHECKPOINT_KEY, ENCODER_FORMAT, FrameEncoderModel
 from src.encoder.losses import latent_distance, vae_loss, vip_loss
 from src.encoder.nets import DEFAULT_CHANNELS, ConvDecoder, ConvEncoder, UNetPooledEncoder
+from src.utils.io import file_sha256
 from src.utils.shipped import shipped_file
 
 Objective = Literal["autoencoder", "time_contrastive", "unet_pooled"]

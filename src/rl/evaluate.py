@@ -40,12 +40,12 @@ from src.rl.playback import play_episodes
 from src.rl.records.fingerprint import (
     FINGERPRINT_FILE,
     encoder_files,
-    file_sha256,
     model_files,
     model_part,
     read_fingerprints,
 )
 from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
+from src.utils.io import file_sha256
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
 from src.utils.shipped import shipped_file

@@ -45,9 +45,9 @@ from src.rl.evaluate import (
     run_of,
 )
 from src.rl.records.commits import read_run_commits
-from src.rl.records.fingerprint import encoder_files, file_sha256, model_files
+from src.rl.records.fingerprint import encoder_files, model_files
 from src.rl.runs.checkpoints import save_policy
-from src.utils.io import atomic_path
+from src.utils.io import atomic_path, file_sha256
 
 
 def export_policy(

@@ -66,7 +66,7 @@ from src.rl.config import _RESERVED_ENV_KWARGS, DREAMER_KITCHEN_ID, ExperimentCo
 from src.rl.evaluations import EVALUATIONS_CSV
 from src.rl.records.git import git_commit, uncommitted_files
 from src.utils.cpu import describe_kind, read_cpu_kind
-from src.utils.io import atomic_path
+from src.utils.io import atomic_path, file_sha256
 from src.utils.precision import bfloat16_is_native
 
 FINGERPRINT_FILE = "fingerprint.json"
@@ -143,17 +143,6 @@ def digest(value: Any) -> str:
     """The short hash of a JSON value, keys sorted."""
     text = json.dumps(value, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:HASH_DIGITS]
-
-
-def file_sha256(path: Path) -> str | None:
-    """The SHA-256 of a file's bytes; None when there is no file."""
-    if not path.is_file():
-        return None
-    sha = hashlib.sha256()
-    with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            sha.update(block)
-    return sha.hexdigest()
 
 
 def is_learning_source(relative: str) -> bool:

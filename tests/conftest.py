@@ -112,6 +112,26 @@ TINY_NET = dict(
 )
 
 
+def record_episode(env, steps: int, seed: int, before_step=None):
+    """One episode of seeded random actions, at most ``steps``: its observations
+    (reset's first), rewards, infos and (terminated, truncated) flags. ``before_step(t)``,
+    when given, runs before step t (a test that changes the sim mid-episode)."""
+    observation, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    observations, rewards, infos, ends = [observation], [], [], []
+    for t in range(steps):
+        if before_step is not None:
+            before_step(t)
+        observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        observations.append(observation)
+        rewards.append(reward)
+        infos.append(info)
+        ends.append((terminated, truncated))
+        if terminated or truncated:
+            break
+    return observations, rewards, infos, ends
+
+
 def untrained_predictor(size: int = 32, steps: int = 2):
     """An untrained, small subgoal model: enough to exercise imagination end to end."""
     import torch

@@ -10,6 +10,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import record_episode
 
 import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
 from src.envs.wrappers import make_dreamer_vec_env
@@ -35,21 +36,6 @@ def _make(predictor, encoder, max_episode_steps: int = 20, **kwargs):
         max_episode_steps=max_episode_steps,
         **kwargs,
     )
-
-
-def _record(env, steps: int, seed: int):
-    observation, _ = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    observations, rewards, infos, ends = [observation], [], [], []
-    for _ in range(steps):
-        observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        observations.append(observation)
-        rewards.append(reward)
-        infos.append(info)
-        ends.append((terminated, truncated))
-        if terminated or truncated:
-            break
-    return observations, rewards, infos, ends
 
 
 def test_latent_goals_are_the_encoders_z_of_frame_and_dream(tiny_predictor, tiny_encoder):
@@ -86,7 +72,7 @@ def test_latent_goal_reward_is_step_and_compute_reward_alike(tiny_predictor, tin
         reward_type="pixel+sparse",
         pixel_reward_scale=SCALE,
     )
-    observations, rewards, infos, _ = _record(env, 2 * INTERVAL + 1, seed=1)
+    observations, rewards, infos, _ = record_episode(env, 2 * INTERVAL + 1, seed=1)
     base = env.unwrapped
     for t, info in enumerate(infos):
         achieved = observations[t + 1]["achieved_goal"]
@@ -123,7 +109,7 @@ def test_latent_shaping_telescopes(tiny_predictor, tiny_encoder, representation)
         shaping_gamma=GAMMA,
         shaping_scale=SCALE,
     )
-    observations, rewards, infos, ends = _record(env, steps, seed=4)
+    observations, rewards, infos, ends = record_episode(env, steps, seed=4)
     env.close()
     assert ends[-1] == (False, True)
     if representation == "latent":

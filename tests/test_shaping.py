@@ -10,7 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import load_analysis_script
+from conftest import load_analysis_script, record_episode
 
 import src.envs  # noqa: F401  (registers DreamerKitchen-v0)
 
@@ -55,21 +55,14 @@ def _complete_kettle(env) -> None:
 
 
 def _record(env, steps: int, seed: int, complete_at: int | None = None):
-    """One episode: the observations (reset's first), rewards, infos and end flags."""
-    observation, _ = env.reset(seed=seed)
-    env.action_space.seed(seed)
-    observations, rewards, infos, ends = [observation], [], [], []
-    for t in range(steps):
+    """One episode (:func:`conftest.record_episode`), the kettle completed in the sim
+    before step ``complete_at`` when given."""
+
+    def complete(t: int) -> None:
         if t == complete_at:
             _complete_kettle(env.unwrapped)
-        observation, reward, terminated, truncated, info = env.step(env.action_space.sample())
-        observations.append(observation)
-        rewards.append(reward)
-        infos.append(info)
-        ends.append((terminated, truncated))
-        if terminated or truncated:
-            break
-    return observations, rewards, infos, ends
+
+    return record_episode(env, steps, seed, before_step=complete)
 
 
 def _expected(observations, infos, ends) -> list[float]:

@@ -87,7 +87,7 @@ def branch_episode(env, config, seed: int, n_random: int) -> list[dict]:
         action = expert.act()
         state = get_env_state(env)
         # The step that reaches the end of the interval is the one a new dream follows.
-        refresh = dreamer._steps_since_goal + 1 >= dreamer.goal_interval
+        refresh = dreamer.goal_due(steps_ahead=1)
         expert_reward, expert_shaping = _shaping(env, state, action, sparse_scale)
         _, still = _shaping(env, state, zero, sparse_scale)
         randoms = [

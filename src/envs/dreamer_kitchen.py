@@ -329,14 +329,17 @@ class DreamerKitchenEnv(gym.Env):
 
     # -- subgoals ----------------------------------------------------------------------
 
-    def goal_due(self) -> bool:
-        """Is a new subgoal owed now? At reset, then every ``goal_interval`` steps; every
-        step for ``goal_source="current"``, whose goal is the current frame I_t."""
+    def goal_due(self, steps_ahead: int = 0) -> bool:
+        """Is a new subgoal owed now (or, with ``steps_ahead``, that many steps from now:
+        1 asks whether the next step's observation shows a new one)? At reset, then every
+        ``goal_interval`` steps; every step for ``goal_source="current"``, whose goal is
+        the current frame I_t."""
         if self.goal_source == "none":
             return False
         if self.goal_source == "current":
             return True
-        return self._goal is None or self._steps_since_goal >= self.goal_interval
+        due = self._steps_since_goal + steps_ahead >= self.goal_interval
+        return self._goal is None or due
 
     def current_task(self) -> str | None:
         """The first requested task that is not done yet (None once all are done)."""

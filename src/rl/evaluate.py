@@ -25,7 +25,6 @@ has another hash (a later change of the env's default, a retrained or damaged fi
 from __future__ import annotations
 
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +44,7 @@ from src.rl.records.fingerprint import (
     read_fingerprints,
 )
 from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
+from src.utils.errors import exit_status
 from src.utils.io import file_sha256
 from src.utils.panels import write_gif
 from src.utils.report import emit_report
@@ -312,6 +312,12 @@ def evaluate_policy(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m src.cli evaluate``, with the project's one error mapping
+    (:func:`src.utils.errors.exit_status`), also when called as a function."""
+    return exit_status(lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     parser = ArgumentParser(prog="python -m src.cli evaluate", description=__doc__)
     parser.add_argument(
         "--policy",
@@ -334,19 +340,15 @@ def main(argv: list[str] | None = None) -> int:
         "config's eval.deterministic",
     )
     args = parser.parse_args(argv)
-    try:
-        summary, rows = evaluate_policy(
-            args.policy,
-            args.episodes,
-            args.seed,
-            config=args.config,
-            gif=args.gif,
-            gif_episodes=args.gif_episodes,
-            deterministic=args.deterministic,
-        )
-    except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    summary, rows = evaluate_policy(
+        args.policy,
+        args.episodes,
+        args.seed,
+        config=args.config,
+        gif=args.gif,
+        gif_episodes=args.gif_episodes,
+        deterministic=args.deterministic,
+    )
     emit_report(
         summary, rows, ["episode", "success", "sparse_return", "return", "length", "tasks_done"]
     )

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import yaml
@@ -47,6 +46,7 @@ from src.rl.evaluate import (
 from src.rl.records.commits import read_run_commits
 from src.rl.records.fingerprint import encoder_files, model_files
 from src.rl.runs.checkpoints import save_policy
+from src.utils.errors import exit_status
 from src.utils.io import atomic_path, file_sha256
 
 
@@ -117,6 +117,12 @@ def export_policy(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m src.cli export_policy``, with the project's one error mapping
+    (:func:`src.utils.errors.exit_status`), also when called as a function."""
+    return exit_status(lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     parser = ArgumentParser(prog="python -m src.cli export_policy", description=__doc__)
     parser.add_argument("--policy", type=Path, required=True, help="a run directory or a .zip")
     parser.add_argument("--out", type=Path, required=True, help="<name>.zip to write")
@@ -125,10 +131,6 @@ def main(argv: list[str] | None = None) -> int:
         "--deterministic", type=bool | None, default=None, help="how it acts; default: the run's"
     )
     args = parser.parse_args(argv)
-    try:
-        written = export_policy(args.policy, args.out, args.config, args.deterministic)
-    except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    written = export_policy(args.policy, args.out, args.config, args.deterministic)
     print(json.dumps(written))
     return 0

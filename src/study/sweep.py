@@ -109,6 +109,7 @@ from src.rl.runs.lock import run_directory_holder
 from src.study.results import committed_run_csv, held_back, store_run_results, write_results
 from src.study.sweep_config import COMMITS, SweepConfig, Trial, VariantSpec  # noqa: F401
 from src.study.trials import TRIAL_LOG, run_on_ray, run_serially  # noqa: F401
+from src.utils.errors import exit_status
 from src.utils.report import format_table
 
 # rl options that the sweep sets for each trial.
@@ -396,9 +397,12 @@ def _print_trials(trials: list[Trial], total: int) -> None:
 def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
     """(the sweep config, its YAML for ``sweep.yaml``, and the command's own options:
     ``address``, ``runner``, ``status``, ``allow_mixed`` and ``snapshot``);
-    ``ArgumentError`` on a bad key, ``ValueError`` on a bad verdict rule."""
+    ``ValueError`` on a bad key (jsonargparse's message) or a bad verdict rule."""
     parser = build_parser()
-    namespace = parser.parse_args(argv)
+    try:
+        namespace = parser.parse_args(argv)
+    except ArgumentError as error:  # jsonargparse's wording, which names the key
+        raise ValueError(str(error)) from None
     namespace.pop("config", None)
     keys = ("address", "runner", "status", "allow_mixed", "snapshot")
     options = {key: namespace.pop(key) for key in keys}
@@ -410,59 +414,62 @@ def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
-        config, sweep_yaml, options = parse(argv)
-        address, status_only = options["address"], options["status"]
-        serial = options["runner"] == "serial"
-        if serial and address is not None:
-            raise ValueError("--address joins a Ray cluster; --runner serial runs without Ray")
-        cores = os.cpu_count() or 1
-        # Tune would wait forever for a trial that the local Ray cannot hold.
-        if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
-            raise ValueError(f"cpus_per_trial must be in (0, {cores}], got {config.cpus_per_trial}")
-        for key, amount in config.resources_per_trial.items():
-            if key.lower() in ("cpu", "gpu", "memory") or amount <= 0:
-                raise ValueError(
-                    f"resources_per_trial: {key}: {amount:g}: custom resources only (CPUs "
-                    "are cpus_per_trial), each a positive amount"
-                )
-        from src.study.compare import SUCCESS_METRICS, check_threshold
+    """``python -m src.cli sweep``, with the project's one error mapping
+    (:func:`src.utils.errors.exit_status`): a bad sweep key, a bad key of a trial, trials
+    that would mix fingerprints or CPU kinds, a cluster that cannot hold a trial: one
+    ``error:`` line and status 2. Status 1: trials failed, or the results could not be
+    written."""
+    return exit_status(lambda: _sweep(argv))
 
-        if config.metric not in SUCCESS_METRICS:
-            raise ValueError(
-                f"metric {config.metric!r}: expected one of {', '.join(SUCCESS_METRICS)}"
-            )
-        # compare would refuse it only after the trials, in write_results.
-        check_threshold(config.metric, config.threshold, option="threshold")
-        if config.resources_per_trial and address is None:
-            raise ValueError(
-                "resources_per_trial needs --address: the local Ray that the sweep starts "
-                "has no custom resources"
-            )
-        trials = plan(config)
-        if options["snapshot"]:
-            from src.study.attempts import snapshot
 
-            written = snapshot(config, trials)
-            out = Path(config.results_dir) / config.study
-            print(f"snapshot: {len(written)} attempts kept in {out}")
-            return 0
-        checked = not status_only
-        conflicts = fingerprint_conflicts(trials) if checked else []
-        kinds = cpu_kind_conflicts(trials) if checked else []
-        if (conflicts or kinds) and not options["allow_mixed"]:
-            lines = []
-            if conflicts:
-                lines += ["trials would mix fingerprints within a variant:", *conflicts]
-            if kinds:
-                lines += ["trials would mix CPU kinds within the study:", *kinds]
+def _sweep(argv: list[str] | None) -> int:
+    config, sweep_yaml, options = parse(argv)
+    address, status_only = options["address"], options["status"]
+    serial = options["runner"] == "serial"
+    if serial and address is not None:
+        raise ValueError("--address joins a Ray cluster; --runner serial runs without Ray")
+    cores = os.cpu_count() or 1
+    # Tune would wait forever for a trial that the local Ray cannot hold.
+    if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
+        raise ValueError(f"cpus_per_trial must be in (0, {cores}], got {config.cpus_per_trial}")
+    for key, amount in config.resources_per_trial.items():
+        if key.lower() in ("cpu", "gpu", "memory") or amount <= 0:
             raise ValueError(
-                "\n  ".join(lines).replace("\n  trials would", "\ntrials would")
-                + "\npass --allow_mixed to run them anyway (compare then marks the variant)"
+                f"resources_per_trial: {key}: {amount:g}: custom resources only (CPUs "
+                "are cpus_per_trial), each a positive amount"
             )
-    except (ArgumentError, ValueError) as error:  # a bad sweep key, or a bad key of a trial
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    from src.study.compare import SUCCESS_METRICS, check_threshold
+
+    if config.metric not in SUCCESS_METRICS:
+        raise ValueError(f"metric {config.metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
+    # compare would refuse it only after the trials, in write_results.
+    check_threshold(config.metric, config.threshold, option="threshold")
+    if config.resources_per_trial and address is None:
+        raise ValueError(
+            "resources_per_trial needs --address: the local Ray that the sweep starts "
+            "has no custom resources"
+        )
+    trials = plan(config)
+    if options["snapshot"]:
+        from src.study.attempts import snapshot
+
+        written = snapshot(config, trials)
+        out = Path(config.results_dir) / config.study
+        print(f"snapshot: {len(written)} attempts kept in {out}")
+        return 0
+    checked = not status_only
+    conflicts = fingerprint_conflicts(trials) if checked else []
+    kinds = cpu_kind_conflicts(trials) if checked else []
+    if (conflicts or kinds) and not options["allow_mixed"]:
+        lines = []
+        if conflicts:
+            lines += ["trials would mix fingerprints within a variant:", *conflicts]
+        if kinds:
+            lines += ["trials would mix CPU kinds within the study:", *kinds]
+        raise ValueError(
+            "\n  ".join(lines).replace("\n  trials would", "\ntrials would")
+            + "\npass --allow_mixed to run them anyway (compare then marks the variant)"
+        )
     for conflict in [*conflicts, *kinds]:
         print(f"note: --allow_mixed: {conflict}", file=sys.stderr)
     _print_trials(trials, config.total_timesteps)
@@ -491,16 +498,12 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print(f"{name} finished; results updated in {written[0].parent}", flush=True)
 
-    try:
-        if not pending:
-            errors = {}
-        elif serial:
-            errors = run_serially(pending, trial_done)
-        else:
-            errors = run_on_ray(pending, config, address, trial_done)
-    except ValueError as error:  # the cluster cannot hold a trial
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    if not pending:
+        errors = {}
+    elif serial:
+        errors = run_serially(pending, trial_done)
+    else:
+        errors = run_on_ray(pending, config, address, trial_done)
     for name, trial in by_name.items():
         if name in errors:
             trial.status = "failed"

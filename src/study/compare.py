@@ -185,6 +185,89 @@ def tensorboard_run(run: Run) -> RunScalars:
     )
 
 
+def _check_settings(
+    metric: str, threshold: float | None, reps: int, rule: VerdictRule | None, out: Path
+) -> float:
+    """The threshold to use (:func:`check_threshold`); ``ValueError`` for a setting out of
+    range, before any run is read."""
+    if metric not in SUCCESS_METRICS:
+        raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
+    threshold = check_threshold(metric, threshold)
+    if reps < 1:
+        raise ValueError(f"--reps {reps}: at least 1 bootstrap resample")
+    if rule is not None:
+        rule.check()
+        if rule.confirm_metric is not None and rule.confirm_metric not in SUCCESS_METRICS:
+            raise ValueError(
+                f"--confirm_metric {rule.confirm_metric!r}: expected one of "
+                + ", ".join(SUCCESS_METRICS)
+            )
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a directory")
+    return threshold
+
+
+def _load_runs(
+    paths: list[Path], metric: str, held_back: Collection[str]
+) -> tuple[list[Run], dict[str, list[Run]]]:
+    """(every run found under ``paths``, with its fingerprints; the compared ones by
+    variant, those ``held_back`` left out); ``ValueError`` when nothing is left."""
+    from src.rl.records.fingerprint import fingerprint_path, read_fingerprints
+
+    every_run: list[Run] = []
+    for variant, name, source in find_runs(paths):
+        run = load_run(variant, name, source)
+        if run is not None:
+            run.metric = metric
+            run.fingerprints = read_fingerprints(fingerprint_path(source))
+            every_run.append(run)
+    if not every_run:
+        raise ValueError(f"no runs with evaluations under {' '.join(map(str, paths))}")
+    unknown = set(held_back) - {f"{run.variant}/{run.name}" for run in every_run}
+    if unknown:
+        raise ValueError(f"held back, but not among the runs: {', '.join(sorted(unknown))}")
+    variants: dict[str, list[Run]] = {}
+    for run in every_run:
+        if f"{run.variant}/{run.name}" not in held_back:
+            variants.setdefault(run.variant, []).append(run)
+    if not variants:
+        raise ValueError(f"every run is held back: {', '.join(sorted(held_back))}")
+    return every_run, variants
+
+
+def _check_runs(variants: dict[str, list[Run]], metrics: list[str], strict: bool) -> None:
+    """``ValueError`` when a compared run lacks one of ``metrics`` at an evaluation, or
+    (``strict``) a variant's runs are not one fingerprint: before anything is written."""
+    from src.rl.records.fingerprint import describe_variant
+
+    compared = [run for runs in variants.values() for run in runs]
+    for needed in dict.fromkeys(metrics):
+        lacking = [
+            f"{run.variant}/{run.name}"
+            for run in compared
+            if np.isnan(run.evaluations[needed]).any()
+        ]
+        if lacking:
+            tag = {**TAGS, ROLLOUT_SUCCESS: ROLLOUT_SUCCESS_TAG}[needed]
+            raise ValueError(
+                f"no {needed} at every evaluation of {', '.join(lacking)}: a per-run CSV "
+                f"from before the column, or a run whose events lack {tag}; compare "
+                "their run directories, or leave them out"
+            )
+    if strict:
+        refused = [
+            f"{variant} ({text})"
+            for variant, runs in variants.items()
+            for kind, text in [describe_variant([run.fingerprints for run in runs])]
+            if kind != "one"
+        ]
+        if refused:
+            raise ValueError(
+                f"--strict: not one fingerprint per variant: {'; '.join(refused)}; compare "
+                "without --strict to see them marked"
+            )
+
+
 def compare(
     paths: list[Path],
     out: Path,
@@ -209,68 +292,13 @@ def compare(
     the sweep's finished runs of a seed that not every variant of their stage has yet.
     ``rule``: the study's verdict rule (no verdicts without one); ``seed``: the
     bootstrap's, where it draws at random; ``appendix``: Markdown after summary.md's notes."""
-    from src.rl.records.fingerprint import describe_variant, fingerprint_path, read_fingerprints
     from src.study.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
 
-    if metric not in SUCCESS_METRICS:
-        raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
-    threshold = check_threshold(metric, threshold)
-    if reps < 1:
-        raise ValueError(f"--reps {reps}: at least 1 bootstrap resample")
-    if rule is not None:
-        rule.check()
-        if rule.confirm_metric is not None and rule.confirm_metric not in SUCCESS_METRICS:
-            raise ValueError(
-                f"--confirm_metric {rule.confirm_metric!r}: expected one of "
-                + ", ".join(SUCCESS_METRICS)
-            )
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file, not a directory")
-    every_run: list[Run] = []
-    for variant, name, source in find_runs(paths):
-        run = load_run(variant, name, source)
-        if run is not None:
-            run.metric = metric
-            run.fingerprints = read_fingerprints(fingerprint_path(source))
-            every_run.append(run)
-    if not every_run:
-        raise ValueError(f"no runs with evaluations under {' '.join(map(str, paths))}")
-    unknown = set(held_back) - {f"{run.variant}/{run.name}" for run in every_run}
-    if unknown:
-        raise ValueError(f"held back, but not among the runs: {', '.join(sorted(unknown))}")
-    variants: dict[str, list[Run]] = {}
-    for run in every_run:
-        if f"{run.variant}/{run.name}" not in held_back:
-            variants.setdefault(run.variant, []).append(run)
-    if not variants:
-        raise ValueError(f"every run is held back: {', '.join(sorted(held_back))}")
+    threshold = _check_settings(metric, threshold, reps, rule, out)
+    every_run, variants = _load_runs(paths, metric, held_back)
     compared = [run for runs in variants.values() for run in runs]
     confirm = rule.confirm_metric if rule is not None and baseline in variants else None
-    for needed in dict.fromkeys(m for m in (metric, confirm) if m is not None):
-        lacking = [
-            f"{run.variant}/{run.name}"
-            for run in compared
-            if np.isnan(run.evaluations[needed]).any()
-        ]
-        if lacking:
-            tag = {**TAGS, ROLLOUT_SUCCESS: ROLLOUT_SUCCESS_TAG}[needed]
-            raise ValueError(
-                f"no {needed} at every evaluation of {', '.join(lacking)}: a per-run CSV "
-                f"from before the column, or a run whose events lack {tag}; compare "
-                "their run directories, or leave them out"
-            )
-    if strict:  # before anything is written
-        refused = [
-            f"{variant} ({text})"
-            for variant, runs in variants.items()
-            for kind, text in [describe_variant([run.fingerprints for run in runs])]
-            if kind != "one"
-        ]
-        if refused:
-            raise ValueError(
-                f"--strict: not one fingerprint per variant: {'; '.join(refused)}; compare "
-                "without --strict to see them marked"
-            )
+    _check_runs(variants, [m for m in (metric, confirm) if m is not None], strict)
     budget = common_budget(compared)
     reference = None
     if baseline in variants:

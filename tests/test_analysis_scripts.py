@@ -4,6 +4,7 @@ quote, run in small forms."""
 from __future__ import annotations
 
 import re
+import shutil
 import sys
 from pathlib import Path
 
@@ -91,3 +92,23 @@ def test_ppo_update_stats_summarises_each_runs_training_statistics(tmp_path, cap
     assert "--since must be in [0, 1)" in capsys.readouterr().err
     assert module.main([str(root / "empty")]) == 2
     assert "no run under" in capsys.readouterr().err
+
+    # Every run's row is in the JSON. A run still training (its last update before
+    # --min_step) is left out; one whose directory is gone keeps its earlier row.
+    assert [(row["variant"], row["run"]) for row in printed["runs"]] == [
+        ("large", "seed0"), ("small", "seed0"), ("small", "seed1")
+    ]  # fmt: skip
+    write_run(root / "small" / "seed2", {100: 5.0})  # half-way
+    shutil.rmtree(root / "large")
+    argv = [str(root), "--min_step", "200", "--keep_from", str(out), "--out", str(out)]
+    assert module.main(argv) == 0
+    capsys.readouterr()
+    again = json.loads(out.read_text())
+    runs = {(row["variant"], row["run"]): row for row in again["runs"]}
+    assert sorted(runs) == [("large", "seed0"), ("small", "seed0"), ("small", "seed1")]
+    assert runs[("large", "seed0")]["kept_from"] == str(out)
+    assert "kept_from" not in runs[("small", "seed0")]
+    assert again["variants"]["large"]["approx_kl"]["median"] == 15.0
+    # Rows made from another stretch of the runs do not mix.
+    assert module.main([str(root), "--since", "0.5", "--keep_from", str(out)]) == 2
+    assert "was made with --since 0.0" in capsys.readouterr().err

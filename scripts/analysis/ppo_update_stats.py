@@ -3,6 +3,7 @@ run's TensorBoard events), summarised per run and per variant, to tell whether o
 variant's policy moves less per update than another's:
 
     python scripts/analysis/ppo_update_stats.py runs/shaping [--since 0.5]
+        [--min_step 150000] [--keep_from results/shaping/ppo_updates.json]
         [--out results/shaping/ppo_updates.json]
 
 For every run directory under the paths (as ``compare`` finds them), the mean of each
@@ -10,12 +11,20 @@ statistic over the updates logged from ``--since`` of the run's last step on (0:
 them); then, per variant, the smallest, median and largest of those run means. A run
 that logged a step twice (resumed after its last checkpoint) counts that update once,
 its latest value, as ``compare`` reads it. Prints a table of runs, then the per-variant
-summary as one JSON line (and writes it to ``--out``).
+summary and every run's row as one JSON line (and writes it to ``--out``, atomically).
+
+``--min_step`` leaves out runs whose last logged update is before that step (a run still
+training, during a study). ``--keep_from`` an earlier JSON of this script keeps its rows of
+runs not found this time (their directory gone with its machine: a study spans sessions,
+and the event files stay out of git), marked ``"kept_from"``; a run found again is read
+afresh. Run with both after each session's finished runs, and the committed JSON holds
+every finished run's statistics.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -71,11 +80,33 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--since", type=float, default=0.0, help="from this fraction of a run's steps on"
     )
+    parser.add_argument(
+        "--min_step", type=int, default=0, help="leave out runs whose last update is earlier"
+    )
+    parser.add_argument(
+        "--keep_from", type=Path, default=None, help="an earlier JSON: keep its runs not found"
+    )
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     if not 0.0 <= args.since < 1.0:
         print(f"error: --since must be in [0, 1), got {args.since}", file=sys.stderr)
         return 2
+    kept: list[dict] = []
+    if args.keep_from is not None and args.keep_from.is_file():
+        try:
+            earlier = json.loads(args.keep_from.read_text())
+        except json.JSONDecodeError as error:
+            print(f"error: --keep_from {args.keep_from}: not JSON ({error})", file=sys.stderr)
+            return 2
+        if earlier.get("since") != args.since or "runs" not in earlier:
+            print(
+                f"error: --keep_from {args.keep_from} was made with --since "
+                f"{earlier.get('since')} (or holds no runs): its rows would not compare "
+                f"with --since {args.since}'s",
+                file=sys.stderr,
+            )
+            return 2
+        kept = earlier["runs"]
     try:
         found = find_runs(args.paths)
     except (FileNotFoundError, ValueError) as error:
@@ -89,17 +120,23 @@ def main(argv: list[str] | None = None) -> int:
         if run_dir is None:
             continue
         statistics = run_statistics(run_dir, args.since)
-        if statistics is not None:
+        if statistics is not None and statistics["last_step"] >= args.min_step:
             rows.append({"variant": variant, "run": name, **statistics})
+    found_now = {(row["variant"], row["run"]) for row in rows}
+    for row in kept:
+        if (row["variant"], row["run"]) not in found_now:
+            rows.append({**row, "kept_from": row.get("kept_from", str(args.keep_from))})
+    rows.sort(key=lambda row: (row["variant"], row["run"]))
     if not rows:
         print(
             f"error: no run under {', '.join(map(str, args.paths))} logged PPO's training "
-            f"statistics ({', '.join(STATISTICS)}); give the training runs' directories "
+            f"statistics ({', '.join(STATISTICS)}) up to --min_step {args.min_step}; give "
+            "the training runs' directories "
             "(runs/<study>), not a study's committed CSVs",
             file=sys.stderr,
         )
         return 2
-    summary = {"since": args.since, "variants": summarise(rows)}
+    summary = {"since": args.since, "variants": summarise(rows), "runs": rows}
     columns = ["variant", "run", "updates", "last_step", "approx_kl", "clip_fraction", "std"]
     emit_report(summary, rows, columns, out=args.out)
     return 0

@@ -742,6 +742,69 @@ def test_the_studys_verdict_rule_reaches_its_tables(tmp_path):
     assert sweep.main(_sweep_args(tmp_path, "--verdict", bad, "--status")) == 2
 
 
+def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
+    tmp_path, capsys, monkeypatch
+):
+    """PLAN.md's hypotheses against another baseline than the study's (the latent
+    study's H2: ppo_dreamer_latent against ppo_image_latent) are written by the sweep,
+    in vs_<baseline>/, with the rule's words, instead of by hand."""
+    rule = json.dumps({"helps_above": 0.5, "hurts_below": 0.5})
+    variants = [
+        {"config": str(REPO / f"configs/rl/{name}.yaml"), "seeds": [0, 1], "stage": stage}
+        for name, stage in (("ppo_state", 0), ("ppo_dreamer", 0), ("ppo_image", 1))
+    ]
+    against = json.dumps([{"baseline": "ppo_image", "variants": ["ppo_dreamer"]}])
+    args = ["--variants", json.dumps(variants), "--verdict", rule, "--comparisons", against]
+    config, sweep_yaml, _ = sweep.parse(_sweep_args(tmp_path, *args))
+    assert yaml.safe_load(sweep_yaml)["comparisons"] == json.loads(against)
+    results = tmp_path / "results" / "smoke"
+
+    def finish(variant: str, success: float) -> None:
+        for seed in (0, 1):
+            path = sweep.committed_run_csv(config, variant, seed)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            rows = [f"16,{success},0,8,1.0,0.0", f"32,{success},0,8,2.0,0.0"]
+            path.write_text("\n".join([",".join(RUN_CSV_COLUMNS), *rows]) + "\n")
+
+    finish("ppo_state", 0.5)
+    finish("ppo_dreamer", 0.2)
+    sweep.write_results(sweep.plan(config), config, sweep_yaml)
+    assert "no comparison against ppo_image yet" in capsys.readouterr().err
+    assert not (results / "vs_ppo_image").exists()
+    finish("ppo_image", 0.9)
+    # Written without starting a trial (a study run from a pinned checkout, its tables
+    # from today's code): ppo_image's CSVs are in, every trial is finished.
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    monkeypatch.setattr(sweep, "run_serially", lambda *_: pytest.fail("a trial started"))
+    assert sweep.main(_sweep_args(tmp_path, *args, "--results_only")) == 0
+    assert "no trial started" in capsys.readouterr().out
+
+    def verdicts(folder: Path, baseline: str) -> dict[str, str]:
+        with (folder / "summary.csv").open() as handle:
+            return {
+                row["variant"]: row.get(f"verdict_vs_{baseline}") for row in csv.DictReader(handle)
+            }
+
+    assert verdicts(results, "ppo_state") == {
+        "ppo_state": "baseline", "ppo_dreamer": "hurts", "ppo_image": "helps"
+    }  # fmt: skip
+    # Only the comparison's own variants, against its own baseline, under the same rule.
+    vs = results / "vs_ppo_image"
+    assert verdicts(vs / "success_rate", "ppo_image") == {
+        "ppo_image": "baseline", "ppo_dreamer": "hurts"
+    }  # fmt: skip
+    assert "Verdict, by the study's rule" in (vs / "success_rate" / "summary.md").read_text()
+    # The other measures beside it, without the rule, and no per-run CSVs repeated.
+    assert "verdict" not in (vs / "rollout_success_rate" / "summary.csv").read_text()
+    assert not (vs / "success_rate" / "runs").exists()
+
+    # A comparison naming a variant the study does not run is refused before any trial.
+    wrong = json.dumps([{"baseline": "ppo_image", "variants": ["ppo_dreamer_latent"]}])
+    bad = ["--variants", json.dumps(variants), "--comparisons", wrong, "--status"]
+    assert sweep.main(_sweep_args(tmp_path, *bad)) == 2
+    assert "ppo_dreamer_latent is not a variant of the study" in capsys.readouterr().err
+
+
 def _attempts(tmp_path: Path, seed: int) -> Path:
     return tmp_path / "results" / "smoke" / "attempts" / "ppo_state" / f"seed{seed}"
 

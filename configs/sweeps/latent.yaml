@@ -61,10 +61,21 @@ attempts: first_to_budget
 # which compare applies to P(AUC > ppo_state) on the mean-action evaluations' success:
 # helps when the interval's lower bound is above 0.5 and the training rollouts point the
 # same way (their P's point estimate above 0.5), hurts when its upper bound is below 0.5.
-# H2 reads the same rule against ppo_image_latent, H4 against sac_state (compare
-# --baseline ... with these as flags); the vision pair decides nothing.
+# H2 reads the same rule against ppo_image_latent, H4 against sac_state, and H3 beside
+# its headline against ppo_dreamer_latent: the comparisons below, which the sweep writes
+# in results/latent/vs_<baseline>/ (added on main 2026-12-24 after the first runs: it
+# changes what is written, not what runs; the pinned checkout's sweep, whose config
+# lacks it, writes the headline only, and one sweep from main after the last run writes
+# the rest). The vision pair decides nothing.
 verdict:
   helps_above: 0.5
   hurts_below: 0.5
   confirm_metric: rollout_success_rate
   exploratory: [ppo_vision, ppo_vision_dreamer]
+comparisons:
+  - baseline: ppo_image_latent
+    variants: [ppo_dreamer_latent]
+  - baseline: ppo_dreamer_latent
+    variants: [ppo_dreamer_latent_shaped]
+  - baseline: sac_state
+    variants: [sac_her_dreamer_latent]

@@ -181,7 +181,53 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
                 )
             except ValueError as error:
                 print(f"note: no {metric} comparison: {error}", file=sys.stderr)
+        written += _write_comparisons(finished, config, held, rate_threshold)
     return [*written, out / "sweep.yaml", out / COMMITS]
+
+
+def _write_comparisons(
+    finished: list[Trial], config: SweepConfig, held: list[str], rate_threshold: float | None
+) -> list[Path]:
+    """The study's further comparisons (its ``comparisons``), each in
+    ``vs_<baseline>/<metric>/``: the headline metric under the study's rule, the other
+    success rates beside it without one, as the headline comparison's folders are. A
+    comparison whose runs are not in yet (its baseline, or every run held back) is noted
+    and left for a later trial."""
+    from src.study.compare import RATE_METRICS, compare
+
+    out = Path(config.results_dir) / config.study
+    written: list[Path] = []
+    for comparison in config.comparisons:
+        names = {comparison.baseline, *comparison.variants}
+        sources = [trial.source for trial in finished if trial.variant in names]
+        held_here = [run for run in held if run.split("/")[0] in names]
+        if not any(trial.variant == comparison.baseline for trial in finished):
+            print(
+                f"note: no comparison against {comparison.baseline} yet: none of its runs "
+                "has finished",
+                file=sys.stderr,
+            )
+            continue
+        for metric in dict.fromkeys([config.metric, *RATE_METRICS]):
+            headline = metric == config.metric
+            try:
+                written += compare(
+                    sources,
+                    out / f"vs_{comparison.baseline}" / metric,
+                    config.threshold if headline else rate_threshold,
+                    comparison.baseline,
+                    config.bootstrap_reps,
+                    metric=metric,
+                    write_runs=False,
+                    held_back=held_here,
+                    rule=config.verdict if headline else None,
+                )
+            except ValueError as error:  # nothing of it finished yet, or all held back
+                print(
+                    f"note: no {metric} comparison against {comparison.baseline}: {error}",
+                    file=sys.stderr,
+                )
+    return written
 
 
 def _read_commits(path: Path) -> dict[str, str]:

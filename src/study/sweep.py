@@ -186,6 +186,14 @@ def build_parser() -> ArgumentParser:
         "<results_dir>/<study>/attempts/, then exit: nothing runs (safe beside a running "
         "sweep; scripts/commit_study_results.sh runs it before each commit)",
     )
+    parser.add_argument(
+        "--results_only",
+        action=ActionYesNo,
+        default=False,
+        help="write <results_dir>/<study>/ from the finished runs (every comparison, those "
+        "of comparisons: included), then exit: no trial starts, so a study run from a "
+        "pinned checkout gets its tables from today's code without training at it",
+    )
     return parser
 
 
@@ -288,6 +296,25 @@ def _first_layer_dtype(config) -> str:
     from src.rl.factories import first_layer_dtype_of
 
     return first_layer_dtype_of(config, torch.device(config.device))
+
+
+def check_comparisons(config: SweepConfig, trials: list[Trial]) -> None:
+    """``ValueError`` for a comparison that names a variant the study does not run, or
+    compares a variant with itself: before any trial starts, not after the last."""
+    planned = dict.fromkeys(trial.variant for trial in trials)
+    for comparison in config.comparisons:
+        named = [comparison.baseline, *comparison.variants]
+        unknown = [name for name in named if name not in planned]
+        if unknown:
+            raise ValueError(
+                f"comparisons: {', '.join(unknown)} is not a variant of the study "
+                f"(its variants: {', '.join(planned)})"
+            )
+        if not comparison.variants or comparison.baseline in comparison.variants:
+            raise ValueError(
+                f"comparisons: against {comparison.baseline}: name one or more other "
+                f"variants (got {comparison.variants})"
+            )
 
 
 def fingerprint_conflicts(trials: list[Trial]) -> list[str]:
@@ -396,7 +423,8 @@ def _print_trials(trials: list[Trial], total: int) -> None:
 
 def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
     """(the sweep config, its YAML for ``sweep.yaml``, and the command's own options:
-    ``address``, ``runner``, ``status``, ``allow_mixed`` and ``snapshot``);
+    ``address``, ``runner``, ``status``, ``allow_mixed``, ``snapshot`` and
+    ``results_only``);
     ``ValueError`` on a bad key (jsonargparse's message) or a bad verdict rule."""
     parser = build_parser()
     try:
@@ -404,7 +432,7 @@ def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:
     except ArgumentError as error:  # jsonargparse's wording, which names the key
         raise ValueError(str(error)) from None
     namespace.pop("config", None)
-    keys = ("address", "runner", "status", "allow_mixed", "snapshot")
+    keys = ("address", "runner", "status", "allow_mixed", "snapshot", "results_only")
     options = {key: namespace.pop(key) for key in keys}
     config = SweepConfig(**vars(parser.instantiate(namespace)))
     if config.verdict is not None:
@@ -450,12 +478,18 @@ def _sweep(argv: list[str] | None) -> int:
             "has no custom resources"
         )
     trials = plan(config)
+    check_comparisons(config, trials)
     if options["snapshot"]:
         from src.study.attempts import snapshot
 
         written = snapshot(config, trials)
         out = Path(config.results_dir) / config.study
         print(f"snapshot: {len(written)} attempts kept in {out}")
+        return 0
+    if options["results_only"]:
+        _print_trials(trials, config.total_timesteps)
+        written = write_results(trials, config, sweep_yaml)
+        print(f"wrote {len(written)} files in {written[0].parent}; no trial started")
         return 0
     checked = not status_only
     conflicts = fingerprint_conflicts(trials) if checked else []

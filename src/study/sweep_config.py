@@ -33,6 +33,17 @@ class VariantSpec:
 
 
 @dataclass
+class Comparison:
+    """A hypothesis of the study against another baseline than its own: ``variants``
+    against ``baseline``, by the study's verdict rule, written beside the headline
+    comparison in ``<results_dir>/<study>/vs_<baseline>/<metric>/`` (each PLAN.md's
+    "compare --baseline ..." line, made by the sweep instead of by hand)."""
+
+    baseline: str
+    variants: list[str]
+
+
+@dataclass
 class SweepConfig:
     study: str
     variants: list[VariantSpec]
@@ -64,6 +75,9 @@ class SweepConfig:
     # baseline) on the headline metric and prints as a verdict per variant; None: the
     # study pre-registered none, and no verdict is printed.
     verdict: VerdictRule | None = None
+    # Further comparisons, each against a baseline of its own (PLAN.md's hypotheses that
+    # read the rule against another variant than ``baseline``).
+    comparisons: list[Comparison] = field(default_factory=list)
     # Which attempt of a seed counts (:mod:`src.study.attempts`): first_to_budget, the
     # first attempt that reaches total_timesteps at the study's code and CPU kind.
     attempts: Literal["first_to_budget"] = "first_to_budget"

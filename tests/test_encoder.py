@@ -348,6 +348,27 @@ def test_the_choice_follows_the_target_then_the_stated_order():
     assert choose(rows)["encoder"] == "ae"
 
 
+def test_mean_interval_resamples_states_and_pairs_two_scorers():
+    from src.encoder.measures import mean_interval
+
+    rng = np.random.default_rng(0)
+    values = (rng.random(97) < 0.85).astype(float)
+    low, high = mean_interval(values)
+    # About ±2 standard errors of a proportion near 0.85 on 97 states (≈ 0.036 each).
+    assert low < values.mean() < high and 0.1 < high - low < 0.2
+    assert mean_interval(values) == (low, high)  # seeded: the same interval again
+    # Paired: a scorer that agrees with another on all but 3 of 97 states differs from
+    # it by a narrow interval, narrower than either scorer's own.
+    other = values.copy()
+    other[:3] = 1 - other[:3]
+    paired = mean_interval(values, other)
+    assert paired[1] - paired[0] < (high - low) / 2
+    assert mean_interval(np.ones(5)) == (1.0, 1.0)
+    assert all(np.isnan(mean_interval(np.ones(1))))
+    with pytest.raises(ValueError, match="one number per state"):
+        mean_interval(np.ones((3, 2)))
+
+
 # -- the benchmark -------------------------------------------------------------------------
 
 
@@ -370,6 +391,10 @@ def test_bench_encoder_runs_in_a_tiny_form_and_its_json_parses(fitted, tiny_mode
     assert len(report["ranking"]) == 6 and report["states"] == 13 - 5  # one test episode
     for row in report["ranking"]:
         assert 0.0 <= row["above_random"] <= 1.0
+        low, high = row["random_95"]  # the interval over states holds its mean
+        assert low <= row["above_random"] <= high
+        # Each encoder beside pixel distance on the same states; pixel against none.
+        assert ("random_vs_pixel_95" in row) == (row["scorer"] != "pixel")
     # Restored and stepped with the recorded action, the kitchen lands where the dataset
     # went, but for the robot's observation noise (±0.001 rad).
     assert report["restore_gap_rad"] < 0.01

@@ -61,6 +61,7 @@ from src.encoder.measures import (
     PixelPCA,
     choose,
     linear_probe_r2,
+    mean_interval,
     meets_target,
     preferred,
     spearman,
@@ -91,7 +92,11 @@ PROBE_TARGETS = {
     "light switch": OBS_ELEMENT_INDICES["light switch"],
     "slide cabinet": OBS_ELEMENT_INDICES["slide cabinet"],
 }
-RANK_COLUMNS = ("scorer", "goal", "states", "above_random", "above_still", "moving_states")
+RANK_COLUMNS = (
+    "scorer", "goal", "states", "above_random", "random_95", "random_vs_pixel",
+    "random_vs_pixel_95", "above_still", "still_95", "still_vs_pixel", "still_vs_pixel_95",
+    "moving_states",
+)  # fmt: skip
 PROGRESS_COLUMNS = ("scorer", "segments", "rho_mean", "rho_median", "falling")
 PROBE_COLUMNS = ("features", "d", *PROBE_TARGETS, "mean")
 COST_COLUMNS = ("encoder", "kind", "d", "gflop", "ms_per_frame", "parameters")
@@ -304,31 +309,61 @@ def pixel_embedding(frames: np.ndarray) -> np.ndarray:
     return frames.reshape(len(frames), -1).astype(np.float32) / 127.5 - 1.0
 
 
-def ranking_rows(name: str, embed: Embed, branches: Branches) -> list[dict[str, Any]]:
-    """Per goal: how often the expert's next frame is nearer the goal than a random
-    action's (ties half), and than the zero action's where the expert moves."""
+def ranking_outcomes(embed: Embed, branches: Branches) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per goal, per state: the share of random actions whose next frame the expert's is
+    nearer the goal than (ties half), and, in the states where the expert moves, whether
+    it is nearer than the zero action's (1, ½ or 0)."""
     count, options = branches.frames.shape[:2]
     z = embed(branches.frames.reshape(count * options, *branches.frames.shape[2:]))
     z = z.reshape(count, options, -1)
-    rows = []
+    outcomes = {}
     for goal in GOALS:
         target = embed(branches.goals[goal])
         distance = np.linalg.norm(z - target[:, None, :], axis=-1)
         expert, still, random = distance[:, 0], distance[:, 1], distance[:, 2:]
-        moving = branches.moving
-        rows.append(
-            {
-                "scorer": name,
-                "goal": goal,
-                "states": int(count),
-                "above_random": float(preferred(expert[:, None], random).mean()),
-                "above_still": float(preferred(expert, still)[moving].mean())
-                if moving.any()
-                else math.nan,
-                "moving_states": int(moving.sum()),
-            }
+        outcomes[goal] = (
+            preferred(expert[:, None], random).mean(axis=1),
+            preferred(expert, still)[branches.moving],
         )
+    return outcomes
+
+
+def ranking_rows(
+    name: str,
+    outcomes: dict[str, tuple[np.ndarray, np.ndarray]],
+    pixel: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+) -> list[dict[str, Any]]:
+    """Per goal: how often the expert's next frame is nearer the goal than a random
+    action's, and than the zero action's where the expert moves, each with its 95 %
+    interval over states (:func:`mean_interval`); with ``pixel`` (pixel distance's
+    outcomes on the same states), the paired difference from it and its interval, what
+    tells a gap from the states' noise."""
+    rows = []
+    for goal in GOALS:
+        random, still = outcomes[goal]
+        row = {
+            "scorer": name,
+            "goal": goal,
+            "states": len(random),
+            "above_random": float(random.mean()),
+            "random_95": _rounded(mean_interval(random)),
+            "above_still": float(still.mean()) if len(still) else math.nan,
+            "still_95": _rounded(mean_interval(still)),
+            "moving_states": len(still),
+        }
+        if pixel is not None:
+            for key, mine, theirs in (
+                ("random", random, pixel[goal][0]),
+                ("still", still, pixel[goal][1]),
+            ):
+                row[f"{key}_vs_pixel"] = float(np.mean(mine - theirs)) if len(mine) else math.nan
+                row[f"{key}_vs_pixel_95"] = _rounded(mean_interval(mine, theirs))
+        rows.append(row)
     return rows
+
+
+def _rounded(interval: tuple[float, float]) -> list[float]:
+    return [round(bound, 3) for bound in interval]
 
 
 # -- progress and probe -------------------------------------------------------------------
@@ -496,8 +531,13 @@ def main(argv: list[str]) -> int:
     branches.goals["dream"] = dream_goals(predictor, branches.states, args.seed)
     scorers: dict[str, Embed] = {"pixel": pixel_embedding}
     scorers.update({name: model.encode for name, model in encoders.items()})
+    outcomes = {name: ranking_outcomes(embed, branches) for name, embed in scorers.items()}
     ranking = [
-        row for name, embed in scorers.items() for row in ranking_rows(name, embed, branches)
+        row
+        for name in scorers
+        for row in ranking_rows(
+            name, outcomes[name], outcomes["pixel"] if name != "pixel" else None
+        )
     ]
     progress = [progress_row(name, embed, held_out) for name, embed in scorers.items()]
     probe = probe_rows(

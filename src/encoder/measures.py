@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import torch
-from scipy.stats import spearmanr
+from scipy.stats import bootstrap, spearmanr
 
 from src.encoder.encoder import PREFERENCE_ORDER
 
@@ -27,6 +27,36 @@ def preferred(better: np.ndarray, other: np.ndarray) -> np.ndarray:
     0 else (broadcasting)."""
     better, other = np.asarray(better), np.asarray(other)
     return (better < other) + 0.5 * (better == other)
+
+
+# Intervals over states: scipy's percentile bootstrap of the mean, this many resamples.
+BOOTSTRAP_RESAMPLES = 10_000
+
+
+def mean_interval(
+    values: np.ndarray, other: np.ndarray | None = None, seed: int = 0
+) -> tuple[float, float]:
+    """95 % percentile-bootstrap interval over states of the mean of ``values`` (one
+    number per state), or with ``other`` of the mean paired difference ``values −
+    other`` (the same states, two scorers): resampling states, the unit the benchmark
+    draws. NaN, NaN for fewer than 2 states; the value itself, twice, where every state
+    has it (no resample differs)."""
+    values = np.asarray(values, np.float64)
+    if other is not None:
+        values = values - np.asarray(other, np.float64)
+    if values.ndim != 1:
+        raise ValueError(f"one number per state, got shape {values.shape}")
+    if len(values) < 2 or np.ptp(values) == 0:
+        return (math.nan, math.nan) if len(values) < 2 else (float(values[0]),) * 2
+    result = bootstrap(
+        (values,),
+        np.mean,
+        n_resamples=BOOTSTRAP_RESAMPLES,
+        method="percentile",
+        rng=np.random.default_rng(seed),
+    )
+    interval = result.confidence_interval
+    return float(interval.low), float(interval.high)
 
 
 def spearman(x: np.ndarray, y: np.ndarray) -> float:

@@ -358,6 +358,19 @@ def test_an_exported_latent_policy_pins_its_encoder_by_hash(
     text = out.with_suffix(".yaml").read_text()
     assert f"# sha256 {file_sha256(encoder)} {encoder.name}" in text
     load_policy(out, seed=0)[1].close()  # the recorded files: it plays
+    # Quickstart shows it as it shows the shipped agent: current | imagined, in pixels,
+    # though the policy reads the dream as the encoder's z (the shipping protocol's demo).
+    from src.quickstart import policy_rollout
+
+    gif = tmp_path / "rollout.gif"
+    shown = policy_rollout(gif, out, seed=0)
+    assert len(shown["episodes"]) == 1
+    import imageio.v3 as iio
+
+    first = iio.imread(gif, index=0)
+    height, width = first.shape[:2]
+    assert width == 2 * height  # current | imagined, side by side
+    assert first[:, width // 2 :].std() > 0  # the dream's pixels, not a blank panel
     encoder.write_bytes(encoder.read_bytes()[:-4] + b"\0\0\0\0")
     with pytest.raises(ValueError, match="the frame encoder file .* has sha256"):
         load_policy(out, seed=0)

@@ -216,11 +216,24 @@ def test_latent_env_resumes_exactly(tiny_predictor, tiny_encoder):
 
 
 def test_batched_imagination_shows_the_latent_of_each_envs_dream(tiny_predictor, tiny_encoder):
+    class Counting:
+        """The tiny encoder, recording the batch size of every call."""
+
+        image_size, latent_dim = tiny_encoder.image_size, tiny_encoder.latent_dim
+
+        def __init__(self):
+            self.batches = []
+
+        def encode(self, frames):
+            self.batches.append(len(frames))
+            return tiny_encoder.encode(frames)
+
+    counting = Counting()
     venv = make_dreamer_vec_env(
         2,
         {
             "predictor": tiny_predictor,
-            "frame_encoder": tiny_encoder,
+            "frame_encoder": counting,
             "image_size": SIZE,
             "goal_interval": INTERVAL,
             "goal_representation": "latent",
@@ -231,11 +244,16 @@ def test_batched_imagination_shows_the_latent_of_each_envs_dream(tiny_predictor,
         max_episode_steps=20,
     )
     observations = venv.reset()
+    # Both envs' first dreams were encoded in one batch, where they were dreamed.
+    assert counting.batches[-1] == 2
     for _ in range(INTERVAL + 1):
         for index in range(2):
             dream = venv.env_method("get_wrapper_attr", "_goal", indices=[index])[0]
             expected = tiny_encoder.encode(dream[None])[0]
-            np.testing.assert_array_equal(observations["desired_goal"][index], expected)
+            # Encoded in a batch of two, not alone: the same z up to float rounding.
+            np.testing.assert_allclose(
+                observations["desired_goal"][index], expected, rtol=1e-5, atol=1e-6
+            )
         observations, *_ = venv.step(np.zeros((2, *venv.action_space.shape)))
     assert not np.allclose(observations["desired_goal"][0], observations["desired_goal"][1])
     venv.close()

@@ -155,13 +155,19 @@ class BatchedImagination(VecEnvWrapper):
     SB3's ``rollout/ep_rew_mean``), which it recorded without the charges. A Monitor's
     own CSV is written before this wrapper sees the episode, so
     :func:`make_dreamer_vec_env` refuses ``monitor_dir`` with batched shaped dreams.
+
+    With ``frame_encoder`` (envs that read or reward in a latent) the dreams' z are
+    encoded here too, in the same batch as they were dreamed, and handed to the envs
+    with them (``set_goal(goal, latent)``); each env still encodes its own current
+    frame, which its step needs before any wrapper sees it.
     """
 
-    def __init__(self, venv: VecEnv, predictor, seed: int = 0) -> None:
+    def __init__(self, venv: VecEnv, predictor, seed: int = 0, frame_encoder=None) -> None:
         super().__init__(venv)
         if not all(venv.get_attr("external_imagination")):
             raise ValueError("BatchedImagination needs envs made with external_imagination=True")
         self.predictor = predictor
+        self.frame_encoder = frame_encoder
         self.generator = torch.Generator().manual_seed(seed)
         self.task_conditioned = all(c == "task" for c in venv.get_attr("subgoal_condition"))
         # Per env, the charges added to its rewards since its episode began (resumable).
@@ -188,8 +194,14 @@ class BatchedImagination(VecEnvWrapper):
             goals = self.predictor.predict(
                 np.ascontiguousarray(frames[:, 0]), generator=self.generator, tasks=tasks
             )
-            for index, goal in zip(due, goals, strict=True):
-                (owed[index],) = self.venv.env_method("set_goal", goal, indices=[int(index)])
+            latents = [None] * len(goals)
+            if self.frame_encoder is not None:
+                dreams = np.asarray(goals, np.uint8).reshape(len(goals), *frames.shape[1:])
+                latents = np.asarray(self.frame_encoder.encode(dreams), np.float32)
+            for index, goal, latent in zip(due, goals, latents, strict=True):
+                (owed[index],) = self.venv.env_method(
+                    "set_goal", goal, latent, indices=[int(index)]
+                )
                 # The goal as the observation shows it: the dream, or its z.
                 (shown,) = self.venv.env_method("desired_goal", indices=[int(index)])
                 observations["desired_goal"][index] = shown
@@ -234,7 +246,12 @@ def make_dreamer_vec_env(
 
     from src.envs import make_dreamer_kitchen
     from src.envs.dreamer_kitchen import DEFAULT_TASKS
-    from src.envs.frame_models import ImaginationSettings, check_model_fit, resolve_condition
+    from src.envs.frame_models import (
+        ImaginationSettings,
+        check_model_fit,
+        load_frame_encoder,
+        resolve_condition,
+    )
 
     if imagination not in IMAGINATION_MODES:
         raise ValueError(
@@ -246,7 +263,7 @@ def make_dreamer_vec_env(
     factory = make_dreamer_kitchen
     if torch_threads is not None:
         factory = functools.partial(_make_with_torch_threads, torch_threads)
-    predictor = None
+    predictor, frame_encoder = None, None
     dreams = kwargs.get("goal_source", "diffusion") == "diffusion"
     settings = ImaginationSettings.from_env_kwargs(kwargs)
     if dreams and imagination == "in_env" and kwargs.get("predictor") is None:
@@ -275,6 +292,13 @@ def make_dreamer_vec_env(
             kwargs.setdefault("render_preset", model_preset)
         condition = kwargs.get("subgoal_condition", "auto")
         kwargs["subgoal_condition"] = resolve_condition(condition, predictor)
+        if "latent" in (kwargs.get("goal_representation"), kwargs.get("potential")):
+            # One encoder for the batch of dreams, the one the envs use for their own
+            # frames too (in this process they share it; subprocess workers get a copy).
+            frame_encoder = kwargs.get("frame_encoder") or load_frame_encoder(
+                kwargs.get("encoder"), kwargs.get("device", "cpu")
+            )
+            kwargs["frame_encoder"] = frame_encoder
     venv = make_vec_env(
         # A module-level factory, not the id: subprocess workers unpickle it by name,
         # which imports src.envs and so registers the id there too.
@@ -286,7 +310,9 @@ def make_dreamer_vec_env(
         wrapper_class=wrapper_class,
         monitor_dir=monitor_dir,
     )
-    return BatchedImagination(venv, predictor, seed=seed) if predictor is not None else venv
+    if predictor is None:
+        return venv
+    return BatchedImagination(venv, predictor, seed=seed, frame_encoder=frame_encoder)
 
 
 def _make_with_torch_threads(torch_threads: int, **kwargs) -> gym.Env:

@@ -61,9 +61,9 @@ from src.encoder.measures import (
     PixelPCA,
     choose,
     linear_probe_r2,
-    mean_interval,
     meets_target,
     preferred,
+    ranking_rows,
     spearman,
 )
 from src.envs.frame_models import (
@@ -326,44 +326,6 @@ def ranking_outcomes(embed: Embed, branches: Branches) -> dict[str, tuple[np.nda
             preferred(expert, still)[branches.moving],
         )
     return outcomes
-
-
-def ranking_rows(
-    name: str,
-    outcomes: dict[str, tuple[np.ndarray, np.ndarray]],
-    pixel: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
-) -> list[dict[str, Any]]:
-    """Per goal: how often the expert's next frame is nearer the goal than a random
-    action's, and than the zero action's where the expert moves, each with its 95 %
-    interval over states (:func:`mean_interval`); with ``pixel`` (pixel distance's
-    outcomes on the same states), the paired difference from it and its interval, what
-    tells a gap from the states' noise."""
-    rows = []
-    for goal in GOALS:
-        random, still = outcomes[goal]
-        row = {
-            "scorer": name,
-            "goal": goal,
-            "states": len(random),
-            "above_random": float(random.mean()),
-            "random_95": _rounded(mean_interval(random)),
-            "above_still": float(still.mean()) if len(still) else math.nan,
-            "still_95": _rounded(mean_interval(still)),
-            "moving_states": len(still),
-        }
-        if pixel is not None:
-            for key, mine, theirs in (
-                ("random", random, pixel[goal][0]),
-                ("still", still, pixel[goal][1]),
-            ):
-                row[f"{key}_vs_pixel"] = float(np.mean(mine - theirs)) if len(mine) else math.nan
-                row[f"{key}_vs_pixel_95"] = _rounded(mean_interval(mine, theirs))
-        rows.append(row)
-    return rows
-
-
-def _rounded(interval: tuple[float, float]) -> list[float]:
-    return [round(bound, 3) for bound in interval]
 
 
 # -- progress and probe -------------------------------------------------------------------

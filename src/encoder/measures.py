@@ -1,7 +1,8 @@
 """What a frame encoder is scored by, apart from the frames it is scored on: how often an
-action is preferred (the ranking rows, with intervals over states), rank correlation, a linear probe's R², PCA of the pixels (the
-linear baseline a learned z of the same size must beat), and the ranking target with the
-choice between candidates that follows from it (``bench encoder``)."""
+action is preferred (the ranking rows, with intervals over states), rank correlation, a
+linear probe's R², PCA of the pixels (the linear baseline a learned z of the same size
+must beat), and the ranking target with the choice between candidates that follows from
+it (``bench encoder``)."""
 
 from __future__ import annotations
 

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from jsonargparse import ArgumentError, ArgumentParser
+from jsonargparse import ArgumentParser
 
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.rl.records.fingerprint import (
@@ -106,7 +106,7 @@ def find_committed_run(csv_path: Path) -> CommittedRun:
         )
     try:
         sweep = parse_sweep(["--config", str(sweep_yaml)])[0]
-    except ArgumentError as error:
+    except ValueError as error:  # a bad key (jsonargparse's message) or verdict rule
         raise ValueError(f"{sweep_yaml} is not a readable sweep config: {error}") from error
     variant, seed = csv_path.parent.name, int(match[1])
     found = []

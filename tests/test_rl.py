@@ -174,10 +174,16 @@ def test_evaluations_and_gifs_at_a_step_play_the_checkpoint_of_that_step(
     venv.close()
 
 
-def test_resume_continues_the_step_count(tiny_models, tmp_path):
+def test_resume_continues_the_step_count(tiny_models, tmp_path, monkeypatch):
+    from src.rl.records import commits
+
+    # Each start stands for different code, so the record must tell them apart; a fixed
+    # commit per start also keeps the test true in a checkout whose HEAD moves meanwhile.
     run_dir = tmp_path / "run"
     args = [*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]
+    monkeypatch.setattr(commits, "git_commit", lambda: "a" * 40)
     assert main(args) == 0
+    monkeypatch.setattr(commits, "git_commit", lambda: "b" * 40)
     # A second run into the same directory must not silently start over.
     assert main([*args, "--total_timesteps", "64"]) == 2
     assert main([*args, "--total_timesteps", "64", "--resume", "true"]) == 0
@@ -199,19 +205,12 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path):
         "run_state_000000064.npz",
     ]
     # The code of each start, from the step it started at; the refused start left none.
-    from src.rl.records.commits import (
-        RUN_COMMITS,
-        describe_run_starts,
-        read_run_commits,
-        read_run_starts,
-    )
-    from src.rl.records.git import git_commit
-
-    starts = (run_dir / RUN_COMMITS).read_text().splitlines()
-    assert [line.split(" ", 1) for line in starts] == [["0", git_commit()], ["32", git_commit()]]
-    assert read_run_commits(run_dir) == [git_commit()]
-    assert describe_run_starts(read_run_starts(run_dir)) == (
-        f"{git_commit()} then {git_commit()} from step 32"
+    first, second = "a" * 40, "b" * 40
+    starts = (run_dir / commits.RUN_COMMITS).read_text().splitlines()
+    assert [line.split(" ", 1) for line in starts] == [["0", first], ["32", second]]
+    assert commits.read_run_commits(run_dir) == [first, second]
+    assert commits.describe_run_starts(commits.read_run_starts(run_dir)) == (
+        f"{first} then {second} from step 32"
     )
 
 

@@ -726,7 +726,7 @@ def test_compare_prints_the_verdict_of_the_studys_rule(tmp_path, capsys):
     assert "verdict" not in (out / "summary.md").read_text().splitlines()[0]
 
     out = tmp_path / "ruled"
-    assert main([*args, "--out", str(out), *rule, "--exploratory", "[either]"]) == 0
+    assert main([*args, "--out", str(out), *rule, "--exploratory", "either"]) == 0
     printed = capsys.readouterr().out
     assert verdicts(out) == {
         "base": "baseline",

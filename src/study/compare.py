@@ -408,9 +408,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--exploratory",
-        type=list[str],
+        nargs="+",
+        type=str,
         default=[],
-        help="with the rule: variants whose verdict is printed but decides nothing",
+        help="with the rule: variants whose verdict is printed but decides nothing, "
+        "space-separated (--exploratory a b)",
     )
     parser.add_argument(
         "--metric",

@@ -6,7 +6,9 @@ The states are dataset-like: one scripted-expert episode through every task it s
 (random actions barely move the arm), or the first episodes of the Minari dataset given
 with ``--dataset_id``, evenly subsampled.
 
-Fidelity, as PSNR (dB) and SSIM of grayscale frames of the same states:
+Fidelity, as PSNR (dB) and SSIM of grayscale frames of the same states. The PSNR is of
+the MSE pooled over all frames, not a mean of per-frame PSNRs as ``bench sampler``'s: a
+few frames far off weigh as their squared error, not as their share of frames.
 
 - ``*_vs_full_geometry``: against the preset's own lighting drawn with the original
   meshes and tessellation, i.e. what its geometry simplification costs (``lite`` against

@@ -4,4 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-exec .venv/bin/python -m pytest -m "slow or not slow" "$@"
+# --durations: the slowest tests at the end, to keep a CI run within its minutes.
+exec .venv/bin/python -m pytest -m "slow or not slow" --durations=20 "$@"

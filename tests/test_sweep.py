@@ -947,3 +947,35 @@ def test_a_lost_machine_loses_no_evaluation_row_the_watcher_committed(tmp_path):
     files = _git(repo, "show", "--name-only", "--format=%s", "HEAD").split()
     assert "results/smoke/attempts/ppo_state/seed0/attempt1.fingerprint.json" in files
     assert "results/smoke/README.md" not in files  # the hand-written files are left alone
+
+
+def test_status_estimates_the_time_left_at_the_pace_of_the_finished_runs(tmp_path):
+    from src.study.progress import time_left
+    from src.study.sweep_config import Trial
+
+    def trial(variant, seed, status, step=0, seconds=None, committed=False):
+        run_dir = tmp_path / variant / f"seed{seed}"
+        if seconds is None:
+            return Trial(variant, seed, run_dir, [], status, step)
+        # A finished run's clock: in its run directory, or in its committed CSV where the
+        # directory is gone.
+        path = tmp_path / "csv" / f"{variant}{seed}.csv" if committed else run_dir / EVALUATIONS_CSV
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(f"step,success_rate,wall_clock_s\n16,0,{seconds / 2}\n32,1,{seconds}\n")
+        return Trial(
+            variant, seed, run_dir, [], status, step, source=path if committed else run_dir
+        )
+
+    trials = [
+        trial("a", 0, "finished", 32, seconds=1000),
+        trial("a", 1, "finished", 32, seconds=2000, committed=True),
+        trial("a", 2, "resume", 8),  # a quarter trained: 0.75 of a's 1,500 s
+        trial("a", 3, "new"),
+        trial("b", 0, "running", 16),
+        trial("b", 1, "new"),
+    ]
+    line = time_left(trials, 32)
+    assert line.startswith(f"time left: about {(0.75 + 1) * 1500 / 3600:.1f} h for 2 of the 4 ")
+    assert "(a 1500 s)" in line and line.endswith("no finished run yet: b")
+    assert time_left(trials[2:], 32).startswith("time left: not estimated")
+    assert time_left(trials[:2], 32) == "time left: none, every trial is finished"

@@ -11,7 +11,8 @@ plain ``rl`` run uses, so ``tensorboard --logdir runs`` shows every variant side
   (``rl --resume true``). A sweep can so span several sessions or machines.
 - **Where it stands.** ``--status`` prints each trial's status (``finished``, ``resume``
   from the step of its last checkpoint, or ``new``) and exits before Ray starts, writing
-  nothing: a sweep that spans sessions can be read without running it, or beside it.
+  nothing: a sweep that spans sessions can be read without running it, or beside it;
+  under the table, the time left at the pace of its finished runs (:mod:`src.study.progress`).
   A trial that another process trains now (its run directory's lock is held:
   :mod:`src.rl.runs.lock`) is ``running``, at its last checkpoint; a sweep does not
   start it, and names the process.
@@ -106,6 +107,7 @@ from src.rl.records.fingerprint import (
 )
 from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.rl.runs.lock import run_directory_holder
+from src.study.progress import time_left
 from src.study.results import committed_run_csv, held_back, store_run_results, write_results
 from src.study.sweep_config import COMMITS, SweepConfig, Trial, VariantSpec  # noqa: F401
 from src.study.trials import TRIAL_LOG, run_on_ray, run_serially  # noqa: F401
@@ -419,6 +421,7 @@ def _print_trials(trials: list[Trial], total: int) -> None:
         for trial in trials
     ]
     print(format_table(rows, list(rows[0])), flush=True)
+    print(time_left(trials, total), flush=True)
 
 
 def parse(argv: list[str] | None) -> tuple[SweepConfig, str, dict[str, Any]]:

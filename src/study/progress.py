@@ -1,0 +1,60 @@
+"""How long a sweep has left, for ``sweep --status``: an estimate at the pace of the
+study's own finished runs, so that a study spread over sessions can be planned from it.
+
+Each variant's pace is the mean wall-clock of its finished runs (the last evaluation's
+``wall_clock_s``: training, evaluations and checkpoints, across resumes). A trial not
+started counts one such run, a trial under way the share of its budget not yet trained.
+A variant with no finished run has no pace and is named instead of guessed. The pace is
+that of the machines the finished runs ran on, beside whatever else ran there.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
+from src.study.sweep_config import Trial
+
+
+def _wall_clock(trial: Trial) -> float:
+    """The finished trial's wall-clock in seconds, NaN where none is on record."""
+    source = trial.source if trial.source is not None and trial.source.is_file() else None
+    path = source or Path(trial.run_dir) / EVALUATIONS_CSV
+    if not path.is_file():
+        return math.nan
+    rows = read_evaluations(path)
+    return float(rows[-1].get("wall_clock_s", math.nan)) if rows else math.nan
+
+
+def time_left(trials: list[Trial], total: int) -> str:
+    """One line: the hours the unfinished trials need at their variants' pace, and the
+    variants that cannot be estimated yet."""
+    finished: dict[str, list[float]] = {}
+    for trial in trials:
+        if trial.status == "finished":
+            seconds = _wall_clock(trial)
+            if math.isfinite(seconds):
+                finished.setdefault(trial.variant, []).append(seconds)
+    pace = {variant: sum(times) / len(times) for variant, times in finished.items()}
+    left = [trial for trial in trials if trial.status != "finished"]
+    if not left:
+        return "time left: none, every trial is finished"
+    seconds, unknown = 0.0, []
+    for trial in left:
+        if trial.variant in pace:
+            seconds += pace[trial.variant] * max(0.0, 1 - trial.step / total)
+        elif trial.variant not in unknown:
+            unknown.append(trial.variant)
+    estimated = len(left) - sum(trial.variant in unknown for trial in left)
+    line = (
+        f"time left: about {seconds / 3600:.1f} h for {estimated} of the {len(left)} "
+        "unfinished trials, at the mean wall-clock of each variant's finished runs ("
+        + ", ".join(f"{variant} {pace[variant]:.0f} s" for variant in pace)
+        + ")"
+        if pace
+        else f"time left: not estimated, no variant has a finished run ({len(left)} trials left)"
+    )
+    if pace and unknown:
+        line += f"; not estimated, no finished run yet: {', '.join(unknown)}"
+    return line

@@ -166,7 +166,8 @@ def _parser() -> argparse.ArgumentParser:
         "--precision",
         default=INFERENCE_DEFAULTS["precision"],
         choices=PRECISIONS,
-        help="auto: bf16 where the device has bfloat16 units (the env's default), else 32",
+        help="32 (the env's default) or bf16; auto: bf16 where the device has bfloat16 "
+        "units, else 32",
     )
     parser.add_argument(
         "--runtime",

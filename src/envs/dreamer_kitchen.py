@@ -212,8 +212,8 @@ class DreamerKitchenEnv(gym.Env):
         The subgoal model is ``predictor``, else the one ``imagination`` loads when the
         env dreams itself (none with ``external_imagination``); a ``predictor`` given
         with ``external_imagination`` is not held, but the env fits itself to it. The
-        frame encoder (frame → latent vector) that a later issue adds is resolved here
-        too, beside the subgoal model (its contract: :mod:`src.envs.frame_models`)."""
+        frame encoder (frame → latent vector) is resolved beside it, by
+        :meth:`_resolve_encoder` (its contract: :mod:`src.envs.frame_models`)."""
         self.predictor = None
         if self.goal_source == "diffusion" and not self.external_imagination:
             self.predictor = predictor or imagination.load()

@@ -112,3 +112,45 @@ def test_ppo_update_stats_summarises_each_runs_training_statistics(tmp_path, cap
     # Rows made from another stretch of the runs do not mix.
     assert module.main([str(root), "--since", "0.5", "--keep_from", str(out)]) == 2
     assert "was made with --since 0.0" in capsys.readouterr().err
+
+
+def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(tmp_path, capsys):
+    import json
+
+    from src.study.curves import common_budget, find_runs, load_run, run_scores
+
+    module = load_analysis_script("median_run")
+    runs = tmp_path / "results" / "study" / "runs"
+
+    def write(variant, seed, values, steps=(10, 20, 30)):
+        path = runs / variant / f"seed{seed}.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        rows = "".join(f"{s},{v},{s}\n" for s, v in zip(steps, values, strict=True))
+        path.write_text("step,success_rate,wall_clock_s\n" + rows)
+
+    # AUCs over 10–20 (the baseline's runs end at 20, so that is the common budget):
+    # seed0 0.25, seed1 0.75, seed2 0.5, seed3 0.0, seed4 1.0; past 20 the order reverses.
+    for seed, (a, b, c) in enumerate(
+        [(0, 0.5, 1), (0.5, 1, 0), (0.5, 0.5, 0), (0, 0, 1), (1, 1, 0)]
+    ):
+        write("dream", seed, (a, b, c))
+    write("base", 0, (0, 0), steps=(10, 20))
+    assert module.main([str(runs.parent), "dream", "--runs_root", "runs/study"]) == 0
+    out = capsys.readouterr().out
+    report = json.loads(out.strip().splitlines()[-1])
+    assert (report["run"], report["auc"], report["budget"]) == ("seed2", 0.5, [10, 20])
+    assert report["command"] == (
+        "python -m src.cli export_policy --policy runs/study/dream/seed2 "
+        "--out checkpoints/dream_study.zip"
+    )
+    # The AUCs are compare's own, at the budget compare would use.
+    loaded = [load_run(*found) for found in find_runs([runs])]
+    dream = [run for run in loaded if run.variant == "dream"]
+    aucs = run_scores(dream, 0.9, common_budget(loaded))["auc"]
+    assert sorted(aucs) == [0.0, 0.25, 0.5, 0.75, 1.0]
+    # An even count takes the lower middle run; a variant not in the study is refused.
+    (runs / "dream" / "seed4.csv").unlink()
+    assert module.main([str(runs.parent), "dream"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["run"] == "seed0"
+    assert module.main([str(runs.parent), "nothing"]) == 2
+    assert "no runs of nothing in" in capsys.readouterr().err

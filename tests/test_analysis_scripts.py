@@ -154,3 +154,42 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["run"] == "seed0"
     assert module.main([str(runs.parent), "nothing"]) == 2
     assert "no runs of nothing in" in capsys.readouterr().err
+
+
+def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, capsys):
+    import json
+
+    module = load_analysis_script("verdict_table")
+    results = Path(__file__).resolve().parents[1] / "results"
+    # The shaping study: its headline and its comparison against the dream as input, in
+    # the sweep's layout; the figures README.md quotes.
+    argv = [
+        str(results / "shaping"),
+        "--hypothesis", "H1", "ppo_dreamer_shaped", "ppo_state",
+        "--hypothesis", "H2", "ppo_dreamer_shaped", "ppo_dreamer_input",
+    ]  # fmt: skip
+    assert module.main(argv) == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["hypotheses"]
+    assert [(r["P(AUC > baseline) [95 % CI]"], r["verdict"]) for r in rows] == [
+        ("0.12 [0.00, 0.40]", "hurts"),
+        ("0.36 [0.04, 0.80]", "no evidence either way"),
+    ]
+    assert [r["P, training rollouts"] for r in rows] == ["0.12", "0.32"]
+    # The four-task study: a borderline word, and a comparison compare wrote alone.
+    argv = [
+        str(results / "four_tasks"),
+        "--hypothesis", "H1", "ppo_dreamer_shaped_four_tasks", "ppo_state_four_tasks",
+        "--hypothesis", "H3", "ppo_dreamer_shaped_four_tasks", "ppo_dreamer_input_four_tasks",
+    ]  # fmt: skip
+    assert module.main(argv) == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["hypotheses"]
+    assert [(r["P(AUC > baseline) [95 % CI]"], r["verdict"]) for r in rows] == [
+        ("0.18 [0.00, 0.50]", "no evidence either way (borderline)"),
+        ("0.64 [0.20, 1.00]", "no evidence either way"),
+    ]
+    # A comparison not written yet names the command that writes it.
+    argv = [str(results / "shaping"), "--hypothesis", "H9", "ppo_state_shaped", "ppo_image"]
+    assert module.main(argv) == 2
+    assert "--results_only" in capsys.readouterr().err
+    assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
+    assert "give a study's results folder" in capsys.readouterr().err

@@ -317,7 +317,8 @@ def test_a_seed_is_held_back_from_the_tables_until_every_variant_of_its_stage_ha
     assert seeds() == {"ppo_state": "2", "ppo_image": "1"}
     capsys.readouterr()
     assert sweep.main(_sweep_args(tmp_path, "--variants", json.dumps(variants), "--status")) == 0
-    cells = [line.split("|") for line in capsys.readouterr().out.splitlines()]
+    table = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")]
+    cells = [line.split("|") for line in table]
     in_tables = {f"{row[1].strip()}/{row[2].strip()}": row[5].strip() for row in cells[2:]}
     assert in_tables == {
         "ppo_state/0": "yes", "ppo_image/0": "yes", "ppo_state/1": "waits", "ppo_image/1": "",

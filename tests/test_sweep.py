@@ -954,7 +954,7 @@ def test_status_estimates_the_time_left_at_the_pace_of_the_finished_runs(tmp_pat
     from src.study.progress import time_left
     from src.study.sweep_config import Trial
 
-    def trial(variant, seed, status, step=0, seconds=None, committed=False):
+    def trial(variant, seed, status, step=0, seconds=None, committed=False, last_step=32):
         run_dir = tmp_path / variant / f"seed{seed}"
         if seconds is None:
             return Trial(variant, seed, run_dir, [], status, step)
@@ -962,7 +962,8 @@ def test_status_estimates_the_time_left_at_the_pace_of_the_finished_runs(tmp_pat
         # directory is gone.
         path = tmp_path / "csv" / f"{variant}{seed}.csv" if committed else run_dir / EVALUATIONS_CSV
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(f"step,success_rate,wall_clock_s\n16,0,{seconds / 2}\n32,1,{seconds}\n")
+        rows = f"16,0,{seconds / 2}\n{last_step},1,{seconds}\n"
+        path.write_text("step,success_rate,wall_clock_s\n" + rows)
         return Trial(
             variant, seed, run_dir, [], status, step, source=path if committed else run_dir
         )
@@ -970,13 +971,15 @@ def test_status_estimates_the_time_left_at_the_pace_of_the_finished_runs(tmp_pat
     trials = [
         trial("a", 0, "finished", 32, seconds=1000),
         trial("a", 1, "finished", 32, seconds=2000, committed=True),
-        trial("a", 2, "resume", 8),  # a quarter trained: 0.75 of a's 1,500 s
+        # Trained to 64 in 4,000 s (an earlier, longer budget): 2,000 s of it for 32.
+        trial("a", 4, "finished", 64, seconds=4000, last_step=64),
+        trial("a", 2, "resume", 8),  # a quarter trained: 0.75 of a's 1,667 s
         trial("a", 3, "new"),
         trial("b", 0, "running", 16),
         trial("b", 1, "new"),
     ]
     line = time_left(trials, 32)
-    assert line.startswith(f"time left: about {(0.75 + 1) * 1500 / 3600:.1f} h for 2 of the 4 ")
-    assert "(a 1500 s)" in line and line.endswith("no finished run yet: b")
-    assert time_left(trials[2:], 32).startswith("time left: not estimated")
+    assert line.startswith(f"time left: about {(0.75 + 1) * 5000 / 3 / 3600:.1f} h for 2 of the 4 ")
+    assert "(a 1667 s)" in line and line.endswith("no finished run yet: b")
+    assert time_left(trials[3:], 32).startswith("time left: not estimated")
     assert time_left(trials[:2], 32) == "time left: none, every trial is finished"

@@ -2,7 +2,8 @@
 study's own finished runs, so that a study spread over sessions can be planned from it.
 
 Each variant's pace is the mean wall-clock of its finished runs (the last evaluation's
-``wall_clock_s``: training, evaluations and checkpoints, across resumes). A trial not
+``wall_clock_s``: training, evaluations and checkpoints, across resumes; of a run trained
+past the budget, the budget's share of it). A trial not
 started counts one such run, a trial under way the share of its budget not yet trained.
 A variant with no finished run has no pace and is named instead of guessed. The pace is
 that of the machines the finished runs ran on, beside whatever else ran there.
@@ -17,14 +18,19 @@ from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.study.sweep_config import Trial
 
 
-def _wall_clock(trial: Trial) -> float:
-    """The finished trial's wall-clock in seconds, NaN where none is on record."""
+def _wall_clock(trial: Trial, total: int) -> float:
+    """The finished trial's wall-clock in seconds for ``total`` env steps, NaN where none
+    is on record. A run that trained past ``total`` (to an earlier, longer budget) counts
+    the share of its clock up to ``total``."""
     source = trial.source if trial.source is not None and trial.source.is_file() else None
     path = source or Path(trial.run_dir) / EVALUATIONS_CSV
     if not path.is_file():
         return math.nan
     rows = read_evaluations(path)
-    return float(rows[-1].get("wall_clock_s", math.nan)) if rows else math.nan
+    if not rows or rows[-1]["step"] <= 0:
+        return math.nan
+    last = rows[-1]
+    return float(last.get("wall_clock_s", math.nan)) * min(1.0, total / last["step"])
 
 
 def time_left(trials: list[Trial], total: int) -> str:
@@ -33,7 +39,7 @@ def time_left(trials: list[Trial], total: int) -> str:
     finished: dict[str, list[float]] = {}
     for trial in trials:
         if trial.status == "finished":
-            seconds = _wall_clock(trial)
+            seconds = _wall_clock(trial, total)
             if math.isfinite(seconds):
                 finished.setdefault(trial.variant, []).append(seconds)
     pace = {variant: sum(times) / len(times) for variant, times in finished.items()}

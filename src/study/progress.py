@@ -3,10 +3,10 @@ study's own finished runs, so that a study spread over sessions can be planned f
 
 Each variant's pace is the mean wall-clock of its finished runs (the last evaluation's
 ``wall_clock_s``: training, evaluations and checkpoints, across resumes; of a run trained
-past the budget, the budget's share of it). A trial not
-started counts one such run, a trial under way the share of its budget not yet trained.
-A variant with no finished run has no pace and is named instead of guessed. The pace is
-that of the machines the finished runs ran on, beside whatever else ran there.
+past the budget, the budget's share of it). A trial not started counts one such run, a
+trial under way the share of its budget not yet trained. A variant with no finished run
+has no pace and is named instead of guessed. The pace is that of the machines the
+finished runs ran on, beside whatever else ran there.
 """
 
 from __future__ import annotations

@@ -801,3 +801,16 @@ def test_compare_on_the_four_task_study_prints_its_exact_h1_and_a_borderline_ver
     assert cells[-2:] == ["0.18 [0.00, 0.50]", "no evidence either way (borderline)"]
     note = "Borderline: ppo_dreamer_shaped_four_tasks, upper bound 0.500 within 0.01 of 0.5."
     assert note in completed.stdout
+
+
+def test_compare_takes_a_given_budget_within_the_runs_evaluations(runs, tmp_path):
+    from src.study.compare import compare
+
+    # The runs' own common budget is 1000–3000; a study's one budget may be shorter.
+    compare([runs], tmp_path / "given", baseline="slow", reps=200, budget=(1000.0, 2000.0))
+    rows = _rows(tmp_path / "given" / "summary.csv")
+    assert {(r["budget_start_steps"], r["budget_steps"]) for r in rows.values()} == {
+        ("1000.0", "2000.0")
+    }
+    with pytest.raises(ValueError, match="outside these runs' common evaluations, 1000–3000"):
+        compare([runs], tmp_path / "past", baseline="slow", reps=200, budget=(1000.0, 4000.0))

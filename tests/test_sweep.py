@@ -760,19 +760,21 @@ def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
     assert yaml.safe_load(sweep_yaml)["comparisons"] == json.loads(against)
     results = tmp_path / "results" / "smoke"
 
-    def finish(variant: str, success: float) -> None:
+    def finish(variant: str, success: float, steps=(16, 32)) -> None:
         for seed in (0, 1):
             path = sweep.committed_run_csv(config, variant, seed)
             path.parent.mkdir(parents=True, exist_ok=True)
-            rows = [f"16,{success},0,8,1.0,0.0", f"32,{success},0,8,2.0,0.0"]
+            rows = [f"{step},{success},0,8,{step / 16},0.0" for step in steps]
             path.write_text("\n".join([",".join(RUN_CSV_COLUMNS), *rows]) + "\n")
 
+    # The compared pair is evaluated past the budget (as PPO's last rollout runs past
+    # SAC's last evaluation in the latent study); the study's baseline is not.
     finish("ppo_state", 0.5)
-    finish("ppo_dreamer", 0.2)
+    finish("ppo_dreamer", 0.2, steps=(16, 32, 40))
     sweep.write_results(sweep.plan(config), config, sweep_yaml)
     assert "no comparison against ppo_image yet" in capsys.readouterr().err
     assert not (results / "vs_ppo_image").exists()
-    finish("ppo_image", 0.9)
+    finish("ppo_image", 0.9, steps=(16, 32, 40))
     # Written without starting a trial (a study run from a pinned checkout, its tables
     # from today's code): ppo_image's CSVs are in, every trial is finished.
     monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
@@ -795,6 +797,10 @@ def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
         "ppo_image": "baseline", "ppo_dreamer": "hurts"
     }  # fmt: skip
     assert "Verdict, by the study's rule" in (vs / "success_rate" / "summary.md").read_text()
+    # Over the study's one budget, the headline's (16–32), not the pair's own (16–40).
+    for folder in (results, vs / "success_rate", vs / "rollout_success_rate"):
+        budgets = {(row["budget_start_steps"], row["budget_steps"]) for row in _csv_rows(folder)}
+        assert budgets == {("16.0", "32.0")}, folder
     # The other measures beside it, without the rule, and no per-run CSVs repeated.
     assert "verdict" not in (vs / "rollout_success_rate" / "summary.csv").read_text()
     assert not (vs / "success_rate" / "runs").exists()
@@ -804,6 +810,11 @@ def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
     bad = ["--variants", json.dumps(variants), "--comparisons", wrong, "--status"]
     assert sweep.main(_sweep_args(tmp_path, *bad)) == 2
     assert "ppo_dreamer_latent is not a variant of the study" in capsys.readouterr().err
+
+
+def _csv_rows(folder: Path) -> list[dict[str, str]]:
+    with (folder / "summary.csv").open() as handle:
+        return list(csv.DictReader(handle))
 
 
 def _attempts(tmp_path: Path, seed: int) -> Path:

@@ -281,6 +281,7 @@ def compare(
     rule: VerdictRule | None = None,
     seed: int = 0,
     appendix: str = "",
+    budget: tuple[float, float] | None = None,
 ) -> list[Path]:
     """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
     there is nothing to compare, a run lacks ``metric`` or a setting is out of range
@@ -291,7 +292,10 @@ def compare(
     TensorBoard but left out of the curves and tables, and named under ``summary.md``:
     the sweep's finished runs of a seed that not every variant of their stage has yet.
     ``rule``: the study's verdict rule (no verdicts without one); ``seed``: the
-    bootstrap's, where it draws at random; ``appendix``: Markdown after summary.md's notes."""
+    bootstrap's, where it draws at random; ``appendix``: Markdown after summary.md's notes.
+    ``budget``: the (start, end) steps to take the figures over, within every compared
+    run's evaluations (a study's further comparisons take its headline's, so that all its
+    hypotheses are read over one budget); default the compared runs' common budget."""
     from src.study.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
 
     threshold = _check_settings(metric, threshold, reps, rule, out)
@@ -299,7 +303,14 @@ def compare(
     compared = [run for runs in variants.values() for run in runs]
     confirm = rule.confirm_metric if rule is not None and baseline in variants else None
     _check_runs(variants, [m for m in (metric, confirm) if m is not None], strict)
-    budget = common_budget(compared)
+    own = common_budget(compared)
+    if budget is None:
+        budget = own
+    elif budget[0] < own[0] or budget[1] > own[1]:
+        raise ValueError(
+            f"the budget {budget[0]:.0f}–{budget[1]:.0f} lies outside these runs' common "
+            f"evaluations, {own[0]:.0f}–{own[1]:.0f}"
+        )
     reference = None
     if baseline in variants:
         baseline_runs = variants[baseline]

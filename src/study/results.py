@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import contextlib
+import csv
 import io
 import json
 import sys
@@ -197,6 +198,7 @@ def _write_comparisons(
 
     out = Path(config.results_dir) / config.study
     written: list[Path] = []
+    budget = _headline_budget(out / "summary.csv")
     for comparison in config.comparisons:
         names = {comparison.baseline, *comparison.variants}
         sources = [trial.source for trial in finished if trial.variant in names]
@@ -221,6 +223,7 @@ def _write_comparisons(
                     write_runs=False,
                     held_back=held_here,
                     rule=config.verdict if headline else None,
+                    budget=budget,
                 )
             except ValueError as error:  # nothing of it finished yet, or all held back
                 print(
@@ -228,6 +231,18 @@ def _write_comparisons(
                     file=sys.stderr,
                 )
     return written
+
+
+def _headline_budget(summary_csv: Path) -> tuple[float, float] | None:
+    """The common budget of the study's headline table (every run in it), which its
+    further comparisons take too: one budget for all of a study's hypotheses, whichever
+    of its variants each compares (SAC's last evaluation at 150,000 ends the latent
+    study's, and the PPO-only comparisons' own would run to 151,552)."""
+    if not summary_csv.is_file():
+        return None
+    with summary_csv.open(newline="", encoding="utf-8") as handle:
+        row = next(csv.DictReader(handle), None)
+    return None if row is None else (float(row["budget_start_steps"]), float(row["budget_steps"]))
 
 
 def _read_commits(path: Path) -> dict[str, str]:

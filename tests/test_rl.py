@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import tempfile
 import zipfile
 from pathlib import Path
@@ -177,11 +178,11 @@ def test_evaluations_and_gifs_at_a_step_play_the_checkpoint_of_that_step(
 def test_resume_continues_the_step_count(tiny_models, tmp_path, monkeypatch):
     from src.rl.records import commits
 
-    # Each start stands for different code, so the record must tell them apart; a fixed
-    # commit per start also keeps the test true in a checkout whose HEAD moves meanwhile.
+    # The first start records this checkout's commit; the resume stands for other code
+    # (a fixed commit, so the record must tell the two apart, and the test holds in a
+    # checkout whose HEAD moves meanwhile).
     run_dir = tmp_path / "run"
     args = [*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]
-    monkeypatch.setattr(commits, "git_commit", lambda: "a" * 40)
     assert main(args) == 0
     monkeypatch.setattr(commits, "git_commit", lambda: "b" * 40)
     # A second run into the same directory must not silently start over.
@@ -205,9 +206,12 @@ def test_resume_continues_the_step_count(tiny_models, tmp_path, monkeypatch):
         "run_state_000000064.npz",
     ]
     # The code of each start, from the step it started at; the refused start left none.
-    first, second = "a" * 40, "b" * 40
-    starts = (run_dir / commits.RUN_COMMITS).read_text().splitlines()
-    assert [line.split(" ", 1) for line in starts] == [["0", first], ["32", second]]
+    starts = [
+        line.split(" ", 1) for line in (run_dir / commits.RUN_COMMITS).read_text().splitlines()
+    ]
+    first, second = starts[0][1], "b" * 40
+    assert re.fullmatch(r"[0-9a-f]{40}( \(with uncommitted changes\))?", first), first
+    assert starts == [["0", first], ["32", second]]
     assert commits.read_run_commits(run_dir) == [first, second]
     assert commits.describe_run_starts(commits.read_run_starts(run_dir)) == (
         f"{first} then {second} from step 32"

@@ -117,10 +117,11 @@ def test_ppo_update_stats_summarises_each_runs_training_statistics(tmp_path, cap
 def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(tmp_path, capsys):
     import json
 
-    from src.study.curves import common_budget, find_runs, load_run, run_scores
+    from src.study.compare import compare
 
     module = load_analysis_script("median_run")
-    runs = tmp_path / "results" / "study" / "runs"
+    study = tmp_path / "results" / "study"
+    runs = study / "runs"
 
     def write(variant, seed, values, steps=(10, 20, 30)):
         path = runs / variant / f"seed{seed}.csv"
@@ -128,32 +129,51 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
         rows = "".join(f"{s},{v},{s}\n" for s, v in zip(steps, values, strict=True))
         path.write_text("step,success_rate,wall_clock_s\n" + rows)
 
+    def tables():
+        # The study's tables as the sweep writes them: compare over its per-run CSVs.
+        (study / "sweep.yaml").write_text("metric: success_rate\nbaseline: base\n")
+        compare([runs], study, baseline="base", reps=200, write_runs=False)
+        capsys.readouterr()
+
+    def report(argv):
+        assert module.main(argv) == 0
+        lines = capsys.readouterr().out.strip().splitlines()
+        rows = [[cell.strip() for cell in line.strip("|").split("|")] for line in lines[:-1]]
+        aucs = {cells[0]: float(cells[1]) for cells in rows if cells[0].startswith("seed")}
+        return json.loads(lines[-1]), aucs
+
     # AUCs over 10–20 (the baseline's runs end at 20, so that is the common budget):
-    # seed0 0.25, seed1 0.75, seed2 0.5, seed3 0.0, seed4 1.0; past 20 the order reverses.
-    for seed, (a, b, c) in enumerate(
-        [(0, 0.5, 1), (0.5, 1, 0), (0.5, 0.5, 0), (0, 0, 1), (1, 1, 0)]
-    ):
-        write("dream", seed, (a, b, c))
+    # seed0 0.25, seed1 0.75, seed2 0.5, seed3 0.0, seed4 1.0; past 20 the order differs.
+    curves = [(0, 0.5, 1), (0.5, 1, 0), (0.5, 0.5, 0), (0, 0, 1), (1, 1, 0)]
+    for seed, values in enumerate(curves):
+        write("dream", seed, values)
     write("base", 0, (0, 0), steps=(10, 20))
-    assert module.main([str(runs.parent), "dream", "--runs_root", "runs/study"]) == 0
-    out = capsys.readouterr().out
-    report = json.loads(out.strip().splitlines()[-1])
-    assert (report["run"], report["auc"], report["budget"]) == ("seed2", 0.5, [10, 20])
-    assert report["command"] == (
+    tables()
+    chosen, aucs = report([str(study), "dream", "--runs_root", "runs/study"])
+    assert (chosen["run"], chosen["auc"], chosen["budget"]) == ("seed2", 0.5, [10, 20])
+    assert chosen["command"] == (
         "python -m src.cli export_policy --policy runs/study/dream/seed2 "
         "--out checkpoints/dream_study.zip"
     )
-    # The AUCs are compare's own, at the budget compare would use.
-    loaded = [load_run(*found) for found in find_runs([runs])]
-    dream = [run for run in loaded if run.variant == "dream"]
-    aucs = run_scores(dream, 0.9, common_budget(loaded))["auc"]
-    assert sorted(aucs) == [0.0, 0.25, 0.5, 0.75, 1.0]
+    # Its AUCs are per_run.md's, the table compare wrote.
+    table = [
+        [cell.strip() for cell in line.strip("|").split("|")]
+        for line in (study / "per_run.md").read_text().splitlines()[2:]
+        if line.startswith("| dream")
+    ]
+    assert {cells[1]: float(cells[3]) for cells in table} == aucs
+    assert sorted(aucs.values()) == [0.0, 0.25, 0.5, 0.75, 1.0]
+    # A seed not in the tables yet (held back while the study runs) is refused.
+    write("dream", 5, (1, 1, 1))
+    assert module.main([str(study), "dream"]) == 2
+    assert "counts 5 seeds of dream and" in capsys.readouterr().err
     # An even count takes the lower middle run; a variant not in the study is refused.
+    (runs / "dream" / "seed5.csv").unlink()
     (runs / "dream" / "seed4.csv").unlink()
-    assert module.main([str(runs.parent), "dream"]) == 0
-    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["run"] == "seed0"
-    assert module.main([str(runs.parent), "nothing"]) == 2
-    assert "no runs of nothing in" in capsys.readouterr().err
+    tables()
+    assert report([str(study), "dream"])[0]["run"] == "seed0"
+    assert module.main([str(study), "nothing"]) == 2
+    assert "has no row of nothing" in capsys.readouterr().err
 
 
 def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, capsys):
@@ -174,7 +194,7 @@ def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, 
         ("0.12 [0.00, 0.40]", "hurts"),
         ("0.36 [0.04, 0.80]", "no evidence either way"),
     ]
-    assert [r["P, training rollouts"] for r in rows] == ["0.12", "0.32"]
+    assert [r["P, rollout_success_rate"] for r in rows] == ["0.12", "0.32"]
     # The four-task study: a borderline word, and a comparison compare wrote alone.
     argv = [
         str(results / "four_tasks"),
@@ -193,3 +213,6 @@ def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, 
     assert "--results_only" in capsys.readouterr().err
     assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
     assert "give a study's results folder" in capsys.readouterr().err
+    (tmp_path / "sweep.yaml").write_text("- not a sweep config\n")
+    assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
+    assert "sweep.yaml is not a sweep's config" in capsys.readouterr().err

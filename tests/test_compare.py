@@ -812,5 +812,6 @@ def test_compare_takes_a_given_budget_within_the_runs_evaluations(runs, tmp_path
     assert {(r["budget_start_steps"], r["budget_steps"]) for r in rows.values()} == {
         ("1000.0", "2000.0")
     }
-    with pytest.raises(ValueError, match="outside these runs' common evaluations, 1000–3000"):
-        compare([runs], tmp_path / "past", baseline="slow", reps=200, budget=(1000.0, 4000.0))
+    for wrong in ((1000.0, 4000.0), (0.0, 2000.0), (3000.0, 1000.0)):
+        with pytest.raises(ValueError, match="not a range within these runs' common evaluations"):
+            compare([runs], tmp_path / "wrong", baseline="slow", reps=200, budget=wrong)

@@ -801,6 +801,7 @@ def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
     for folder in (results, vs / "success_rate", vs / "rollout_success_rate"):
         budgets = {(row["budget_start_steps"], row["budget_steps"]) for row in _csv_rows(folder)}
         assert budgets == {("16.0", "32.0")}, folder
+    assert "is the study's headline table's" in (vs / "success_rate" / "summary.md").read_text()
     # The other measures beside it, without the rule, and no per-run CSVs repeated.
     assert "verdict" not in (vs / "rollout_success_rate" / "summary.csv").read_text()
     assert not (vs / "success_rate" / "runs").exists()
@@ -991,6 +992,10 @@ def test_status_estimates_the_time_left_at_the_pace_of_the_finished_runs(tmp_pat
     ]
     line = time_left(trials, 32)
     assert line.startswith(f"time left: about {(0.75 + 1) * 5000 / 3 / 3600:.1f} h for 2 of the 4 ")
-    assert "(a 1667 s)" in line and line.endswith("no finished run yet: b")
+    assert "(a 1667 s)" in line and line.endswith("no finished run with a wall-clock yet: b")
+    # A finished run whose CSV cannot be read counts as one without a clock, not an error.
+    broken = trial("c", 0, "finished", 32, seconds=10)
+    (broken.source / EVALUATIONS_CSV).write_text("not,a\ncsv\n")
+    assert time_left([broken, trial("c", 1, "new")], 32).startswith("time left: not estimated")
     assert time_left(trials[3:], 32).startswith("time left: not estimated")
     assert time_left(trials[:2], 32) == "time left: none, every trial is finished"

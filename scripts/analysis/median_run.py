@@ -1,25 +1,30 @@
 """Which run of a variant a study ships: the one with the median eval AUC among its seeds,
 the shipping protocol of the pre-registered plans (results/latent/PLAN.md, "Shipping a
-policy"), computed from the study's committed per-run CSVs:
+policy"), computed from a finished study's committed per-run CSVs:
 
     python scripts/analysis/median_run.py results/latent ppo_dreamer_latent \
-        [--runs_root runs/latent] [--name ppo_dreamer_latent_kettle]
+        --runs_root runs/latent --name ppo_dreamer_latent_kettle
 
-The AUC is compare's (``src.study.curves.run_scores``) over the common budget of every
-run of the study, the budget ``per_run.md`` and ``summary.md`` use once no run is held
-back; the AUCs printed here are that table's. With an even number of seeds the lower of
-the two middle runs is taken; equal AUCs are ordered by seed. Prints the chosen run and
-the ``export_policy`` command for its run directory, then the variant's runs by AUC and
-one JSON line.
+The AUC is ``per_run.md``'s: compare's loading and ``run_scores``, on the study's metric
+(its ``sweep.yaml``), over the common budget of every run of the study. It is checked
+against the headline ``summary.csv``: the same budget, and the variant's seeds all in the
+table (a seed held back while the study runs is refused, not counted). With an even
+number of seeds the lower of the two middle runs is taken; equal AUCs are ordered by
+seed. Prints the chosen run and the ``export_policy`` command for its run directory, then
+the variant's runs by AUC and one JSON line.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import sys
 from pathlib import Path
 
-from src.study.curves import common_budget, find_runs, load_run, run_scores
+import yaml
+
+from src.study.compare import load_runs
+from src.study.curves import common_budget, run_scores
 from src.utils.report import emit_report
 
 # compare's default threshold for a success rate; steps to it are not used here, but
@@ -31,18 +36,46 @@ def _seed(name: str) -> int:
     return int(name.removeprefix("seed")) if name.removeprefix("seed").isdigit() else 1 << 30
 
 
+def _headline(results: Path, variant: str) -> tuple[dict, dict[str, str]]:
+    """(the study's sweep config, the variant's row of its headline table)."""
+    try:
+        config = yaml.safe_load((results / "sweep.yaml").read_text())
+        with (results / "summary.csv").open(newline="", encoding="utf-8") as handle:
+            rows = {row["variant"]: row for row in csv.DictReader(handle)}
+    except (OSError, yaml.YAMLError, KeyError, csv.Error) as error:
+        raise ValueError(
+            f"{results} holds no readable sweep.yaml and summary.csv ({error}): give a "
+            "study's results folder, as `sweep` writes it"
+        ) from None
+    if not isinstance(config, dict) or variant not in rows:
+        found = ", ".join(sorted(rows)) or "none"
+        raise ValueError(
+            f"{results / 'summary.csv'} has no row of {variant} (its variants: {found})"
+        )
+    return config, rows[variant]
+
+
 def median_run(results: Path, variant: str) -> tuple[list[dict], dict]:
     """(the variant's runs with their AUCs, lowest first; the chosen one). ``ValueError``
-    naming the problem when the study holds no such variant."""
-    runs_dir = results / "runs"
-    if not runs_dir.is_dir():
-        raise ValueError(f"{runs_dir} does not exist: give a study's results folder")
-    runs = [run for v, name, source in find_runs([runs_dir]) if (run := load_run(v, name, source))]
-    mine = [run for run in runs if run.variant == variant]
-    if not mine:
-        found = ", ".join(sorted({run.variant for run in runs})) or "none"
-        raise ValueError(f"no runs of {variant} in {runs_dir} (its variants: {found})")
-    budget = common_budget(runs)
+    naming the problem when the study holds no such variant, or its tables do not hold
+    every committed run yet."""
+    config, row = _headline(results, variant)
+    _, variants = load_runs([results / "runs"], config.get("metric", "success_rate"), ())
+    mine = variants.get(variant, [])
+    if len(mine) != int(row["seeds"]):
+        raise ValueError(
+            f"{results / 'summary.csv'} counts {row['seeds']} seeds of {variant} and "
+            f"{results / 'runs'} holds {len(mine)}: a seed is held back while the study "
+            "runs; choose once every seed is in the tables"
+        )
+    budget = common_budget([run for runs in variants.values() for run in runs])
+    table = (float(row["budget_start_steps"]), float(row["budget_steps"]))
+    if any(abs(a - b) > 1e-6 * max(1.0, abs(b)) for a, b in zip(budget, table, strict=True)):
+        raise ValueError(
+            f"the committed runs' common budget {budget[0]:.0f}–{budget[1]:.0f} is not the "
+            f"headline table's {table[0]:.0f}–{table[1]:.0f}: write the tables again "
+            "(`sweep --results_only`) first"
+        )
     aucs = run_scores(mine, THRESHOLD, budget)["auc"]
     rows = sorted(
         (

@@ -11,9 +11,9 @@ A hypothesis against the study's baseline (its ``sweep.yaml``'s ``baseline``) re
 ``comparisons:`` wrote in ``results/<study>/vs_<baseline>/success_rate/summary.csv``
 (``sweep --results_only`` writes them from the per-run CSVs). Each row: P(AUC of the
 variant > AUC of the baseline) on the headline evaluations with its 95 % interval and the
-verdict there, P on the training rollouts (which the rule's "helps" also needs where the
-plan says so), and P on the sampled-action evaluations beside it where the study has
-them. Then one JSON line.
+verdict there, P on the rule's ``confirm_metric`` (the training rollouts, which "helps"
+also needs where the plan says so), and P on the sampled-action evaluations beside it
+where the study has them. Then one JSON line.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ import yaml
 from src.utils.report import emit_report
 
 SAMPLED = "sampled_success_rate"
-ROLLOUTS = "rollout_success_rate"
 
 
 def _summary_rows(path: Path) -> dict[str, dict[str, str]]:
@@ -36,18 +35,32 @@ def _summary_rows(path: Path) -> dict[str, dict[str, str]]:
         return {row["variant"]: row for row in csv.DictReader(handle)}
 
 
-def _probability(row: dict[str, str], baseline: str) -> str:
+def _number(row: dict[str, str], key: str, table: Path) -> float:
+    try:
+        return float(row[key])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(
+            f"{table}: {row.get('variant')}'s {key} is missing or not a number: a table of "
+            "another comparison; write it again with `sweep --results_only`"
+        ) from None
+
+
+def _probability(row: dict[str, str], baseline: str, table: Path) -> str:
     key = f"p_improvement_vs_{baseline}"
-    return (
-        f"{float(row[key]):.2f} [{float(row[key + '_low']):.2f}, {float(row[key + '_high']):.2f}]"
-    )
+    point, low, high = (_number(row, key + end, table) for end in ("", "_low", "_high"))
+    return f"{point:.2f} [{low:.2f}, {high:.2f}]"
 
 
 def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dict[str, str]:
     """One hypothesis's row; ``ValueError`` naming the missing table or row and the fix."""
-    config = yaml.safe_load((results / "sweep.yaml").read_text())
+    try:
+        config = yaml.safe_load((results / "sweep.yaml").read_text())
+        study_baseline = config["baseline"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as error:
+        raise ValueError(f"{results / 'sweep.yaml'} is not a sweep's config ({error!r})") from None
     metric = config.get("metric", "success_rate")
-    if baseline == config["baseline"]:
+    confirm = (config.get("verdict") or {}).get("confirm_metric")
+    if baseline == study_baseline:
         folder, tables = results, [results / "summary.csv"]
     else:  # the sweep's layout, or one comparison written by `compare` alone
         folder = results / f"vs_{baseline}"
@@ -73,15 +86,16 @@ def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dic
         "seeds": f"{row['seeds']} against {rows[baseline]['seeds']}"
         if baseline in rows
         else row["seeds"],
-        "P(AUC > baseline) [95 % CI]": _probability(row, baseline),
+        "P(AUC > baseline) [95 % CI]": _probability(row, baseline, table),
         "verdict": row[verdict_key] + (" (borderline)" if borderline else ""),
     }
-    rollouts = f"p_improvement_vs_{baseline}_{ROLLOUTS}"
-    if rollouts in row:  # written where the rule confirms on the training rollouts
-        out["P, training rollouts"] = f"{float(row[rollouts]):.2f}"
+    if confirm is not None:  # the metric "helps" also needs, where the rule names one
+        out[f"P, {confirm}"] = (
+            f"{_number(row, f'p_improvement_vs_{baseline}_{confirm}', table):.2f}"
+        )
     sampled = folder / SAMPLED / "summary.csv"
     if sampled.is_file() and variant in (sampled_rows := _summary_rows(sampled)):
-        out["P, sampled actions [95 % CI]"] = _probability(sampled_rows[variant], baseline)
+        out["P, sampled actions [95 % CI]"] = _probability(sampled_rows[variant], baseline, sampled)
     return out
 
 

@@ -207,7 +207,7 @@ def _check_settings(
     return threshold
 
 
-def _load_runs(
+def load_runs(
     paths: list[Path], metric: str, held_back: Collection[str]
 ) -> tuple[list[Run], dict[str, list[Run]]]:
     """(every run found under ``paths``, with its fingerprints; the compared ones by
@@ -299,17 +299,17 @@ def compare(
     from src.study.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
 
     threshold = _check_settings(metric, threshold, reps, rule, out)
-    every_run, variants = _load_runs(paths, metric, held_back)
+    every_run, variants = load_runs(paths, metric, held_back)
     compared = [run for runs in variants.values() for run in runs]
     confirm = rule.confirm_metric if rule is not None and baseline in variants else None
     _check_runs(variants, [m for m in (metric, confirm) if m is not None], strict)
     own = common_budget(compared)
     if budget is None:
         budget = own
-    elif budget[0] < own[0] or budget[1] > own[1]:
+    elif not own[0] <= budget[0] <= budget[1] <= own[1]:
         raise ValueError(
-            f"the budget {budget[0]:.0f}–{budget[1]:.0f} lies outside these runs' common "
-            f"evaluations, {own[0]:.0f}–{own[1]:.0f}"
+            f"the budget {budget[0]:.0f}–{budget[1]:.0f} is not a range within these runs' "
+            f"common evaluations, {own[0]:.0f}–{own[1]:.0f}"
         )
     reference = None
     if baseline in variants:
@@ -423,7 +423,7 @@ def main(argv: list[str] | None = None) -> int:
         type=str,
         default=[],
         help="with the rule: variants whose verdict is printed but decides nothing, "
-        "space-separated (--exploratory a b)",
+        "space-separated, after the run paths (compare runs/ --exploratory a b)",
     )
     parser.add_argument(
         "--metric",

@@ -24,12 +24,13 @@ def _wall_clock(trial: Trial, total: int) -> float:
     the share of its clock up to ``total``."""
     source = trial.source if trial.source is not None and trial.source.is_file() else None
     path = source or Path(trial.run_dir) / EVALUATIONS_CSV
-    if not path.is_file():
+    try:
+        rows = read_evaluations(path) if path.is_file() else []
+    except ValueError:  # an unreadable CSV: the sweep names it where it matters, not here
+        rows = []
+    last = max(rows, key=lambda row: row["step"], default=None)
+    if last is None or last["step"] <= 0:
         return math.nan
-    rows = read_evaluations(path)
-    if not rows or rows[-1]["step"] <= 0:
-        return math.nan
-    last = rows[-1]
     return float(last.get("wall_clock_s", math.nan)) * min(1.0, total / last["step"])
 
 
@@ -59,8 +60,9 @@ def time_left(trials: list[Trial], total: int) -> str:
         + ", ".join(f"{variant} {pace[variant]:.0f} s" for variant in pace)
         + ")"
         if pace
-        else f"time left: not estimated, no variant has a finished run ({len(left)} trials left)"
+        else "time left: not estimated, no variant has a finished run with a wall-clock "
+        f"({len(left)} trials left)"
     )
     if pace and unknown:
-        line += f"; not estimated, no finished run yet: {', '.join(unknown)}"
+        line += f"; not estimated, no finished run with a wall-clock yet: {', '.join(unknown)}"
     return line

@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import contextlib
-import csv
 import io
 import json
 import sys
@@ -120,7 +119,8 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
     ``summary.md`` ends with every attempt of every seed. Raises ValueError when no
     trial has finished."""
     from src.study.attempts import ATTEMPT_CSV, attempts_table, handed_from_attempt, read_attempts
-    from src.study.compare import RATE_METRICS, compare
+    from src.study.compare import RATE_METRICS, compare, load_runs
+    from src.study.curves import common_budget
 
     finished = [trial for trial in trials if trial.step >= config.total_timesteps]
     if not finished:
@@ -182,23 +182,37 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
                 )
             except ValueError as error:
                 print(f"note: no {metric} comparison: {error}", file=sys.stderr)
-        written += _write_comparisons(finished, config, held, rate_threshold)
+        # One budget for all of a study's hypotheses, whichever of its variants each
+        # compares: the headline's, over every run in it (SAC's last evaluation at
+        # 150,000 ends the latent study's; its PPO-only comparisons' own would run to
+        # 151,552).
+        _, headline = load_runs(sources, config.metric, held)
+        budget = common_budget([run for runs in headline.values() for run in runs])
+        written += _write_comparisons(finished, config, held, rate_threshold, budget)
     return [*written, out / "sweep.yaml", out / COMMITS]
 
 
 def _write_comparisons(
-    finished: list[Trial], config: SweepConfig, held: list[str], rate_threshold: float | None
+    finished: list[Trial],
+    config: SweepConfig,
+    held: list[str],
+    rate_threshold: float | None,
+    budget: tuple[float, float],
 ) -> list[Path]:
     """The study's further comparisons (its ``comparisons``), each in
     ``vs_<baseline>/<metric>/``: the headline metric under the study's rule, the other
     success rates beside it without one, as the headline comparison's folders are. A
     comparison whose runs are not in yet (its baseline, or every run held back) is noted
-    and left for a later trial."""
+    and left for a later trial. Each is taken over ``budget``, the headline's, and says so."""
     from src.study.compare import RATE_METRICS, compare
 
     out = Path(config.results_dir) / config.study
     written: list[Path] = []
-    budget = _headline_budget(out / "summary.csv")
+    note = (
+        f"The common budget, env steps {budget[0]:.0f}–{budget[1]:.0f}, is the study's "
+        "headline table's (every variant of the study), so that all its hypotheses are "
+        "read over the same steps; these runs alone may have been evaluated further."
+    )
     for comparison in config.comparisons:
         names = {comparison.baseline, *comparison.variants}
         sources = [trial.source for trial in finished if trial.variant in names]
@@ -223,6 +237,7 @@ def _write_comparisons(
                     write_runs=False,
                     held_back=held_here,
                     rule=config.verdict if headline else None,
+                    appendix=note,
                     budget=budget,
                 )
             except ValueError as error:  # nothing of it finished yet, or all held back
@@ -231,18 +246,6 @@ def _write_comparisons(
                     file=sys.stderr,
                 )
     return written
-
-
-def _headline_budget(summary_csv: Path) -> tuple[float, float] | None:
-    """The common budget of the study's headline table (every run in it), which its
-    further comparisons take too: one budget for all of a study's hypotheses, whichever
-    of its variants each compares (SAC's last evaluation at 150,000 ends the latent
-    study's, and the PPO-only comparisons' own would run to 151,552)."""
-    if not summary_csv.is_file():
-        return None
-    with summary_csv.open(newline="", encoding="utf-8") as handle:
-        row = next(csv.DictReader(handle), None)
-    return None if row is None else (float(row["budget_start_steps"]), float(row["budget_steps"]))
 
 
 def _read_commits(path: Path) -> dict[str, str]:

@@ -14,7 +14,7 @@ import pytest
 from conftest import load_analysis_script
 
 from src.rl.config import parse_config
-from src.rl.records import fingerprint
+from src.rl.records import fingerprint, run_fingerprints
 
 REPO = Path(__file__).resolve().parents[1]
 STATE = str(REPO / "configs" / "rl" / "ppo_state.yaml")
@@ -57,26 +57,26 @@ def test_the_fingerprint_is_stable_and_changes_with_config_model_and_source(tmp_
     sources = ["src/learn.py"]
 
     def hashed(config, dtype="float32"):
-        return fingerprint.digest(fingerprint.fingerprint_parts(config, dtype, sources))
+        return run_fingerprints.digest(fingerprint.fingerprint_parts(config, dtype, sources))
 
     base = fingerprint.fingerprint_parts(_config(), "float32", sources)
     assert base["model"] is None and base["precision"]["imagination"] is None
-    assert hashed(_config()) == fingerprint.digest(base)
+    assert hashed(_config()) == run_fingerprints.digest(base)
     # The seed, the budget, checkpointing and where the run goes decide no learning.
     same = _config("--seed", "7", "--total_timesteps", "5", "--checkpoint_freq", "3",
                    "--output_dir", str(tmp_path / "elsewhere"))  # fmt: skip
-    assert hashed(same) == fingerprint.digest(base)
+    assert hashed(same) == run_fingerprints.digest(base)
     # A default spelt out is the same config.
     assert hashed(_config("--env.kwargs.object_noise_ratio", "0.0005")) == hashed(_config())
 
     changed = fingerprint.fingerprint_parts(_config("--ppo.gamma", "0.98"), "float32", sources)
-    assert fingerprint.digest(changed) != fingerprint.digest(base)
-    assert fingerprint.differing_parts(base, changed) == ["config (ppo.gamma 0.99 → 0.98)"]
+    assert run_fingerprints.digest(changed) != run_fingerprints.digest(base)
+    assert run_fingerprints.differing_parts(base, changed) == ["config (ppo.gamma 0.99 → 0.98)"]
     assert hashed(_config(), "bfloat16") != hashed(_config())
 
     (tmp_path / "src" / "learn.py").write_text("x = 2\n")
     edited = fingerprint.fingerprint_parts(_config(), "float32", sources)
-    assert fingerprint.differing_parts(base, edited) == ["source (src/learn.py changed)"]
+    assert run_fingerprints.differing_parts(base, edited) == ["source (src/learn.py changed)"]
 
     dreamer = [
         "--config", str(REPO / "configs" / "rl" / "ppo_dreamer.yaml"),
@@ -87,7 +87,7 @@ def test_the_fingerprint_is_stable_and_changes_with_config_model_and_source(tmp_
     assert first["precision"]["imagination"] in ("32", "bf16")
     _model(tmp_path, b"weights two")
     second = fingerprint.fingerprint_parts(parse_config(dreamer)[0], "float32", sources)
-    (difference,) = fingerprint.differing_parts(first, second)
+    (difference,) = run_fingerprints.differing_parts(first, second)
     assert difference.startswith("model (safetensors ")
     # The path is not the model: the same bytes elsewhere are the same fingerprint.
     moved = tmp_path / "moved"
@@ -96,7 +96,7 @@ def test_the_fingerprint_is_stable_and_changes_with_config_model_and_source(tmp_
         (moved / name).write_bytes((tmp_path / name).read_bytes())
     dreamer[-1] = str(moved / "model.safetensors")
     third = fingerprint.fingerprint_parts(parse_config(dreamer)[0], "float32", sources)
-    assert fingerprint.digest(third) == fingerprint.digest(second)
+    assert run_fingerprints.digest(third) == run_fingerprints.digest(second)
 
 
 def test_a_run_records_its_fingerprint_dirty_and_a_resume_with_another(
@@ -123,7 +123,7 @@ def test_a_run_records_its_fingerprint_dirty_and_a_resume_with_another(
     assert (second["dirty"], second["uncommitted"]) == (True, ["src/learn.py"])
     assert "source (src/learn.py changed)" in capsys.readouterr().out
 
-    recorded = fingerprint.read_fingerprints(run_dir / fingerprint.FINGERPRINT_FILE)
+    recorded = run_fingerprints.read_fingerprints(run_dir / run_fingerprints.FINGERPRINT_FILE)
     assert recorded.hashes == [first["fingerprint"], second["fingerprint"]]
     assert recorded.dirty
     assert recorded.describe() == (
@@ -132,17 +132,17 @@ def test_a_run_records_its_fingerprint_dirty_and_a_resume_with_another(
     # Started over from step 0 (killed before its first checkpoint): one fingerprint again.
     (checkout / "src" / "learn.py").write_text("x = 1\n")
     fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 0)
-    again = fingerprint.read_fingerprints(run_dir / fingerprint.FINGERPRINT_FILE)
+    again = run_fingerprints.read_fingerprints(run_dir / run_fingerprints.FINGERPRINT_FILE)
     assert again.hashes == [first["fingerprint"]] and not again.dirty
-    assert len(json.loads((run_dir / fingerprint.FINGERPRINT_FILE).read_text())["starts"]) == 4
+    assert len(json.loads((run_dir / run_fingerprints.FINGERPRINT_FILE).read_text())["starts"]) == 4
 
 
 def test_a_damaged_fingerprint_file_is_an_error_naming_it(tmp_path):
-    path = tmp_path / fingerprint.FINGERPRINT_FILE
-    assert fingerprint.read_fingerprints(path) is None
+    path = tmp_path / run_fingerprints.FINGERPRINT_FILE
+    assert run_fingerprints.read_fingerprints(path) is None
     path.write_text('{"starts": [{"step": 0, "fingerprint": "ab"}], "fingerprints": {}}')
     with pytest.raises(ValueError, match="not a readable run fingerprint"):
-        fingerprint.read_fingerprints(path)
+        run_fingerprints.read_fingerprints(path)
 
 
 def test_code_versions_of_a_study_from_git(tmp_path):
@@ -225,10 +225,10 @@ def _committed_run(results: Path, variant: str, seed: int, parts: dict | None, d
     rows += [f"{16 * k},{(k + seed) % 2},0.0,8.0,{k}.0,0.5" for k in range(1, 4)]
     path.write_text("\n".join(rows) + "\n")
     if parts is not None:
-        start = {"step": 0, "fingerprint": fingerprint.digest(parts), "dirty": dirty,
+        start = {"step": 0, "fingerprint": run_fingerprints.digest(parts), "dirty": dirty,
                  "uncommitted": ["src/x.py"] * dirty, "commit": "c"}  # fmt: skip
-        recorded = fingerprint.RunFingerprints([start], {start["fingerprint"]: parts})
-        fingerprint.write_fingerprints(recorded, fingerprint.fingerprint_path(path))
+        recorded = run_fingerprints.RunFingerprints([start], {start["fingerprint"]: parts})
+        run_fingerprints.write_fingerprints(recorded, run_fingerprints.fingerprint_path(path))
 
 
 def test_compare_marks_mixed_and_unknown_variants_and_strict_refuses_them(tmp_path, capsys):
@@ -255,7 +255,7 @@ def test_compare_marks_mixed_and_unknown_variants_and_strict_refuses_them(tmp_pa
     printed = capsys.readouterr().out
     with (out / "summary.csv").open() as handle:
         marks = {row["variant"]: row["fingerprint"] for row in csv.DictReader(handle)}
-    hashes = fingerprint.digest(same), fingerprint.digest(other)
+    hashes = run_fingerprints.digest(same), run_fingerprints.digest(other)
     assert marks == {
         "one": f"{hashes[0]} (dirty)",
         "mixed": f"MIXED: {hashes[0]}, {hashes[1]}",
@@ -266,7 +266,7 @@ def test_compare_marks_mixed_and_unknown_variants_and_strict_refuses_them(tmp_pa
     assert f"| {hashes[0]} (dirty) " in (out / "per_run.md").read_text()
     assert f"MIXED mixed: {hashes[1]} differs from {hashes[0]} in config (ppo.gamma" in printed
     # The committed copies keep each run's fingerprint, and none for a run without.
-    copied = fingerprint.read_fingerprints(out / "runs" / "mixed" / "seed1.fingerprint.json")
+    copied = run_fingerprints.read_fingerprints(out / "runs" / "mixed" / "seed1.fingerprint.json")
     assert copied.hashes == [hashes[1]]
     assert not (out / "runs" / "unknown" / "seed0.fingerprint.json").exists()
 
@@ -314,15 +314,15 @@ def test_the_fingerprint_records_the_cpu_kind_and_each_start_its_model_and_time(
 
     avx2, avx512 = parts("avx2"), parts("avx2", "avx512f")
     assert avx2["precision"]["cpu_features"] == ["avx2"]
-    assert fingerprint.cpu_kind_of(avx2) == "AuthenticAMD avx2"
-    assert fingerprint.digest(avx2) != fingerprint.digest(avx512)
-    assert fingerprint.differing_parts(avx2, avx512) == [
+    assert run_fingerprints.cpu_kind_of(avx2) == "AuthenticAMD avx2"
+    assert run_fingerprints.digest(avx2) != run_fingerprints.digest(avx512)
+    assert run_fingerprints.differing_parts(avx2, avx512) == [
         "precision (cpu_features ['avx2'] → ['avx2', 'avx512f'])"
     ]
     # A fingerprint from before kinds were recorded: unknown, not an error.
     old = json.loads(json.dumps(avx2))
     del old["precision"]["cpu_vendor"], old["precision"]["cpu_features"]
-    assert fingerprint.cpu_kind_of(old) is None
+    assert run_fingerprints.cpu_kind_of(old) is None
 
     start = fingerprint.record_run_fingerprint(tmp_path / "run", _config(), "float32", 0)
     assert start["cpu_model"] == "AMD EPYC"

@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from src.rl.records.fingerprint import digest, flat_differences
+from src.rl.records.run_fingerprints import digest, flat_differences
 from src.study.code_versions import (
     Git,
     changed_files,

@@ -36,13 +36,8 @@ from stable_baselines3.common.vec_env import VecEnv
 from src.rl.config import DREAMER_KITCHEN_ID, ExperimentConfig, parse_config
 from src.rl.factories import EVAL_SEED_OFFSET, build_model, make_env
 from src.rl.playback import play_episodes
-from src.rl.records.fingerprint import (
-    FINGERPRINT_FILE,
-    encoder_files,
-    model_files,
-    model_part,
-    read_fingerprints,
-)
+from src.rl.records.fingerprint import encoder_files, model_files, model_part
+from src.rl.records.run_fingerprints import FINGERPRINT_FILE, read_fingerprints
 from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
 from src.utils.errors import exit_status
 from src.utils.io import file_sha256

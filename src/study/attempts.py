@@ -40,7 +40,7 @@ from typing import Any
 
 from src.rl.evaluations import EVALUATIONS_CSV
 from src.rl.records.commits import describe_run_starts
-from src.rl.records.fingerprint import (
+from src.rl.records.run_fingerprints import (
     FINGERPRINT_FILE,
     RunFingerprints,
     fingerprint_path,
@@ -244,7 +244,7 @@ def count_finished_attempts(config: SweepConfig, trials: list[Trial]) -> None:
 def handed_from_attempt(attempt: Attempt) -> dict[str, Any]:
     """What a trial would have handed back for the run of ``attempt``
     (:func:`src.study.results.run_results`), from its kept files alone."""
-    from src.rl.records.fingerprint import fingerprints_text
+    from src.rl.records.run_fingerprints import fingerprints_text
 
     recorded = attempt.fingerprints
     return {

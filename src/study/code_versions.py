@@ -31,7 +31,8 @@ from typing import Any
 import yaml
 
 from src.rl.config import BASE_KEY, base_names, merge_configs
-from src.rl.records.fingerprint import CONFIG_NOT_LEARNING, digest, is_learning_source
+from src.rl.records.fingerprint import CONFIG_NOT_LEARNING, is_learning_source
+from src.rl.records.run_fingerprints import digest
 
 ENTRY = "src/rl/train.py"
 # The env's default subgoal model at a commit: the file src/diffusion/predictor.py names

@@ -90,6 +90,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 from jsonargparse import ArgumentParser
 
+from src.rl.records.run_fingerprints import (
+    describe_cpu_kinds,
+    describe_variant,
+    differing_parts,
+    fingerprint_path,
+    read_fingerprints,
+)
+
 # What the analysis scripts and the sweep take from compare, defined where they belong.
 from src.study.curves import (  # noqa: F401
     FLOAT32_TOLERANCE,
@@ -129,10 +137,9 @@ from src.study.summary import (
     write_tables,
 )
 
-# src.rl.records.fingerprint (through src.utils.precision) and src.study.tensorboard_export
-# (through torch.utils.tensorboard) import torch, which reading curves does not need: they
-# are imported where they are used, so that importing this module (the sweep's planning,
-# scripts that want its constants) does not pay for torch.
+# src.study.tensorboard_export (through torch.utils.tensorboard) imports torch, which
+# reading curves does not need: it is imported where it is used, so that importing this
+# module (the sweep's planning, scripts that want its constants) does not pay for torch.
 if TYPE_CHECKING:
     from src.study.tensorboard_export import RunScalars
 
@@ -140,7 +147,6 @@ if TYPE_CHECKING:
 def print_fingerprints(variants: dict[str, list[Run]]) -> None:
     """Each run's fingerprints and CPU; for a variant that mixes them, what differs from
     the first, and the CPU kinds its runs span."""
-    from src.rl.records.fingerprint import describe_cpu_kinds, differing_parts
 
     print("\nfingerprints (what decided each run's learning):")
     for variant, runs in variants.items():
@@ -212,7 +218,6 @@ def load_runs(
 ) -> tuple[list[Run], dict[str, list[Run]]]:
     """(every run found under ``paths``, with its fingerprints; the compared ones by
     variant, those ``held_back`` left out); ``ValueError`` when nothing is left."""
-    from src.rl.records.fingerprint import fingerprint_path, read_fingerprints
 
     every_run: list[Run] = []
     for variant, name, source in find_runs(paths):
@@ -238,7 +243,6 @@ def load_runs(
 def _check_runs(variants: dict[str, list[Run]], metrics: list[str], strict: bool) -> None:
     """``ValueError`` when a compared run lacks one of ``metrics`` at an evaluation, or
     (``strict``) a variant's runs are not one fingerprint: before anything is written."""
-    from src.rl.records.fingerprint import describe_variant
 
     compared = [run for runs in variants.values() for run in runs]
     for needed in dict.fromkeys(metrics):

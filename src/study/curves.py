@@ -10,7 +10,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -21,14 +21,12 @@ from src.rl.evaluations import (
     SAMPLED_COLUMNS,
     read_evaluations,
 )
+from src.rl.records.run_fingerprints import RunFingerprints, fingerprint_path, write_fingerprints
 from src.utils.io import atomic_path
 
-# src.rl.records.fingerprint (through src.utils.precision) and src.study.tensorboard_export
-# (through torch.utils.tensorboard) import torch, which reading curves does not need: they
-# are imported where they are used, so that importing this module (the sweep's planning,
-# scripts that want its constants) does not pay for torch.
-if TYPE_CHECKING:
-    from src.rl.records.fingerprint import RunFingerprints
+# src.study.tensorboard_export (through torch.utils.tensorboard) imports torch, which
+# reading curves does not need: it is imported where it is used, so that importing this
+# module (the sweep's planning, scripts that want its constants) does not pay for torch.
 
 # TensorBoard tag of each per-run CSV column (compare reads runs that predate the CSV).
 TAGS = {
@@ -311,7 +309,6 @@ def _round(value):
 def write_run_csv(run: Run, path: Path) -> None:
     """The run's evaluations at ``path``, and its fingerprint beside them (none left
     there when the run records none)."""
-    from src.rl.records.fingerprint import fingerprint_path, write_fingerprints
 
     columns = run_columns([run.evaluations])
     with atomic_path(path, suffix=".csv") as tmp, tmp.open("w", newline="") as handle:

@@ -50,14 +50,14 @@ from typing import Any
 from jsonargparse import ArgumentParser
 
 from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
-from src.rl.records.fingerprint import (
+from src.rl.records.fingerprint import SOURCE_ROOT
+from src.rl.records.git import git_commit
+from src.rl.records.run_fingerprints import (
     FINGERPRINT_FILE,
-    SOURCE_ROOT,
     differing_parts,
     fingerprint_path,
     read_fingerprints,
 )
-from src.rl.records.git import git_commit
 from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.study.compare import ROLLOUT_SUCCESS, load_run, write_run_csv
 from src.study.sweep import parse as parse_sweep

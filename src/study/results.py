@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from src.rl.records.commits import describe_run_starts, read_run_starts
-from src.rl.records.fingerprint import FINGERPRINT_FILE, fingerprint_path, read_fingerprints
+from src.rl.records.run_fingerprints import FINGERPRINT_FILE, fingerprint_path, read_fingerprints
 from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.study.sweep_config import COMMITS, SweepConfig, Trial
 from src.utils.io import atomic_path

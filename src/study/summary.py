@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from src.rl.records.run_fingerprints import describe_cpu_kinds, describe_variant
 from src.study.curves import (
     SUCCESS_METRICS,
     Run,
@@ -68,7 +69,6 @@ def summarise(
     """The variant's row: its figures' IQMs, intervals and means, P(AUC > baseline) with
     its interval and, under ``rule``, the verdict; how the intervals were found
     (``bootstrap``: exact, or Monte Carlo with the larger standard error of its bounds)."""
-    from src.rl.records.fingerprint import describe_cpu_kinds, describe_variant
 
     scores = run_scores(runs, threshold, budget)
     row: dict = {

@@ -96,12 +96,11 @@ from jsonargparse import ActionConfigFile, ActionYesNo, ArgumentError, ArgumentP
 
 from src.rl.config import parse_config
 from src.rl.evaluations import read_evaluations
-from src.rl.records.fingerprint import (
+from src.rl.records.fingerprint import cpu_kind_part, fingerprint_parts
+from src.rl.records.run_fingerprints import (
     RunFingerprints,
     cpu_kind_of,
-    cpu_kind_part,
     differing_parts,
-    fingerprint_parts,
     fingerprint_path,
     read_fingerprints,
 )

@@ -766,6 +766,29 @@ def test_compare_prints_the_verdict_of_the_studys_rule(tmp_path, capsys):
     assert "could both help and hurt" in capsys.readouterr().err
 
 
+def test_exploratory_names_that_swallow_the_runs_or_name_no_run_are_said(tmp_path, capsys):
+    _constant_runs(
+        tmp_path / "csvs",
+        {"base": [(0.2, 0.5), (0.3, 0.5)], "good": [(0.6, 0.5), (0.7, 0.5)]},
+    )
+    rule = ["--helps_above", "0.5", "--hurts_below", "0.5", "--baseline", "base", *FAST]
+    # nargs="+" takes the run folder as a third name: the error says where it went.
+    swallowed = ["compare", *rule, "--exploratory", "good", "base", str(tmp_path / "csvs")]
+    assert cli_main(swallowed) == 2
+    err = capsys.readouterr().err
+    assert f"--exploratory took {tmp_path / 'csvs'} as a variant's name" in err
+    assert "put --exploratory after the run paths" in err and "Traceback" not in err
+    assert cli_main(["compare", *rule]) == 2
+    assert "no runs given" in capsys.readouterr().err
+    # After the runs it reads; a name no run has (a typo, an arm not run yet) is said.
+    out = tmp_path / "out"
+    args = [str(tmp_path / "csvs"), "--out", str(out), *rule, "--exploratory", "good", "gdoo"]
+    assert main(args) == 0
+    printed = capsys.readouterr().out
+    assert "note: --exploratory names gdoo, not among the compared runs" in printed
+    assert _rows(out / "summary.csv")["good"]["verdict_vs_base"].endswith("(exploratory)")
+
+
 def test_a_bound_within_001_of_its_threshold_is_borderline():
     from src.study.stats import Interval, VerdictRule, verdict
 

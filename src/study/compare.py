@@ -324,6 +324,11 @@ def compare(
             reference.confirm_auc = confirming["auc"]
     elif rule is not None:
         print(f"note: no verdicts: the baseline {baseline} is not among the runs")
+    absent = [name for name in rule.exploratory if name not in variants] if rule else []
+    if absent:
+        # A plan's exploratory arm not yet run, or a misspelt name: said, not an error, so
+        # that a study's comparison of its first stages still reads.
+        print(f"note: --exploratory names {', '.join(absent)}, not among the compared runs")
     rows = [
         summarise(variant, runs, threshold, budget, reference, reps, seed, rule)
         for variant, runs in variants.items()
@@ -374,8 +379,10 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m src.cli compare",
         description="Learning curves and a summary table of runs at a common step budget.",
     )
+    # "*", not "+": with no runs left (--exploratory a b runs/ takes runs/ as a name), the
+    # error below can say where they went, which argparse's "required" cannot.
     parser.add_argument(
-        "runs", nargs="+", type=Path, help="run directories, per-run CSVs, or folders above them"
+        "runs", nargs="*", type=Path, help="run directories, per-run CSVs, or folders above them"
     )
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument(
@@ -447,6 +454,15 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     # A user's error (no runs, a bad value) goes up to src.cli: "error: ...", status 2.
+    if not args.runs:
+        paths = [name for name in args.exploratory if Path(name).exists()]
+        if paths:
+            raise ValueError(
+                f"--exploratory took {', '.join(paths)} as a variant's name, so no runs are "
+                "left to compare: put --exploratory after the run paths "
+                "(compare runs/ --exploratory a b)"
+            )
+        raise ValueError("no runs given: name run directories, per-run CSVs, or folders above them")
     rule = None
     if (args.helps_above is None) != (args.hurts_below is None):
         raise ValueError("a verdict rule needs both --helps_above and --hurts_below")

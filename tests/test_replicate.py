@@ -83,6 +83,50 @@ def test_a_just_finished_run_replicates_row_for_row(study, capsys):
     assert (code, summary["match"], summary["rows_compared"]) == (0, True, 1)
 
 
+def test_a_failed_rerun_gives_the_earlier_one_back(study, capsys, monkeypatch):
+    from src.rl import train
+
+    committed = study / "runs" / "ppo_state" / "seed0.csv"
+    code, summary, _ = _replicate(capsys, str(committed), "--steps", "32")
+    rerun_dir = Path(summary["rerun_dir"])
+    kept = (rerun_dir / replicate.RERUN_CSV).read_text()
+
+    def fails(argv):
+        print("training went wrong")
+        return 2
+
+    def raises(argv):
+        raise ValueError("Invalid learning rate: -1.0")
+
+    failed = rerun_dir.with_name(rerun_dir.name + ".failed")
+
+    def check_given_back(captured) -> None:
+        assert f"the earlier rerun in {rerun_dir} is kept" in captured.out
+        assert (rerun_dir / replicate.RERUN_CSV).read_text() == kept
+        assert (failed / "rl.log").is_file() and not (failed / replicate.RERUN_CSV).exists()
+
+    # rl's own failure: status 1, the log named where it now is.
+    monkeypatch.setattr(train, "main", fails)
+    assert cli.main(["replicate", str(committed), "--steps", "32"]) == 1
+    captured = capsys.readouterr()
+    assert f"its output is in {failed / 'rl.log'}" in captured.err
+    check_given_back(captured)
+    # An error raised inside it (here not the project's, so it keeps its traceback).
+    monkeypatch.setattr(train, "main", raises)
+    with pytest.raises(ValueError, match="Invalid learning rate"):
+        cli.main(["replicate", str(committed), "--steps", "32"])
+    check_given_back(capsys.readouterr())
+
+    # Killed mid-rerun: the next replicate gives the earlier rerun back before it starts.
+    monkeypatch.setattr(train, "main", fails)
+    rerun_dir.rename(rerun_dir.with_name(rerun_dir.name + ".previous"))
+    rerun_dir.mkdir()
+    (rerun_dir / "rl.log").write_text("killed\n")
+    assert cli.main(["replicate", str(committed), "--steps", "32"]) == 1
+    capsys.readouterr()
+    assert (rerun_dir / replicate.RERUN_CSV).read_text() == kept
+
+
 def test_a_tampered_value_and_changed_code_are_named(study, capsys):
     committed = study / "runs" / "ppo_state" / "seed0.csv"
     _set_cell(committed, 32, "sparse_return", "0.5")

@@ -131,13 +131,53 @@ def rerun_dir(run: CommittedRun) -> Path:
 
 def rerun(run: CommittedRun, steps: int) -> tuple[Path, float]:
     """Train the run again to ``steps`` into its rerun directory; (the directory, seconds).
-    ``RuntimeError`` naming the log when ``rl`` fails."""
+    ``RuntimeError`` naming the log when ``rl`` fails.
+
+    An earlier rerun there is moved aside, not deleted, until this one has finished: a
+    rerun that fails (or is stopped) gives it back and is kept beside it as
+    ``<dir>.failed``, so nothing finished is lost; one killed outright gets it back at
+    the next ``replicate``."""
+    run_dir = rerun_dir(run)
+    previous = run_dir.with_name(run_dir.name + ".previous")
+    failed = run_dir.with_name(run_dir.name + ".failed")
+    if previous.exists():  # a rerun killed before it could give the earlier one back
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        previous.rename(run_dir)
+    if run_dir.exists():  # rl would refuse to start over it
+        run_dir.rename(previous)
+    run_dir.mkdir(parents=True)
+    try:
+        code, elapsed = _train_rerun(run, steps, run_dir)
+    except BaseException:
+        _set_aside_failed(run_dir, previous, failed)
+        raise
+    if code != 0:
+        log = _set_aside_failed(run_dir, previous, failed) / TRIAL_LOG
+        last = (log.read_text().strip().splitlines() or [""])[-1]
+        raise RuntimeError(f"rl exited with status {code} ({last}); its output is in {log}")
+    if previous.exists():
+        shutil.rmtree(previous)
+    return run_dir, elapsed
+
+
+def _set_aside_failed(run_dir: Path, previous: Path, failed: Path) -> Path:
+    """Give an earlier rerun back after this one failed; where the failed one now is."""
+    if not previous.exists():
+        return run_dir
+    if failed.exists():
+        shutil.rmtree(failed)
+    run_dir.rename(failed)
+    previous.rename(run_dir)
+    print(f"note: the earlier rerun in {run_dir} is kept; the failed one is in {failed}")
+    return failed
+
+
+def _train_rerun(run: CommittedRun, steps: int, run_dir: Path) -> tuple[int, float]:
+    """``rl`` to ``steps`` in ``run_dir`` (made, empty), its output in the trial log; (its
+    exit status, seconds)."""
     from src.rl.train import main as rl_main
 
-    run_dir = rerun_dir(run)
-    if run_dir.exists():  # an earlier rerun's: rl would refuse to start over it
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True)
     argv = [
         *run.options,
         "--total_timesteps", str(steps),
@@ -150,11 +190,7 @@ def rerun(run: CommittedRun, steps: int) -> tuple[Path, float]:
     start = time.perf_counter()
     with log.open("w") as handle, redirect_stdout(handle), redirect_stderr(handle):
         code = rl_main(argv)
-    elapsed = time.perf_counter() - start
-    if code != 0:
-        last = (log.read_text().strip().splitlines() or [""])[-1]
-        raise RuntimeError(f"rl exited with status {code} ({last}); its output is in {log}")
-    return run_dir, elapsed
+    return code, time.perf_counter() - start
 
 
 def rerun_rows(run: CommittedRun, run_dir: Path, steps: int) -> list[dict[str, float]]:

@@ -380,9 +380,12 @@ def test_an_export_and_its_config_are_checked_together(tmp_path, damage, named, 
     assert str(error.value).startswith(str(config_path if named == "json" else path))
 
 
-def test_a_random_bytes_ckpt_gets_no_advice_to_unpickle(tmp_path):
+@pytest.mark.parametrize(
+    "content", [np.random.default_rng(0).bytes(4096), b"junk\n", b"{}", b"\x80\x02K"]
+)
+def test_a_ckpt_of_other_bytes_gets_no_advice_to_unpickle(tmp_path, content):
     path = tmp_path / "model.ckpt"
-    path.write_bytes(np.random.default_rng(0).bytes(4096))
+    path.write_bytes(content)
     with pytest.raises(ValueError, match="not a subgoal-model checkpoint") as error:
         SubgoalPredictor.from_checkpoint(path, device="cpu")
     assert str(path) in str(error.value) and "weights_only" not in str(error.value)

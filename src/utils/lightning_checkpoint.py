@@ -30,8 +30,11 @@ def read_lightning_checkpoint(
             f"{path} is not a {kind} checkpoint: torch.load cannot read it as weights "
             f"only, so it is damaged or holds pickled code ({model}'s checkpoints never do)"
         ) from error
-    except (RuntimeError, EOFError) as error:
-        reason = str(error).split(". ")[0] or type(error).__name__
+    except (RuntimeError, EOFError, KeyError, IndexError, ValueError, TypeError) as error:
+        # What torch.load's unpickler raises on bytes that are no checkpoint: a short text
+        # file ("junk") is read as pickle opcodes and fails on a KeyError of its bytes.
+        reason = str(error).split(". ")[0]
+        reason = f"{type(error).__name__}: {reason}" if reason else type(error).__name__
         raise ValueError(
             f"{path} is not a {kind} checkpoint: torch.load cannot read it, so it is "
             f"truncated or damaged ({reason})"

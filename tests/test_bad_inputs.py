@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+import yaml
 from stable_baselines3.common.save_util import json_to_data
 from test_rl import CONFIGS, TINY, TINY_ALGO
 from test_sweep import _config as sweep_config
@@ -202,6 +203,8 @@ def test_a_refused_resume_changes_none_of_the_runs_files(tmp_path, capsys):
         # by the fingerprint's (its file: not JSON, or JSON of another shape).
         (["--ppo.learning_rate", "0.001"], "ppo.learning_rate 0.0003 in the checkpoint", None),
         (["--env.n_envs", "2"], "saved with another env.n_envs", None),
+        # The seed leaves the fingerprint, so the run's config.yaml holds it to its own.
+        (["--seed", "7"], "trained with seed 0, not 7: resume it with --seed 0", None),
         ([], "fingerprint.json is not a readable run fingerprint", "{not json"),
         ([], "fingerprint.json is not a readable run fingerprint", "[]"),
     ]
@@ -215,6 +218,21 @@ def test_a_refused_resume_changes_none_of_the_runs_files(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and "Traceback" not in err
         assert _files(run_dir) == before, message
+
+
+def test_a_resume_with_nothing_to_train_writes_nothing(tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    args = [*STATE_RUN, "--output_dir", str(run_dir)]
+    assert rl_main(args) == 0
+    before = _files(run_dir)
+    step = yaml.safe_load((run_dir / "config.yaml").read_text())["total_timesteps"]
+    for budget in (step, 8):  # its own budget again, or one it has passed
+        capsys.readouterr()
+        assert rl_main([*args, "--total_timesteps", str(budget), "--resume", "true"]) == 0
+        assert "nothing to train, and the run's records are left as they are" in (
+            capsys.readouterr().out
+        )
+        assert _files(run_dir) == before  # config.yaml keeps the run's own budget
 
 
 def test_a_run_directory_that_another_process_trains_in_is_refused(

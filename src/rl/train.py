@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from contextlib import ExitStack
 from typing import Any
 
+import yaml
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import configure
@@ -66,6 +67,15 @@ def train(argv: list[str] | None) -> int:
     configure_torch(config.torch_threads)
     run_dir = config.run_dir
     checkpoint = checkpoint_to_start_from(config)
+    if checkpoint is not None and checkpoint["step"] >= config.total_timesteps:
+        # Nothing to train: a start recorded now (config.yaml, fingerprint, commit) would
+        # only replace the run's own budget with this command's.
+        print(
+            f"{run_dir} is at step {checkpoint['step']}, at or past --total_timesteps "
+            f"{config.total_timesteps}: nothing to train, and the run's records are left as "
+            "they are"
+        )
+        return 0
     set_random_seed(config.seed)
     eval_seed = config.seed + EVAL_SEED_OFFSET
     with ExitStack() as held:  # the envs (each closed once, whatever ends the run), the lock
@@ -135,6 +145,8 @@ def checkpoint_to_start_from(config: ExperimentConfig) -> Mapping[str, Any] | No
             f"{run_dir} already holds a run (step {checkpoint['step']}); pass --resume true "
             "to continue it or --output_dir for a new one"
         )
+    if checkpoint is not None:
+        _check_the_runs_seed(config)
     if checkpoint is None and config.resume is True:
         raise ValueError(
             f"--resume true, but {run_dir} holds no checkpoint (no "
@@ -142,6 +154,22 @@ def checkpoint_to_start_from(config: ExperimentConfig) -> Mapping[str, Any] | No
             "to start a new run where there is none"
         )
     return checkpoint
+
+
+def _check_the_runs_seed(config: ExperimentConfig) -> None:
+    """``ValueError`` when a resume asks for another seed than the run's ``config.yaml``
+    records: the seed leaves the fingerprint (a study's seeds share one), so nothing else
+    would catch a run that trained half with one seed and went on as another."""
+    path = config.run_dir / "config.yaml"
+    try:
+        recorded = yaml.safe_load(path.read_text()).get("seed")
+    except (OSError, yaml.YAMLError, AttributeError):
+        return  # no readable record to hold it to: the checkpoint's checks still run
+    if recorded is not None and recorded != config.seed:
+        raise ValueError(
+            f"{config.run_dir} trained with seed {recorded}, not {config.seed}: resume it with "
+            f"--seed {recorded}, or pass --output_dir for a new run"
+        )
 
 
 def start_model(

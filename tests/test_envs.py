@@ -1,3 +1,6 @@
+import os
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -529,3 +532,34 @@ def test_the_state_only_kitchen_reports_what_dreamer_kitchen_reports(tiny_predic
         assert isinstance(state_info["tasks_completed"], list)
     state_env.close()
     dreamer_env.close()
+
+
+def test_a_bad_kwarg_in_subprocess_workers_is_an_error_line_not_a_dropped_connection():
+    """A worker that cannot build its env says why as a command would, and the main
+    process says its workers stopped: a user's error, not a ConnectionResetError. In a
+    process of its own: workers come from a forkserver, which keeps the stderr of the
+    process that started it (pytest's capture would miss a later test's worker)."""
+    import subprocess
+    import sys
+
+    script = (
+        "from stable_baselines3.common.vec_env import SubprocVecEnv\n"
+        "from src.envs.wrappers import make_dreamer_vec_env\n"
+        "from src.utils.errors import exit_status\n"
+        "kwargs = {'goal_source': 'current', 'goal_interval': -3}\n"
+        "raise SystemExit(exit_status(lambda: make_dreamer_vec_env(\n"
+        "    2, kwargs, vec_env_cls=SubprocVecEnv, max_episode_steps=5)))\n"
+    )
+    env = {**os.environ, "DREAMER_DEBUG": "0"}
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        cwd=Path(__file__).resolve().parents[1],
+    )
+    assert done.returncode == 2, done.stderr
+    assert "error: goal_interval must be an int ≥ 1, got -3" in done.stderr
+    assert "error: the env's subprocess workers stopped while building their envs" in done.stderr
+    assert "Traceback" not in done.stderr

@@ -5,16 +5,19 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
+import sys
 from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import SubprocVecEnv, VecEnv, VecEnvWrapper
 
 from src.kitchen.env import make_franka_kitchen
 from src.kitchen.render import KitchenRenderer
+from src.utils.errors import USER_ERROR_STATUS, USER_ERRORS, ProjectError, debugging
 from src.utils.frames import frames_to_unit_range
 from src.utils.panels import gray_to_rgb
 
@@ -299,20 +302,46 @@ def make_dreamer_vec_env(
                 kwargs.get("encoder"), kwargs.get("device", "cpu")
             )
             kwargs["frame_encoder"] = frame_encoder
-    venv = make_vec_env(
-        # A module-level factory, not the id: subprocess workers unpickle it by name,
-        # which imports src.envs and so registers the id there too.
-        factory,
-        n_envs=n_envs,
-        seed=seed,
-        env_kwargs=kwargs,
-        vec_env_cls=vec_env_cls,
-        wrapper_class=wrapper_class,
-        monitor_dir=monitor_dir,
-    )
+    in_workers = vec_env_cls is not None and issubclass(vec_env_cls, SubprocVecEnv)
+    if in_workers:
+        factory = functools.partial(_start_in_worker, factory)
+    try:
+        venv = make_vec_env(
+            # A module-level factory, not the id: subprocess workers unpickle it by name,
+            # which imports src.envs and so registers the id there too.
+            factory,
+            n_envs=n_envs,
+            seed=seed,
+            env_kwargs=kwargs,
+            vec_env_cls=vec_env_cls,
+            wrapper_class=wrapper_class,
+            monitor_dir=monitor_dir,
+        )
+    except (EOFError, ConnectionResetError, BrokenPipeError) as error:
+        if not in_workers:
+            raise
+        raise ProjectError(
+            "the env's subprocess workers stopped while building their envs (a worker's "
+            "error is above); fix what it names, or pass --env.vec_env dummy to build them "
+            "in this process"
+        ) from error
     if predictor is None:
         return venv
     return BatchedImagination(venv, predictor, seed=seed, frame_encoder=frame_encoder)
+
+
+def _start_in_worker(factory, **kwargs) -> gym.Env:
+    """``factory(**kwargs)`` in a subprocess worker. A user's error there (a bad kwarg, a
+    model file that is not one) would end the worker in a traceback and reach the main
+    process only as a dropped connection: the worker prints it as the ``error:`` line a
+    command prints, and ends; the main process then says its workers stopped."""
+    try:
+        return factory(**kwargs)
+    except USER_ERRORS as error:
+        if debugging():
+            raise
+        print(f"error: {error}", file=sys.stderr, flush=True)
+        os._exit(USER_ERROR_STATUS)
 
 
 def _make_with_torch_threads(torch_threads: int, **kwargs) -> gym.Env:

@@ -143,6 +143,13 @@ def test_plan_runs_stage_by_stage_and_every_variants_first_seed_before_any_secon
         # A success rate's 0.9 is no number of tasks: refused before training, not after.
         (["--metric", "sparse_return"], "metric sparse_return needs threshold: a number"),
         (["--threshold", "4"], "threshold 4: a success rate, in (0, 1]"),
+        (["--total_timesteps", "-5"], "total_timesteps must be ≥ 1, got -5"),
+        (["--variants", "[]"], "variants is empty"),
+        (
+            ["--variants", '[{"config": "configs/rl/ppo_state.yaml", "seeds": []}]'],
+            "configs/rl/ppo_state.yaml: its seeds are empty",
+        ),
+        (["--status", "--total_timesteps", "0"], "total_timesteps must be ≥ 1, got 0"),
         (
             ["--resources_per_trial", '{"CPU": 1}', "--address", "127.0.0.1:1"],
             "custom resources only",

@@ -462,6 +462,13 @@ def _sweep(argv: list[str] | None) -> int:
     # Tune would wait forever for a trial that the local Ray cannot hold.
     if config.cpus_per_trial <= 0 or (address is None and config.cpus_per_trial > cores):
         raise ValueError(f"cpus_per_trial must be in (0, {cores}], got {config.cpus_per_trial}")
+    if config.total_timesteps < 1:
+        raise ValueError(f"total_timesteps must be ≥ 1, got {config.total_timesteps}")
+    if not config.variants:
+        raise ValueError("variants is empty: list each variant's rl config and its seeds")
+    for spec in config.variants:
+        if not spec.seeds:
+            raise ValueError(f"{spec.config}: its seeds are empty; list the seeds to run it with")
     for key, amount in config.resources_per_trial.items():
         if key.lower() in ("cpu", "gpu", "memory") or amount <= 0:
             raise ValueError(

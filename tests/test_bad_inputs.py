@@ -53,6 +53,27 @@ def _exit_code(argv: list[str]) -> int:
         return exit_info.code
 
 
+@pytest.mark.parametrize(
+    "algo,option,message",
+    [
+        ("ppo", ["--ppo.learning_rate", "-1"], "ppo.learning_rate must be > 0, got -1.0"),
+        ("ppo", ["--ppo.batch_size", "1"], "ppo.batch_size must be ≥ 2, got 1"),
+        ("ppo", ["--ppo.gamma", "1.5"], "ppo.gamma must be in (0, 1], got 1.5"),
+        ("sac", ["--sac.tau", "0"], "sac.tau must be in (0, 1], got 0.0"),
+        ("sac", ["--sac.gradient_steps", "0"], "sac.gradient_steps must be ≥ 1 or -1, got 0"),
+    ],
+)
+def test_rl_refuses_hyperparameters_out_of_range_before_building_anything(
+    algo, option, message, tmp_path, capsys
+):
+    run_dir = tmp_path / "run"
+    argv = ["rl", *_state_run(algo), "--output_dir", str(run_dir), *option]
+    assert cli_main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"error: {message}" in err and "Traceback" not in err
+    assert not run_dir.exists()
+
+
 # -- resume that finds nothing ---------------------------------------------------------
 
 

@@ -400,6 +400,7 @@ def validate(config: ExperimentConfig) -> None:
             "eval.sampled adds a sampled-action evaluation beside the mean-action one; with "
             "eval.deterministic false the evaluation samples already: set one of the two"
         )
+    validate_algo_ranges(config)
     if config.algo == "ppo":
         if config.ppo.batch_size > config.ppo.n_steps * env.n_envs:
             raise ValueError(
@@ -428,6 +429,44 @@ def validate(config: ExperimentConfig) -> None:
                 "env.kwargs.reward_type 'shaped' also needs the previous frame and dream; "
                 "use reward_type 'pixel', 'pixel+sparse' or 'sparse' with HER"
             )
+
+
+def validate_algo_ranges(config: ExperimentConfig) -> None:
+    """The algorithm's hyperparameters within the ranges SB3 and torch take, checked here
+    so that a bad value is one line naming its key, not torch's ``Invalid learning rate``
+    or SB3's assertion from inside the model's construction."""
+    if config.algo == "ppo":
+        algo, name = config.ppo, "ppo"
+        ranges = {
+            "learning_rate": (algo.learning_rate > 0, "> 0"),
+            "n_steps": (algo.n_steps >= 1, "≥ 1"),
+            # SB3 normalises each minibatch's advantages: one sample has no spread.
+            "batch_size": (algo.batch_size >= 2, "≥ 2"),
+            "n_epochs": (algo.n_epochs >= 1, "≥ 1"),
+            "gamma": (0 < algo.gamma <= 1, "in (0, 1]"),
+            "gae_lambda": (0 <= algo.gae_lambda <= 1, "in [0, 1]"),
+            "clip_range": (algo.clip_range > 0, "> 0"),
+            "ent_coef": (algo.ent_coef >= 0, "≥ 0"),
+            "vf_coef": (algo.vf_coef >= 0, "≥ 0"),
+            "max_grad_norm": (algo.max_grad_norm > 0, "> 0"),
+        }
+    else:
+        algo, name = config.sac, "sac"
+        ranges = {
+            "learning_rate": (algo.learning_rate > 0, "> 0"),
+            "buffer_size": (algo.buffer_size >= 1, "≥ 1"),
+            "learning_starts": (algo.learning_starts >= 0, "≥ 0"),
+            "batch_size": (algo.batch_size >= 1, "≥ 1"),
+            "tau": (0 < algo.tau <= 1, "in (0, 1]"),
+            "gamma": (0 < algo.gamma <= 1, "in (0, 1]"),
+            "train_freq": (algo.train_freq >= 1, "≥ 1"),
+            # SB3's -1: as many gradient steps as env steps in the rollout.
+            "gradient_steps": (algo.gradient_steps >= 1 or algo.gradient_steps == -1, "≥ 1 or -1"),
+            "n_sampled_goal": (algo.n_sampled_goal >= 1, "≥ 1"),
+        }
+    for key, (ok, expected) in ranges.items():
+        if not ok:
+            raise ValueError(f"{name}.{key} must be {expected}, got {getattr(algo, key)!r}")
 
 
 def validate_observation_keys(env: EnvConfig) -> None:

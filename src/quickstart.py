@@ -254,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError("--policy is the agent of --agent policy; drop it, or drop --agent expert")
     if args.episodes < 1:
         raise ValueError(f"--episodes must be ≥ 1, got {args.episodes}")
+    if args.rollout_steps < 1:
+        raise ValueError(f"--rollout_steps must be ≥ 1, got {args.rollout_steps}")
     policy, env_kwargs = None, {"checkpoint": args.checkpoint}
     if args.agent == "policy":
         from src.rl.config import parse_config

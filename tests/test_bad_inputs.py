@@ -600,3 +600,18 @@ def test_an_eval_env_that_cannot_be_built_is_an_error_and_closes_the_train_env(
     assert err.startswith(f"error: {damaged}") and "Traceback" not in err
     assert len(closed) == 1
     assert not run_dir.exists()
+
+
+def test_evaluate_and_quickstart_refuse_bad_outputs_before_playing(tmp_path, capsys):
+    from src.rl.evaluate import evaluate_policy
+
+    # Checked before the policy is even looked for, so nothing plays first.
+    with pytest.raises(ValueError, match="--gif .*: name a .gif file to write \\(a folder\\)"):
+        evaluate_policy(tmp_path / "no_policy", 1, 0, gif=tmp_path)
+    with pytest.raises(ValueError, match="\\(not a .gif\\)"):
+        evaluate_policy(tmp_path / "no_policy", 1, 0, gif=tmp_path / "out.txt")
+    out = tmp_path / "quickstart"
+    argv = ["quickstart", "--agent", "expert", "--rollout_steps", "-5", "--out", str(out)]
+    assert cli_main(argv) == 2
+    assert "--rollout_steps must be ≥ 1, got -5" in capsys.readouterr().err
+    assert not out.exists()

@@ -251,6 +251,12 @@ def evaluate_policy(
     ``ValueError`` names what is missing or wrong."""
     if episodes < 1:
         raise ValueError(f"--episodes must be ≥ 1, got {episodes}")
+    # Checked before the episodes play, not when the GIF is written after them.
+    if gif is not None and (gif.is_dir() or gif.suffix.lower() != ".gif"):
+        what = "a folder" if gif.is_dir() else "not a .gif"
+        raise ValueError(f"--gif {gif}: name a .gif file to write ({what})")
+    if gif is not None and gif_episodes < 1:
+        raise ValueError(f"--gif_episodes must be ≥ 1 with --gif, got {gif_episodes}")
     model, env, experiment, model_path = load_policy(policy, seed, config)
     if deterministic is None:
         deterministic = experiment.eval.deterministic

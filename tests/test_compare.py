@@ -787,6 +787,13 @@ def test_exploratory_names_that_swallow_the_runs_or_name_no_run_are_said(tmp_pat
     printed = capsys.readouterr().out
     assert "note: --exploratory names gdoo, not among the compared runs" in printed
     assert _rows(out / "summary.csv")["good"]["verdict_vs_base"].endswith("(exploratory)")
+    # A baseline no run has drops P(improvement), said with or without a rule.
+    plain = [str(tmp_path / "csvs"), "--out", str(tmp_path / "nobase"), "--baseline", "bsae"]
+    assert main([*plain, *FAST]) == 0
+    assert (
+        "note: no P(improvement): the baseline bsae is not among the runs (base, good); "
+        "pass --baseline with one of them"
+    ) in capsys.readouterr().out
 
 
 def test_a_bound_within_001_of_its_threshold_is_borderline():

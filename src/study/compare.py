@@ -322,8 +322,14 @@ def compare(
         if confirm is not None:
             confirming = run_scores(with_metric(baseline_runs, confirm), threshold, budget)
             reference.confirm_auc = confirming["auc"]
-    elif rule is not None:
-        print(f"note: no verdicts: the baseline {baseline} is not among the runs")
+    else:
+        # Said with or without a rule: a misspelt --baseline would drop P(improvement)
+        # from every table without a word.
+        what = "no P(improvement) and no verdicts" if rule is not None else "no P(improvement)"
+        print(
+            f"note: {what}: the baseline {baseline} is not among the runs "
+            f"({', '.join(variants)}); pass --baseline with one of them"
+        )
     absent = [name for name in rule.exploratory if name not in variants] if rule else []
     if absent:
         # A plan's exploratory arm not yet run, or a misspelt name: said, not an error, so

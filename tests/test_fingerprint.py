@@ -140,9 +140,20 @@ def test_a_run_records_its_fingerprint_dirty_and_a_resume_with_another(
 def test_a_damaged_fingerprint_file_is_an_error_naming_it(tmp_path):
     path = tmp_path / run_fingerprints.FINGERPRINT_FILE
     assert run_fingerprints.read_fingerprints(path) is None
-    path.write_text('{"starts": [{"step": 0, "fingerprint": "ab"}], "fingerprints": {}}')
-    with pytest.raises(ValueError, match="not a readable run fingerprint"):
-        run_fingerprints.read_fingerprints(path)
+    damaged = {
+        '{"starts": [{"step": 0, "fingerprint": "ab"}], "fingerprints": {}}': "no parts of ab",
+        '{"fingerprints": {}}': "no 'starts'",
+        "[]": "a JSON list, not a mapping",
+        '{"starts": [], "fingerprints": {}}': "no starts",
+        "{not json": "Expecting property name",
+    }
+    for text, reason in damaged.items():
+        path.write_text(text)
+        with pytest.raises(ValueError, match="not a readable run fingerprint") as error:
+            run_fingerprints.read_fingerprints(path)
+        message = str(error.value)
+        assert message.startswith(str(path)) and reason in message, message
+        assert "put the run's own back, or move it aside" in message
 
 
 def test_code_versions_of_a_study_from_git(tmp_path):

@@ -202,15 +202,28 @@ def read_fingerprints(path: Path) -> RunFingerprints | None:
     runs recorded one). ``ValueError`` when it is not one of ours."""
     if not path.is_file():
         return None
+    # What rl writes (record_run_fingerprint): lost or edited, the run's code is unknown.
+    fix = (
+        "it is not the file rl wrote; put the run's own back, or move it aside (the run's "
+        "code then reads as unknown)"
+    )
     try:
         data = json.loads(path.read_text())
+        if not isinstance(data, dict):
+            raise TypeError(f"a JSON {type(data).__name__}, not a mapping")
         starts = kept_starts(list(data["starts"]))
         parts = dict(data["fingerprints"])
         missing = [start["fingerprint"] for start in starts if start["fingerprint"] not in parts]
-    except (ValueError, KeyError, TypeError) as error:
-        raise ValueError(f"{path} is not a readable run fingerprint ({error!r})") from error
-    if missing or not starts:
-        raise ValueError(f"{path} is not a readable run fingerprint (no parts of {missing})")
+    except KeyError as error:
+        raise ValueError(f"{path} is not a readable run fingerprint (no {error}): {fix}") from None
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"{path} is not a readable run fingerprint ({error}): {fix}") from error
+    if not starts:
+        raise ValueError(f"{path} is not a readable run fingerprint (no starts): {fix}")
+    if missing:
+        raise ValueError(
+            f"{path} is not a readable run fingerprint (no parts of {', '.join(missing)}): {fix}"
+        )
     return RunFingerprints(starts, parts)
 
 

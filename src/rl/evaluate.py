@@ -85,7 +85,11 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
         raise ValueError(f"--policy {path}: expected a run directory or a model .zip")
     config = config or default_config
     if not config.is_file():
-        raise ValueError(f"no config for {path} at {config}; pass --config")
+        raise ValueError(
+            f"no config for {path} at {config}: put the run's config.yaml there "
+            "(export_policy writes it beside the .zip), or give it with --config (evaluate, "
+            "export_policy)"
+        )
     if normalization is not None and not Path(normalization).is_file():
         normalization = None
     return Path(model), config, normalization

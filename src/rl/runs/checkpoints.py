@@ -104,12 +104,12 @@ def damaged_checkpoint_error(path: Path, error: BaseException | str) -> ValueErr
         previous = None
     if isinstance(previous, dict) and path.name not in previous.values():
         fix = (
-            f"to resume from the previous checkpoint (step {previous.get('step')}), copy "
-            f"{previous_pointer} over {path.parent / LATEST_CHECKPOINT} and run again with "
-            "--resume true"
+            f"to use the previous checkpoint (step {previous.get('step')}), copy "
+            f"{previous_pointer} over {path.parent / LATEST_CHECKPOINT} and run the command "
+            "again (rl: with --resume true)"
         )
     else:
-        fix = "no earlier checkpoint is kept: start a new run (another --output_dir)"
+        fix = "no earlier checkpoint is kept (rl: start a new run, another --output_dir)"
     return ValueError(f"{path} is damaged and cannot be read ({error}); {fix}")
 
 

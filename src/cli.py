@@ -79,10 +79,12 @@ def _usage() -> str:
     for name, (_, _, text) in COMMANDS.items():
         lines.append(f"  {name:<14} {text}")
     lines.append(f"  {'bench':<14} benchmarks: " + ", ".join(BENCHMARKS))
+    return "\n".join(lines + _bench_lines("    bench "))
+
+
+def _bench_lines(prefix: str) -> list[str]:
     width = max(map(len, BENCHMARKS))
-    for name, (_, _, text) in BENCHMARKS.items():
-        lines.append(f"    bench {name:<{width}} {text}")
-    return "\n".join(lines)
+    return [f"{prefix}{name:<{width}} {text}" for name, (_, _, text) in BENCHMARKS.items()]
 
 
 def _run(target: tuple[str, str, str], argv: list[str]) -> int:
@@ -118,6 +120,10 @@ def _dispatch(argv: list[str]) -> int:
     if command in COMMANDS:
         return _run(COMMANDS[command], rest)
     if command == "bench":
+        if rest[:1] in (["-h"], ["--help"]):
+            lines = ["usage: python -m src.cli bench <benchmark> [options]", "", "benchmarks:"]
+            print("\n".join(lines + _bench_lines("  ")))
+            return 0
         if not rest or rest[0] not in BENCHMARKS:
             known = ", ".join(BENCHMARKS)
             print(f"bench needs one of: {known} (got {rest[:1] or 'nothing'})", file=sys.stderr)

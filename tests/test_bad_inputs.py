@@ -615,3 +615,12 @@ def test_evaluate_and_quickstart_refuse_bad_outputs_before_playing(tmp_path, cap
     assert cli_main(argv) == 2
     assert "--rollout_steps must be ≥ 1, got -5" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_bench_help_lists_the_benchmarks(capsys):
+    assert cli_main(["bench", "--help"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: python -m src.cli bench <benchmark>")
+    assert all(f"\n  {name} " in out for name in BENCHMARKS)
+    assert cli_main(["bench"]) == 2
+    assert "bench needs one of" in capsys.readouterr().err

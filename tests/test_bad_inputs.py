@@ -571,6 +571,16 @@ def test_malformed_yaml_names_the_file(command, tmp_path, capsys):
     assert 'in "bad.yaml", line 1' in err and "<unicode string>" not in err
 
 
+@pytest.mark.parametrize("command", ["rl", "sweep", "collect"])
+def test_a_config_file_that_is_a_list_says_so_with_its_name(command, tmp_path, capsys):
+    listed = tmp_path / "listed.yaml"
+    listed.write_text("- just\n- a list\n")
+    assert _exit_code([command, "--config", str(listed)]) == 2
+    err = capsys.readouterr().err
+    assert "listed.yaml: a config file must be a mapping of keys, got a list" in err
+    assert "Unexpected config" not in err and "Traceback" not in err
+
+
 def test_an_eval_env_that_cannot_be_built_is_an_error_and_closes_the_train_env(
     tmp_path, monkeypatch, capsys
 ):

@@ -39,7 +39,7 @@ import yaml
 from jsonargparse import ActionConfigFile, ArgumentParser
 
 from src.kitchen.tasks import validate_tasks
-from src.utils.yaml_files import load_yaml_naming_the_file
+from src.utils.yaml_files import NotAMappingError, load_yaml_naming_the_file
 
 DREAMER_KITCHEN_ID = "DreamerKitchen-v0"
 BASE_KEY = "base"
@@ -247,13 +247,12 @@ def load_composed_config(
     except OSError as error:
         referrer = f"{_chain[-1]}: its base " if _chain else ""
         raise ValueError(f"{referrer}{path}: cannot read the config ({error.strerror})") from error
+    except NotAMappingError as error:  # the full path, not the name that marks carry
+        raise ValueError(f"{path}: {error.reason}") from None
     except yaml.YAMLError as error:
         raise ValueError(f"{path}: {error}") from error
     if values is None:
         values = {}
-    if not isinstance(values, dict):
-        kind = type(values).__name__
-        raise ValueError(f"{path}: a config file must be a mapping of keys, got a {kind}")
     base = values.pop(BASE_KEY, None)
     try:
         parser.parse_object(values, defaults=False)

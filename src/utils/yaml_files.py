@@ -11,11 +11,20 @@ from jsonargparse import get_loader
 _JSONARGPARSE_YAML_LOAD = get_loader("yaml")
 
 
+class NotAMappingError(yaml.YAMLError):
+    """A config file whose YAML is a list or a scalar, not keys and their values;
+    ``reason`` says so without the file's name."""
+
+    def __init__(self, path: str, kind: str):
+        self.reason = f"a config file must be a mapping of keys, got a {kind}"
+        super().__init__(f"{path}: {self.reason}")
+
+
 def load_yaml_naming_the_file(stream: str, path: str = "") -> object:
     """jsonargparse's YAML loader, with ``path`` (the config file being read) in place of
     PyYAML's ``<unicode string>`` in syntax errors."""
     try:
-        return _JSONARGPARSE_YAML_LOAD(stream)
+        loaded = _JSONARGPARSE_YAML_LOAD(stream)
     except yaml.MarkedYAMLError as error:
         if path:  # libyaml's marks are read-only: replace them with named copies
             for attribute in ("context_mark", "problem_mark"):
@@ -24,3 +33,9 @@ def load_yaml_naming_the_file(stream: str, path: str = "") -> object:
                     named = yaml.Mark(str(path), mark.index, mark.line, mark.column, None, None)
                     setattr(error, attribute, named)
         raise
+    # A config file (``path`` given: a value on the command line has none) is keys and
+    # their values; jsonargparse would print a list's lines as "Unexpected config".
+    if path and loaded is not None and not isinstance(loaded, dict):
+        kind = "list" if isinstance(loaded, list) else type(loaded).__name__
+        raise NotAMappingError(path, kind)
+    return loaded

@@ -548,7 +548,7 @@ def test_a_bad_kwarg_in_subprocess_workers_is_an_error_line_not_a_dropped_connec
         "from src.utils.errors import exit_status\n"
         "kwargs = {'goal_source': 'current', 'goal_interval': -3}\n"
         "raise SystemExit(exit_status(lambda: make_dreamer_vec_env(\n"
-        "    2, kwargs, vec_env_cls=SubprocVecEnv, max_episode_steps=5)))\n"
+        "    1, kwargs, vec_env_cls=SubprocVecEnv, max_episode_steps=5)))\n"
     )
     env = {**os.environ, "DREAMER_DEBUG": "0"}
     done = subprocess.run(

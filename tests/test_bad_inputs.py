@@ -620,6 +620,8 @@ def test_evaluate_and_quickstart_refuse_bad_outputs_before_playing(tmp_path, cap
         evaluate_policy(tmp_path / "no_policy", 1, 0, gif=tmp_path)
     with pytest.raises(ValueError, match="\\(not a .gif\\)"):
         evaluate_policy(tmp_path / "no_policy", 1, 0, gif=tmp_path / "out.txt")
+    with pytest.raises(ValueError, match="--gif_episodes must be in \\[1, --episodes 1\\]"):
+        evaluate_policy(tmp_path / "no_policy", 1, 0, gif=tmp_path / "out.gif", gif_episodes=5)
     out = tmp_path / "quickstart"
     argv = ["quickstart", "--agent", "expert", "--rollout_steps", "-5", "--out", str(out)]
     assert cli_main(argv) == 2

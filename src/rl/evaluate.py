@@ -259,8 +259,11 @@ def evaluate_policy(
     if gif is not None and (gif.is_dir() or gif.suffix.lower() != ".gif"):
         what = "a folder" if gif.is_dir() else "not a .gif"
         raise ValueError(f"--gif {gif}: name a .gif file to write ({what})")
-    if gif is not None and gif_episodes < 1:
-        raise ValueError(f"--gif_episodes must be ≥ 1 with --gif, got {gif_episodes}")
+    if gif is not None and not 1 <= gif_episodes <= episodes:
+        raise ValueError(
+            f"--gif_episodes must be in [1, --episodes {episodes}] with --gif (the GIF "
+            f"shows episodes that play), got {gif_episodes}"
+        )
     model, env, experiment, model_path = load_policy(policy, seed, config)
     if deterministic is None:
         deterministic = experiment.eval.deterministic

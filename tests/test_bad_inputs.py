@@ -562,6 +562,22 @@ def test_cli_keeps_the_traceback_of_a_library_error(monkeypatch):
         cli_main(["address", "nowhere"])
 
 
+@pytest.mark.parametrize(
+    "model",
+    [{"bogus_key": 3}, {"class_path": "src.encoder.module.FrameEncoder", "init_args": {"bogus_key": 3}}],
+    ids=["subgoal_model", "encoder"],
+)
+def test_fit_with_an_unknown_option_is_one_error_not_the_usage(model, tmp_path, capsys):
+    config = tmp_path / "fit.yaml"
+    config.write_text(yaml.safe_dump({"model": model}))
+    assert _exit_code(["fit", "--config", str(config)]) == 2
+    err = capsys.readouterr().err
+    assert "bogus_key" in err and "python -m src.cli fit --help" in err
+    # Before: about 70 lines of usage and a tip naming cli.py.
+    assert "usage:" not in err and "cli.py" not in err
+    assert len(err.splitlines()) < 15
+
+
 @pytest.mark.parametrize("command", ["rl", "collect", "sweep", "fit"])
 def test_malformed_yaml_names_the_file(command, tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
@@ -571,7 +587,7 @@ def test_malformed_yaml_names_the_file(command, tmp_path, capsys):
     assert 'in "bad.yaml", line 1' in err and "<unicode string>" not in err
 
 
-@pytest.mark.parametrize("command", ["rl", "sweep", "collect"])
+@pytest.mark.parametrize("command", ["rl", "sweep", "collect", "fit"])
 def test_a_config_file_that_is_a_list_says_so_with_its_name(command, tmp_path, capsys):
     listed = tmp_path / "listed.yaml"
     listed.write_text("- just\n- a list\n")

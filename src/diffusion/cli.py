@@ -14,11 +14,15 @@ true`` asks for "resume if present".
 
 from __future__ import annotations
 
+import warnings
+from argparse import ArgumentError
+
 from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.cli import LightningArgumentParser, LightningCLI
 from lightning.pytorch.utilities import rank_zero_warn
 
 from src.diffusion.module import SubgoalDDPM
+from src.utils.errors import debugging
 from src.utils.precision import bfloat16_is_native
 
 
@@ -81,17 +85,35 @@ def make_cli(
     ``model_class`` through ``cli_class``: the frame encoder's); with ``run=False``,
     ``argv`` has no subcommand and the returned CLI holds the configured ``model``,
     ``datamodule`` and ``trainer``."""
-    return cli_class(
-        model_class,
-        subclass_mode_model=subclass_mode_model,
-        datamodule_class=None,
-        subclass_mode_data=True,
-        # The configuration is written beside each run; a resumed run may reuse its dir.
-        save_config_kwargs={"overwrite": True},
-        auto_configure_optimizers=False,
-        args=argv,
-        run=run,
-    )
+    with warnings.catch_warnings():
+        # Lightning warns whenever args= is given while sys.argv has arguments too: here
+        # they are the same command line, handed on by python -m src.cli.
+        warnings.filterwarnings("ignore", message="LightningCLI's args parameter")
+        try:
+            return cli_class(
+                model_class,
+                subclass_mode_model=subclass_mode_model,
+                datamodule_class=None,
+                subclass_mode_data=True,
+                # The configuration is written beside each run; a resumed run may reuse its dir.
+                save_config_kwargs={"overwrite": True},
+                auto_configure_optimizers=False,
+                # A parse error raises instead of printing the whole usage (about 70 lines)
+                # and a tip naming cli.py: it becomes the project's one error line below.
+                parser_kwargs={"prog": "python -m src.cli", "exit_on_error": False},
+                args=argv,
+                run=run,
+            )
+        except ArgumentError as error:
+            # --debug keeps jsonargparse's own traceback as the cause.
+            cause = error if debugging() else None
+            raise ValueError(_parse_error_message(str(error), argv, run)) from cause
+
+
+def _parse_error_message(message: str, argv: list[str], run: bool) -> str:
+    """jsonargparse's message, with the command that lists the accepted options."""
+    command = f"python -m src.cli {argv[0]} --help" if run and argv else "python -m src.cli fit --help"
+    return f"{message.strip()}\n  (the accepted options: {command})"
 
 
 def main(argv: list[str]) -> int:

@@ -230,6 +230,12 @@ USER_ERRORS = {
         [],
     ),
     "is not a CSV text file": ("v/seed0.csv", b"step\n\xff\xfe\x81\n", []),
+    # A committed per-run CSV holding only its header is not a run to leave out unsaid.
+    "v/seed0.csv is a per-run CSV with no evaluation rows, only its header: restore it": (
+        "v/seed0.csv",
+        f"{HEADER}\n",
+        [],
+    ),
     "is a file, not a directory": ("v/seed0.csv", f"{HEADER}\n1000,0.5,0,280,10\n", ["--out"]),
     "--threshold 1.5: a success rate": ("empty", A_DIRECTORY, ["--threshold", "1.5"]),
     # A number of tasks is a threshold for the sparse return only, which it names.

@@ -223,7 +223,8 @@ def run_directory(source: Path) -> Path | None:
 
 
 def load_run(variant: str, name: str, source: Path) -> Run | None:
-    """A run's evaluations, or None when it has none yet. A training run's rollout
+    """A run's evaluations, or None when a run directory has none yet (a per-run CSV
+    without rows is a ``ValueError``). A training run's rollout
     success comes from its TensorBoard events; a committed CSV carries it as a column
     (NaN where a CSV from before the column has none)."""
     run_dir = run_directory(source)
@@ -248,6 +249,13 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
             }
             for step in sorted(columns["success_rate"])
         ]
+    if not rows and run_dir is None:
+        # compare writes a per-run CSV only for a run with evaluations: one without rows
+        # was cut short or emptied, and dropping it would compare fewer seeds unsaid.
+        raise ValueError(
+            f"{source} is a per-run CSV with no evaluation rows, only its header: restore it "
+            "(git checkout, or compare its run directory again), or move it out of the runs"
+        )
     if not rows:
         return None
     rows.sort(key=lambda row: row["step"])

@@ -564,7 +564,10 @@ def test_cli_keeps_the_traceback_of_a_library_error(monkeypatch):
 
 @pytest.mark.parametrize(
     "model",
-    [{"bogus_key": 3}, {"class_path": "src.encoder.module.FrameEncoder", "init_args": {"bogus_key": 3}}],
+    [
+        {"bogus_key": 3},
+        {"class_path": "src.encoder.module.FrameEncoder", "init_args": {"bogus_key": 3}},
+    ],
     ids=["subgoal_model", "encoder"],
 )
 def test_fit_with_an_unknown_option_is_one_error_not_the_usage(model, tmp_path, capsys):
@@ -652,3 +655,26 @@ def test_bench_help_lists_the_benchmarks(capsys):
     assert all(f"\n  {name} " in out for name in BENCHMARKS)
     assert cli_main(["bench"]) == 2
     assert "bench needs one of" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "options,message",
+    [
+        (["--n_steps", "0"], "--n_steps 0: at least 1"),
+        (["--rollouts", "1"], "--rollouts 1: at least 2"),
+        (["--eval_episodes", "0"], "--eval_episodes 0: at least 1"),
+        # ppo_dreamer's options, with no ppo_dreamer row to shape: before, ignored unsaid.
+        (
+            ["--variants", "ppo_dreamer_latent", "--checkpoint", "missing.ckpt"],
+            "--checkpoint shape ppo_dreamer's rows only, and --variants has no ppo_dreamer",
+        ),
+        (
+            ["--variants", "ppo_dreamer", "--checkpoint", "missing.ckpt"],
+            "missing.ckpt: no such file",
+        ),
+    ],
+)
+def test_bench_train_refuses_its_own_bad_options_before_any_run(options, message, tmp_path, capsys):
+    assert cli_main(["bench", "train", *options]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and "total_timesteps" not in err

@@ -118,6 +118,36 @@ def _runtime(config) -> str:
     return resolve_runtime(runtime, device, imagination_precision(config))
 
 
+def _refused_options(args) -> str | None:
+    """What is wrong with the benchmark's own options, before any run is built (rl's
+    checks would name its keys, total_timesteps for --n_steps 0), or None."""
+    lower_bounds = {
+        "--rollouts": (args.rollouts, 2, "a benchmark of one update measures no update"),
+        "--n_steps": (args.n_steps, 1, "the rollout length per env"),
+        "--eval_episodes": (args.eval_episodes, 1, "each row ends with one evaluation"),
+        "--sac_learning_starts": (args.sac_learning_starts, 0, "steps before SAC's updates"),
+        "--n_envs": (args.n_envs, 1, "envs per variant"),
+    }
+    for option, (value, bound, what) in lower_bounds.items():
+        if value is not None and value < bound:
+            return f"{option} {value}: at least {bound} ({what})"
+    dreamer_only = {
+        "--checkpoint": args.checkpoint,
+        "--imagination": args.imagination,
+        "--runtime": args.runtime,
+    }
+    given = [option for option, value in dreamer_only.items() if value]
+    if given and "ppo_dreamer" not in args.variants:
+        return (
+            f"{', '.join(given)} shape ppo_dreamer's rows only, and --variants has no "
+            "ppo_dreamer: add it to --variants, or leave them out"
+        )
+    missing = [path for path in args.checkpoint or [] if not Path(path).is_file()]
+    if missing:
+        return f"--checkpoint {missing[0]}: no such file; name a subgoal model's .ckpt or export"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m src.cli bench train", description=__doc__)
     parser.add_argument("--n_steps", type=int, default=512, help="PPO rollout length per env")
@@ -173,8 +203,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    if args.rollouts < 2:
-        print("error: --rollouts must be ≥ 2 (a benchmark of one update)", file=sys.stderr)
+    refused = _refused_options(args)
+    if refused:
+        print(f"error: {refused}", file=sys.stderr)
         return 2
 
     unknown = [v for v in args.variants if not (CONFIGS / f"{v}.yaml").is_file()]

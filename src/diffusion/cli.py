@@ -112,8 +112,8 @@ def make_cli(
 
 def _parse_error_message(message: str, argv: list[str], run: bool) -> str:
     """jsonargparse's message, with the command that lists the accepted options."""
-    command = f"python -m src.cli {argv[0]} --help" if run and argv else "python -m src.cli fit --help"
-    return f"{message.strip()}\n  (the accepted options: {command})"
+    subcommand = argv[0] if run and argv else "fit"  # run=False: argv has no subcommand
+    return f"{message.strip()}\n  (the accepted options: python -m src.cli {subcommand} --help)"
 
 
 def main(argv: list[str]) -> int:

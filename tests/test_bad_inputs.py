@@ -678,3 +678,88 @@ def test_bench_train_refuses_its_own_bad_options_before_any_run(options, message
     assert cli_main(["bench", "train", *options]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and message in err and "total_timesteps" not in err
+
+
+@pytest.mark.parametrize("command", ["export", "export_encoder"])
+def test_an_export_refuses_a_taken_or_unwritable_out_before_reading_anything(
+    command, tmp_path, capsys
+):
+    # No checkpoint at all: the --out check comes first, so a bad path costs nothing.
+    missing = ["--checkpoint", str(tmp_path / "missing.ckpt")]
+    taken = tmp_path / "model.safetensors"
+    taken.write_text("a shipped model")
+    (tmp_path / "folder.safetensors").mkdir()
+    (tmp_path / "file").write_text("x")
+    cases = {
+        "exists; pass --overwrite to replace it": taken,
+        "that is a directory": tmp_path / "folder.safetensors",
+        "file is a file, not a folder": tmp_path / "file" / "model.safetensors",
+    }
+    for message, out in cases.items():
+        assert _exit_code([command, *missing, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error: --out ") and message in err and "Traceback" not in err
+    assert taken.read_text() == "a shipped model"
+    # --overwrite lets it past the out check, to the missing checkpoint.
+    assert _exit_code([command, *missing, "--out", str(taken), "--overwrite"]) == 2
+    assert "missing.ckpt" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["dreams", "--out", "gallery.jpg"], "--out gallery.jpg: the gallery is a PNG"),
+        (["dreams", "--cache_dir", "file"], "--cache_dir file: file is a file, not a folder"),
+        (["dreams", "--guidance_scale", "nan"], "--guidance_scale must be a finite number"),
+        (["dreams", "--sequence", "kettle", "--max_steps", "0"], "--max_steps must be ≥ 1"),
+        # An option the chosen gallery ignores is an error, not a no-op.
+        (["dreams", "--columns", "3"], "--columns applies only to --sequence"),
+        (
+            ["dreams", "--sequence", "kettle", "--chain", "2"],
+            "--chain applies only to the per-task",
+        ),
+        (["pairs", "--preview", "preview.txt"], "--preview preview.txt: the preview is a PNG"),
+        (["pairs", "--preview", "folder/x.png"], "folder/x.png: that is a directory"),
+        (["pairs", "--preview_pairs", "2"], "--preview_pairs sizes the preview: give --preview"),
+        (["pairs", "--preview", "p.png", "--preview_pairs", "0"], "--preview_pairs must be ≥ 1"),
+        (["pairs", "--cache_dir", "file/deeper"], "--cache_dir file/deeper: file is a file"),
+    ],
+)
+def test_dreams_and_pairs_check_their_options_before_any_work(
+    argv, message, tmp_path, monkeypatch, capsys
+):
+    monkeypatch.chdir(tmp_path)
+    Path("file").write_text("x")
+    Path("folder/x.png").mkdir(parents=True)
+    # A dataset that does not exist: each check comes before the data is looked for.
+    assert (
+        _exit_code([*argv, *(["--pairs.dataset_id", "none/none-v0"] if argv[0] == "pairs" else [])])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["collect", "--dataset_id", "not_an_id"], "'not_an_id' is not a Minari dataset id"),
+        (["collect", "--tasks", "[kettle,kettle]"], "tasks must be distinct"),
+        (["collect", "--robot_noise_ratio", "-1"], "robot_noise_ratio must be a finite number ≥ 0"),
+        (["collect", "--episodes", "0"], "episodes must be ≥ 1, got 0"),
+        (["bench", "render", "--dataset_id", "bad id"], "'bad id' is not a Minari dataset id"),
+        (["bench", "render", "--dataset_id", "none/none-v0"], "is not in the local Minari store"),
+        (["bench", "render", "--size", "-64"], "size"),
+        (["bench", "render", "--max_steps", "0"], "max_steps"),
+        (["bench", "env", "--steps", "0"], "steps"),
+        (["bench", "env", "--n_envs", "0"], "n_envs"),
+        (["bench", "env", "--torch_threads", "0"], "torch_threads"),
+        (["bench", "expert", "--max_steps", "0"], "--max_steps: must be ≥ 1, got 0"),
+    ],
+)
+def test_collect_and_benchmarks_refuse_bad_values_with_one_error(argv, message, capsys):
+    """Before: Minari's, gymnasium's, numpy's or torch's tracebacks, or for collect a
+    malformed id refused only after every episode was recorded."""
+    assert _exit_code(argv) == 2
+    err = capsys.readouterr().err
+    assert "error:" in err and message in err and "Traceback" not in err

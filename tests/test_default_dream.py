@@ -214,3 +214,34 @@ def test_export_policy_refuses_a_run_that_trained_with_another_model(tmp_path, c
     values, record, _ = _exported_record(out)
     assert values["env"]["kwargs"]["checkpoint"] == TEACHER_MODEL_NAME
     assert record == {path.name: file_sha256(path) for path in _files(TEACHER_CHECKPOINT)}
+
+
+def test_export_policy_keeps_every_earlier_file_it_would_replace(tmp_path, capsys):
+    """An export replaces all three files or none, an existing one only with
+    --overwrite, and never the policy it exports (whose header says where it came from)."""
+    from src.rl.export_policy import main as export_main
+
+    source = tmp_path / "shipped" / "agent.zip"
+    source.parent.mkdir()
+    for suffix in (".zip", ".npz", ".yaml"):
+        shutil.copyfile(SHIPPED_POLICY.with_suffix(suffix), source.with_suffix(suffix))
+    header = source.with_suffix(".yaml").read_text()
+    assert export_main(["--policy", str(source), "--out", str(source), "--overwrite"]) == 2
+    assert "is the policy being exported" in capsys.readouterr().err
+    assert source.with_suffix(".yaml").read_text() == header
+
+    out = tmp_path / "out" / "agent.zip"
+    out.parent.mkdir()
+    out.write_text("an earlier export")
+    out.with_suffix(".yaml").mkdir()  # the last file it writes cannot be written
+    argv = ["--policy", str(source), "--out", str(out)]
+    assert export_main([*argv, "--overwrite"]) == 2
+    assert "agent.yaml: that is a directory" in capsys.readouterr().err
+    assert out.read_text() == "an earlier export" and not out.with_suffix(".npz").exists()
+    out.with_suffix(".yaml").rmdir()
+    assert export_main(argv) == 2
+    assert "exists; pass --overwrite to replace it" in capsys.readouterr().err
+    assert out.read_text() == "an earlier export"
+    assert export_main([*argv, "--overwrite"]) == 0
+    assert out.read_bytes()[:2] == b"PK" and out.with_suffix(".npz").is_file()
+    assert "policy exported by" in out.with_suffix(".yaml").read_text()

@@ -76,7 +76,7 @@ from src.kitchen.env import make_franka_kitchen
 from src.kitchen.render import DEFAULT_RENDER_PRESET, KitchenRenderer
 from src.kitchen.state import observation_to_qpos, observation_to_qvel
 from src.kitchen.tasks import NO_TASK, first_completion_steps, tasks_in_progress
-from src.utils.io import file_sha256
+from src.utils.io import check_output_dir, check_output_file, file_sha256
 from src.utils.precision import cpu_description
 from src.utils.report import emit_report, format_table
 
@@ -462,6 +462,9 @@ def _names(paths: Sequence[str]) -> list[str]:
 
 def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
+    if args.out is not None:  # before the benchmark's minutes, not after them
+        check_output_file(args.out, "--out")
+    check_output_dir(args.cache_dir, "--cache_dir")
     names = _names(args.encoders)
     encoders = {
         n: FrameEncoderModel.from_file(p) for n, p in zip(names, args.encoders, strict=True)

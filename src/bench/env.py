@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from jsonargparse import ArgumentParser
+from jsonargparse.typing import PositiveInt
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from src.diffusion.predictor import RUNTIMES
@@ -67,17 +68,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--checkpoint", type=str | None, default=None, help="default: shipped model"
     )
-    parser.add_argument("--steps", type=int, default=200)
-    parser.add_argument("--n_envs", type=int, default=2, help="envs of the vectorised rows")
+    parser.add_argument("--steps", type=PositiveInt, default=200)
+    parser.add_argument("--n_envs", type=PositiveInt, default=2, help="envs of the vectorised rows")
     parser.add_argument("--sampler", type=str, default=DEFAULT_SAMPLER)
-    parser.add_argument("--sampler_steps", type=int, default=DEFAULT_SAMPLER_STEPS)
+    parser.add_argument("--sampler_steps", type=PositiveInt, default=DEFAULT_SAMPLER_STEPS)
     parser.add_argument("--precision", type=str, default=DEFAULT_PRECISION)
     parser.add_argument("--guidance_scale", type=float, default=DEFAULT_GUIDANCE_SCALE)
     parser.add_argument("--runtime", default=DEFAULT_RUNTIME, choices=RUNTIMES)
     parser.add_argument("--seed", type=int, default=0)
     # One thread, as the RL runs use: on 2 shared cores, a second torch thread that waits
     # on a busy core made single predictions up to 30x slower here.
-    parser.add_argument("--torch_threads", type=int, default=1)
+    parser.add_argument("--torch_threads", type=PositiveInt, default=1)
     args = parser.parse_args(argv)
     torch.set_num_threads(args.torch_threads)
 

@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 
+from src.bench.options import positive_int
 from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert, run_episode, validate_solvable
 from src.utils.report import emit_report
@@ -65,17 +66,19 @@ def benchmark_sequence(tasks: list[str], seeds: int, max_steps: int) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m src.cli bench expert", description=__doc__)
-    parser.add_argument("--seeds", type=int, default=50, help="episodes per task (seeds 0..N-1)")
+    parser.add_argument(
+        "--seeds", type=positive_int, default=50, help="episodes per task (seeds 0..N-1)"
+    )
     parser.add_argument("--tasks", nargs="+", default=list(SOLVABLE_TASKS), help="tasks to test")
-    parser.add_argument("--max_steps", type=int, default=280, help="step limit per episode")
+    parser.add_argument(
+        "--max_steps", type=positive_int, default=280, help="step limit per episode"
+    )
     parser.add_argument(
         "--sequence",
         action="store_true",
         help="play --tasks as one sequence per episode, in the order given",
     )
     args = parser.parse_args(argv)
-    if args.seeds < 1:
-        parser.error("--seeds must be at least 1")
     try:
         tasks = validate_solvable(args.tasks)
     except ValueError as error:

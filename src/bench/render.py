@@ -23,15 +23,16 @@ import math
 import time
 from collections.abc import Callable
 
-import minari
 import numpy as np
 import torch
 from jsonargparse import ArgumentParser
+from jsonargparse.typing import PositiveInt
 from torchmetrics.functional.image import (
     peak_signal_noise_ratio,
     structural_similarity_index_measure,
 )
 
+from src.data.episodes import load_minari_dataset
 from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import SOLVABLE_TASKS, KitchenExpert
 from src.kitchen.render import DEFAULT_RENDER_PRESET, RENDER_PRESETS, KitchenRenderer
@@ -60,7 +61,9 @@ def expert_states(seed: int, max_steps: int) -> list[State]:
 
 def dataset_states(dataset_id: str, episodes: int) -> list[State]:
     """The states of the first ``episodes`` episodes of a local Minari kitchen dataset."""
-    dataset = minari.load_dataset(dataset_id)
+    dataset = load_minari_dataset(dataset_id)
+    if episodes < 1:
+        raise ValueError(f"--dataset_episodes must be ≥ 1, got {episodes}")
     observations = []
     for episode in dataset.iterate_episodes(range(min(episodes, dataset.total_episodes))):
         raw = episode.observations
@@ -94,29 +97,31 @@ def fidelity(frames: np.ndarray, reference: np.ndarray) -> tuple[float | None, f
 
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m src.cli bench render", description=__doc__)
-    parser.add_argument("--size", type=int, default=120, help="frame height = width (px)")
+    parser.add_argument("--size", type=PositiveInt, default=120, help="frame height = width (px)")
     parser.add_argument(
         "--preset",
         default=DEFAULT_RENDER_PRESET,
         choices=list(RENDER_PRESETS),
         help="the preset reported as ours_fps and ratio",
     )
-    parser.add_argument("--frames", type=int, default=100, help="states for the fast presets")
+    parser.add_argument(
+        "--frames", type=PositiveInt, default=100, help="states for the fast presets"
+    )
     parser.add_argument(
         "--baseline_frames",
-        type=int,
+        type=PositiveInt,
         default=10,
         help="states for FrankaKitchen-v1 and the full preset (≈1 frame/s each)",
     )
     parser.add_argument("--seed", type=int, default=0, help="the expert episode's seed")
-    parser.add_argument("--max_steps", type=int, default=600, help="expert episode step limit")
+    parser.add_argument(
+        "--max_steps", type=PositiveInt, default=600, help="expert episode step limit"
+    )
     parser.add_argument(
         "--dataset_id", type=str, default=None, help="take states from this Minari dataset"
     )
-    parser.add_argument("--dataset_episodes", type=int, default=5, help="episodes it reads")
+    parser.add_argument("--dataset_episodes", type=PositiveInt, default=5, help="episodes it reads")
     args = parser.parse_args(argv)
-    if args.frames < 1 or args.baseline_frames < 1:
-        parser.error("--frames and --baseline_frames must be at least 1")
 
     if args.dataset_id is None:
         pool = expert_states(args.seed, args.max_steps)

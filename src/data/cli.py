@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from jsonargparse import ActionConfigFile, ArgumentParser
 
 from src.data.frame_pairs import FramePairSpec, load_or_build_frame_pairs
 from src.data.preview import save_pair_preview
+from src.utils.io import check_output_dir, check_output_file
 
 
 def build_parser() -> ArgumentParser:
@@ -20,8 +22,23 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
+def _check_outputs(args) -> None:
+    """Before the cache is built (minutes for a large dataset): where it and the preview go."""
+    check_output_dir(args.cache_dir, "--cache_dir")
+    if args.preview is None:
+        if args.preview_pairs != build_parser().get_default("preview_pairs"):
+            raise ValueError("--preview_pairs sizes the preview: give --preview PNG too")
+        return
+    if Path(args.preview).suffix.lower() != ".png":
+        raise ValueError(f"--preview {args.preview}: the preview is a PNG; name a .png file")
+    check_output_file(args.preview, "--preview")
+    if args.preview_pairs < 1:
+        raise ValueError(f"--preview_pairs must be ≥ 1, got {args.preview_pairs}")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _check_outputs(args)
     spec = FramePairSpec(**args.pairs.as_dict())
     start = time.perf_counter()
     pairs, path = load_or_build_frame_pairs(spec, args.cache_dir)

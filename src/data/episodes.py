@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import minari
 import numpy as np
 
+from src.kitchen.dataset_id import check_dataset_id
 from src.kitchen.state import OBS_DIM
 from src.kitchen.tasks import TASKS, last_completion_step, validate_tasks
 
@@ -34,6 +35,7 @@ def missing_dataset_message(dataset_id: str) -> str:
 
 def load_minari_dataset(dataset_id: str) -> minari.MinariDataset:
     """``minari.load_dataset`` with an error that says how to get a missing dataset."""
+    check_dataset_id(dataset_id)
     try:
         return minari.load_dataset(dataset_id)
     except FileNotFoundError as error:

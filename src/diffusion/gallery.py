@@ -35,7 +35,7 @@ from src.diffusion.predictor import (  # noqa: E402
     SHIPPED_CHECKPOINT,
     SubgoalPredictor,
 )
-from src.utils.io import atomic_path  # noqa: E402
+from src.utils.io import atomic_path, check_output_dir, check_output_file  # noqa: E402
 
 DEFAULT_OUT = "outputs/dreams_per_task.png"
 DEFAULT_SEQUENCE_OUT = "outputs/dreams_four_tasks.png"
@@ -322,6 +322,35 @@ def _load_predictor(args: argparse.Namespace, default_precision: str) -> Subgoal
     )
 
 
+# The options of one gallery that the other ignores: given there, they are an error.
+PER_TASK_ONLY = ("split", "episode", "chain", "cache_dir")
+SEQUENCE_ONLY = ("columns", "max_steps", "precision", "no_chain")
+
+
+def _check_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Before any model is loaded: the output path, the numbers, and no option that the
+    chosen gallery would ignore."""
+    ignored = SEQUENCE_ONLY if not args.sequence else PER_TASK_ONLY
+    given = [f"--{name}" for name in ignored if getattr(args, name) != parser.get_default(name)]
+    if given:
+        where = "--sequence" if not args.sequence else "the per-task gallery (no --sequence)"
+        verb = "applies" if len(given) == 1 else "apply"
+        parser.error(f"{', '.join(given)} {verb} only to {where}: leave them out")
+    if not np.isfinite(args.guidance_scale):
+        parser.error(f"--guidance_scale must be a finite number, got {args.guidance_scale}")
+    if args.sequence and args.max_steps < 1:
+        parser.error(f"--max_steps must be ≥ 1, got {args.max_steps}")
+    out = Path(args.out or (DEFAULT_SEQUENCE_OUT if args.sequence else DEFAULT_OUT))
+    if out.suffix.lower() != ".png":
+        parser.error(f"--out {out}: the gallery is a PNG; name a .png file")
+    try:
+        check_output_file(out, "--out")
+        if not args.sequence:
+            check_output_dir(args.cache_dir, "--cache_dir")
+    except ValueError as error:
+        parser.error(str(error))
+
+
 def sequence_main(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from src.kitchen.expert import validate_solvable
     from src.kitchen.render import DEFAULT_RENDER_PRESET
@@ -403,6 +432,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     sequence.add_argument("--no_chain", "--no-chain", action="store_true", help="no chained row")
     args = parser.parse_args(argv)
+    _check_options(args, parser)
     if args.sequence:
         return sequence_main(args, parser)
     if args.chain < 1:

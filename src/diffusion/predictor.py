@@ -10,6 +10,7 @@ project ships its default model.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from src.diffusion.sampling import (
 )
 from src.diffusion.unet import ConditionalUNet
 from src.utils.frames import frames_to_unit_range, unit_range_to_frames
-from src.utils.io import atomic_path
+from src.utils.io import atomic_paths
 from src.utils.lightning_checkpoint import read_lightning_checkpoint
 from src.utils.precision import bfloat16_is_native
 from src.utils.shipped import shipped_file
@@ -157,6 +158,8 @@ class SubgoalPredictor:
         if precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
         self.guidance_scale = float(guidance_scale)
+        if not math.isfinite(self.guidance_scale):  # NaN or ∞ would dream black frames
+            raise ValueError(f"guidance_scale must be a finite number, got {guidance_scale}")
         self.device = resolve_device(device)
         if precision == "auto":
             precision = "bf16" if bfloat16_is_native(self.device) else "32"
@@ -266,10 +269,9 @@ class SubgoalPredictor:
             "data": self.data_config,
             "prediction_target": self.prediction_target,
         }
-        with atomic_path(path, suffix=".safetensors") as tmp:
-            save_file(state_dict, str(tmp))
-        with atomic_path(_config_path(path)) as tmp:
-            tmp.write_text(json.dumps(meta, indent=2) + "\n")
+        with atomic_paths([path, _config_path(path)]) as (weights, config):
+            save_file(state_dict, str(weights))
+            config.write_text(json.dumps(meta, indent=2) + "\n")
         return path
 
     # -- inference ---------------------------------------------------------------------

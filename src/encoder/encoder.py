@@ -22,7 +22,7 @@ from torch import nn
 
 from src.encoder.nets import build_encoder_net
 from src.utils.frames import frames_to_unit_range
-from src.utils.io import atomic_path
+from src.utils.io import atomic_paths
 
 ENCODER_FORMAT = "dreamer-frame-encoder/1"
 # The entry of a FrameEncoder training checkpoint that the export reads (with the EMA
@@ -125,17 +125,16 @@ class FrameEncoderModel:
         return cls(net, meta, device=device)
 
     def save(self, path: str | Path) -> Path:
-        """Write the weights to ``path`` (.safetensors) and the config beside it, each
-        atomically (a reader sees the old file or the whole new one)."""
+        """Write the weights to ``path`` (.safetensors) and the config beside it, together
+        and atomically (a reader sees the old pair or the whole new one)."""
         path = Path(path)
         if path.suffix != ".safetensors":
             raise ValueError(f"an encoder is saved to a .safetensors file, got {path}")
         state_dict = {k: v.detach().cpu().contiguous() for k, v in self.net.state_dict().items()}
         meta = {**self.meta, "format": ENCODER_FORMAT, "net": self.net.config}
-        with atomic_path(path, suffix=".safetensors") as tmp:
-            save_file(state_dict, str(tmp))
-        with atomic_path(config_path(path)) as tmp:
-            tmp.write_text(json.dumps(meta, indent=2) + "\n")
+        with atomic_paths([path, config_path(path)]) as (weights, config):
+            save_file(state_dict, str(weights))
+            config.write_text(json.dumps(meta, indent=2) + "\n")
         return path
 
     # -- inference ---------------------------------------------------------------------

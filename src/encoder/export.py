@@ -10,8 +10,9 @@ Two sources, one output:
   train (the frozen subgoal UNet, pooled): LightningCLI builds the module from the preset
   (any ``--model.*`` option after it applies too) and its network is written as it is.
 
-``--out`` defaults to ``checkpoints/encoder_<kind>.safetensors``. Both files are written
-atomically (:func:`src.utils.io.atomic_path`).
+``--out`` defaults to ``checkpoints/encoder_<kind>.safetensors``; an existing one is
+replaced only with ``--overwrite``. Both files are written together and atomically
+(:func:`src.utils.io.atomic_paths`).
 """
 
 from __future__ import annotations
@@ -26,9 +27,10 @@ from src.encoder.encoder import (
     CHECKPOINT_KEY,
     ENCODER_FORMAT,
     FrameEncoderModel,
+    config_path,
 )
 from src.encoder.nets import build_encoder_net
-from src.utils.io import file_sha256
+from src.utils.io import check_output_file, file_sha256
 from src.utils.lightning_checkpoint import read_lightning_checkpoint
 
 EMA_ENCODER_PREFIX = "ema.module.encoder."
@@ -90,6 +92,14 @@ def model_from_preset(argv: list[str]) -> FrameEncoderModel:
     return cli.model.to_model(data)
 
 
+def _check_out(out: Path, overwrite: bool) -> Path:
+    """``out``, or ``ValueError`` where it or its .json cannot be written, or exists
+    without ``--overwrite`` (the default names a shipped encoder)."""
+    for path in (out, config_path(out)):
+        check_output_file(path, "--out", overwrite=overwrite)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m src.cli export_encoder", description=__doc__.split("\n\n")[0]
@@ -103,14 +113,21 @@ def main(argv: list[str] | None = None) -> int:
         "and LightningCLI --model.* / --data.* options may follow",
     )
     parser.add_argument("--out", type=Path, help="default: checkpoints/encoder_<kind>.safetensors")
+    parser.add_argument(
+        "--overwrite", action="store_true", help="replace an existing --out and its .json"
+    )
     args, rest = parser.parse_known_args(argv)
+    if args.out is not None:  # before the encoder is built: a bad or taken --out costs nothing
+        _check_out(args.out, args.overwrite)
     if args.checkpoint is not None:
         if rest:
             parser.error(f"unrecognized arguments with --checkpoint: {' '.join(rest)}")
         model = model_from_checkpoint(args.checkpoint)
     else:
         model = model_from_preset([item for c in args.config for item in ("--config", c)] + rest)
-    out = args.out or Path("checkpoints") / f"encoder_{model.kind}.safetensors"
+    out = args.out or _check_out(
+        Path("checkpoints") / f"encoder_{model.kind}.safetensors", args.overwrite
+    )
     path = model.save(out)
     size_mb = path.stat().st_size / 1e6
     print(

@@ -15,6 +15,7 @@ clean up leaves one behind, which the next run removes once its owner is gone.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import re
 import shutil
@@ -35,6 +36,7 @@ from minari.namespace import NAMESPACE_METADATA_FILENAME
 from minari.storage.datasets_root_dir import get_dataset_path
 from tqdm import tqdm
 
+from src.kitchen.dataset_id import check_dataset_id
 from src.kitchen.env import make_franka_kitchen
 from src.kitchen.expert import (
     SOLVABLE_TASKS,
@@ -99,9 +101,17 @@ class CollectConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
+        check_dataset_id(self.dataset_id)  # before the episodes, not when they are saved
         self.tasks = validate_solvable(self.tasks)
-        if self.episodes < 1 or self.max_steps < 1:
-            raise ValueError(f"episodes and max_steps must be positive, got {self}")
+        if len(set(self.tasks)) != len(self.tasks):
+            raise ValueError(f"tasks must be distinct, got {self.tasks}")
+        for name in ("episodes", "max_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+        for name in ("robot_noise_ratio", "object_noise_ratio"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number ≥ 0, got {value}")
         if self.tasks_per_episode is not None:
             low, high = self.tasks_per_episode = tuple(self.tasks_per_episode)
             if not 1 <= low <= high <= len(self.tasks):

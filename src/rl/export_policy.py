@@ -8,7 +8,9 @@ Writes three files side by side:
   big, and nothing pickled;
 - ``<name>.npz``: the VecNormalize statistics it acts with (when its config normalises);
 - ``<name>.yaml``: its rl config, headed by where the weights come from (run, step, the
-  commits that trained it). ``output_dir`` is dropped: it names a directory of the
+  commits that trained it). The three are written together: none replaces an earlier
+  export's until all are written, and an existing ``--out`` is replaced only with
+  ``--overwrite``. ``output_dir`` is dropped: it names a directory of the
   machine that trained it. ``--deterministic`` sets how the policy acts when
   ``evaluate`` and ``quickstart`` run it (its ``eval.deterministic``; default: the run's).
 
@@ -35,7 +37,7 @@ import shutil
 from pathlib import Path
 
 import yaml
-from jsonargparse import ArgumentParser
+from jsonargparse import ActionYesNo, ArgumentParser
 
 from src.rl.evaluate import (
     load_policy,
@@ -47,18 +49,32 @@ from src.rl.records.commits import read_run_commits
 from src.rl.records.fingerprint import encoder_files, model_files
 from src.rl.runs.checkpoints import save_policy
 from src.utils.errors import exit_status
-from src.utils.io import atomic_path, file_sha256
+from src.utils.io import atomic_paths, check_output_file, file_sha256
 
 
 def export_policy(
-    policy: Path, out: Path, config: Path | None = None, deterministic: bool | None = None
+    policy: Path,
+    out: Path,
+    config: Path | None = None,
+    deterministic: bool | None = None,
+    overwrite: bool = True,
 ) -> dict:
-    """Write ``out`` (.zip) and its .npz and .yaml from the saved ``policy``; returns what
-    was written. ``ValueError`` names what is missing or wrong."""
+    """Write ``out`` (.zip) and its .npz and .yaml from the saved ``policy``, together
+    (all three are written before any replaces an earlier export); returns what was
+    written. ``ValueError`` names what is missing or wrong; with ``overwrite`` False, an
+    existing ``out`` is refused (the command line's default)."""
     out = Path(out)
     if out.suffix != ".zip":
         raise ValueError(f"--out {out}: expected a path ending in .zip (the policy's file)")
     model_path, config_path, normalization = policy_files(Path(policy), config)
+    targets = [out, out.with_suffix(".npz"), out.with_suffix(".yaml")]
+    if any(path.resolve() in (model_path.resolve(), config_path.resolve()) for path in targets):
+        raise ValueError(
+            f"--out {out} is the policy being exported: its header (the run and commits it "
+            "came from) would be replaced by this file's name; export to another name"
+        )
+    for path in targets:
+        check_output_file(path, "--out", overwrite=overwrite)
     model, env, experiment, _ = load_policy(policy, seed=0, config=config)
     env.close()
     run_dir = run_of(model_path)
@@ -67,18 +83,12 @@ def export_policy(
     commits = read_run_commits(run_dir) if run_dir is not None else []
     source = {"model": str(model_path), "step": int(model.num_timesteps), "commits": commits}
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_policy(model, out, source)
     written = {"policy": str(out), "step": source["step"], "variant": experiment.variant}
     written["deterministic"] = (
         experiment.eval.deterministic if deterministic is None else deterministic
     )
     if normalization is not None:
-        with atomic_path(out.with_suffix(".npz"), suffix=".npz") as tmp:
-            shutil.copyfile(normalization, tmp)
         written["normalization"] = str(out.with_suffix(".npz"))
-    else:  # an earlier export to this name left statistics this policy does not use
-        out.with_suffix(".npz").unlink(missing_ok=True)
     values = yaml.safe_load(config_path.read_text())
     values.pop("output_dir", None)
     values["resume"] = False
@@ -110,8 +120,16 @@ def export_policy(
         header += "".join(f"{line}\n" for line in lines)
     if subgoal_files:
         written["subgoal_model"] = {path.name: file_sha256(path) for path in subgoal_files}
-    with atomic_path(out.with_suffix(".yaml"), suffix=".yaml") as tmp:
-        tmp.write_text(header + yaml.safe_dump(values, sort_keys=False))
+    files = [out, out.with_suffix(".yaml")] + ([targets[1]] if normalization is not None else [])
+    with atomic_paths(files) as (policy_tmp, config_tmp, *normalization_tmp):
+        save_policy(model, policy_tmp, source)
+        config_tmp.write_text(header + yaml.safe_dump(values, sort_keys=False))
+        for tmp in normalization_tmp:
+            shutil.copyfile(normalization, tmp)
+    if (
+        normalization is None
+    ):  # an earlier export to this name left statistics this policy does not use
+        targets[1].unlink(missing_ok=True)
     written["config"] = str(out.with_suffix(".yaml"))
     return written
 
@@ -130,7 +148,12 @@ def _main(argv: list[str] | None) -> int:
     parser.add_argument(
         "--deterministic", type=bool | None, default=None, help="how it acts; default: the run's"
     )
+    parser.add_argument(
+        "--overwrite", action=ActionYesNo, default=False, help="replace an existing --out"
+    )
     args = parser.parse_args(argv)
-    written = export_policy(args.policy, args.out, args.config, args.deterministic)
+    written = export_policy(
+        args.policy, args.out, args.config, args.deterministic, overwrite=args.overwrite
+    )
     print(json.dumps(written))
     return 0

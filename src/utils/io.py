@@ -7,7 +7,7 @@ import hashlib
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 
@@ -15,6 +15,40 @@ def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+def check_output_file(
+    path: str | os.PathLike, option: str | None = None, overwrite: bool = True
+) -> Path:
+    """``path``, or ``ValueError`` naming ``option`` (the command line's name for it)
+    when no file can be written there: a directory stands at ``path``, or a file where
+    one of its folders should be. With ``overwrite`` False an existing file is refused
+    too. Commands call it before their work, so a bad path costs nothing."""
+    path = Path(path)
+    what = f"{option} {path}" if option else f"cannot write {path}"
+    if path.is_dir():
+        raise ValueError(f"{what}: that is a directory; name a file (such as {path / 'name'})")
+    _check_folders(path.parents, what)
+    if not overwrite and path.exists():
+        raise ValueError(f"{what} exists; pass --overwrite to replace it, or name another path")
+    return path
+
+
+def check_output_dir(path: str | os.PathLike, option: str | None = None) -> Path:
+    """``path``, or ``ValueError`` naming ``option`` when no folder can be made there:
+    a file stands at ``path`` or where one of the folders above it should be."""
+    path = Path(path)
+    _check_folders([path, *path.parents], f"{option} {path}" if option else f"cannot write {path}")
+    return path
+
+
+def _check_folders(folders: Iterable[Path], what: str) -> None:
+    """``ValueError`` when the first of ``folders`` (innermost first) that exists is a file."""
+    for folder in folders:
+        if folder.exists():
+            if not folder.is_dir():
+                raise ValueError(f"{what}: {folder} is a file, not a folder; choose another path")
+            return
 
 
 @contextlib.contextmanager
@@ -25,7 +59,7 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     rename on one filesystem (atomic on POSIX). On any exception the temporary file is
     removed and whatever was at ``path`` before is left untouched.
     """
-    path = Path(path)
+    path = check_output_file(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(
         prefix=f".{path.name}.", suffix=suffix if suffix is not None else ".tmp", dir=path.parent
@@ -40,6 +74,20 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+@contextlib.contextmanager
+def atomic_paths(paths: list[Path]) -> Iterator[list[Path]]:
+    """:func:`atomic_path` for files that belong together (weights and the config beside
+    them): a temporary path for each, and only once every one is written are they renamed
+    onto ``paths``. A failure while writing leaves every earlier file as it was, never new
+    weights beside an old config. Every path is checked before anything is written."""
+    for path in paths:
+        check_output_file(path)
+    with contextlib.ExitStack() as stack:
+        # Each temporary keeps its file's suffix: writers that go by it (safetensors,
+        # numpy, SB3's zip) write the format the final name says.
+        yield [stack.enter_context(atomic_path(path, suffix=Path(path).suffix)) for path in paths]
 
 
 def replace_directory(new: Path, final: Path) -> None:

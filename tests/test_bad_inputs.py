@@ -755,11 +755,55 @@ def test_dreams_and_pairs_check_their_options_before_any_work(
         (["bench", "env", "--n_envs", "0"], "n_envs"),
         (["bench", "env", "--torch_threads", "0"], "torch_threads"),
         (["bench", "expert", "--max_steps", "0"], "--max_steps: must be ≥ 1, got 0"),
+        (["bench", "sampler", "--datamodule", "nodots"], "--datamodule nodots: no such class"),
+        (["bench", "sampler", "--datamodule", "src.data.Nope"], "src.data.Nope: no such class"),
+        (["bench", "sampler", "--device", "bogus"], "device 'bogus' is not a torch device"),
+        (["bench", "sampler", "--guidance_scale", "nan"], "guidance_scale must be a finite"),
+        # A file of the other kind: named as such, with where it goes.
+        (
+            [
+                "export",
+                "--checkpoint",
+                "checkpoints/ppo_dreamer_kettle.zip",
+                "--out",
+                "m.safetensors",
+            ],
+            "is a policy (.zip), not a subgoal model",
+        ),
+        (
+            ["export_encoder", "--checkpoint", "checkpoints/encoder_tcn.safetensors"],
+            "is already an export: export_encoder reads a FrameEncoder .ckpt",
+        ),
     ],
 )
-def test_collect_and_benchmarks_refuse_bad_values_with_one_error(argv, message, capsys):
+def test_collect_and_benchmarks_refuse_bad_values_with_one_error(
+    argv, message, tmp_path, monkeypatch, capsys
+):
     """Before: Minari's, gymnasium's, numpy's or torch's tracebacks, or for collect a
     malformed id refused only after every episode was recorded."""
+    if any(arg.startswith("checkpoints/") for arg in argv):  # the repository's own files
+        argv = [str(REPO / arg) if arg.startswith("checkpoints/") else arg for arg in argv]
+    monkeypatch.chdir(tmp_path)  # nothing is written into the checkout
     assert _exit_code(argv) == 2
     err = capsys.readouterr().err
     assert "error:" in err and message in err and "Traceback" not in err
+
+
+def test_evaluate_and_export_policy_point_a_checkpoints_folder_to_its_run(tmp_path, capsys):
+    checkpoints = tmp_path / "run" / "checkpoints"
+    checkpoints.mkdir(parents=True)
+    (checkpoints / "latest.json").write_text(json.dumps({"model": "model_000000008.zip"}))
+    for command in ("evaluate", "export_policy"):
+        argv = [command, "--policy", str(checkpoints)]
+        assert _exit_code([*argv, *(["--out", "x.zip"] if command == "export_policy" else [])]) == 2
+        err = capsys.readouterr().err
+        assert (
+            f"is a run's checkpoints folder: name the run directory above it ({checkpoints.parent})"
+            in err
+        )
+    # A --config that is not there is named as the one given, not as one to give.
+    missing = tmp_path / "missing.yaml"
+    argv = ["evaluate", "--policy", str(checkpoints.parent), "--config", str(missing)]
+    (checkpoints.parent / "config.yaml").write_text("variant: x\n")
+    assert _exit_code(argv) == 2
+    assert f"--config {missing}: no such file" in capsys.readouterr().err

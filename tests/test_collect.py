@@ -65,10 +65,9 @@ def test_second_collect_refuses_without_overwrite(minari_root, capsys):
     with pytest.raises(DatasetExistsError, match="--overwrite"):
         collect_dataset(_tiny(episodes=2))
     args = ["--dataset_id", DATASET_ID, "--tasks", "[kettle]", "--episodes", "1"]
-    with pytest.raises(SystemExit) as exit_info:
-        main([*args, "--max_steps", "80", "--no_progress"])
-    assert exit_info.value.code != 0
-    assert DATASET_ID in capsys.readouterr().err
+    assert main([*args, "--max_steps", "80", "--no_progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and DATASET_ID in err and "usage:" not in err
     assert minari.load_dataset(DATASET_ID).total_steps == before
 
     replaced, _ = collect_dataset(_tiny(episodes=2, overwrite=True))

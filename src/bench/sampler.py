@@ -75,6 +75,21 @@ def _episode_count(value: str) -> int | None:
     return None if value.lower() in ("all", "null", "none") else int(value)
 
 
+def _data_class(class_path: str) -> type:
+    """The data module class ``--datamodule`` names, or ``ValueError`` saying why not."""
+    module_name, _, class_name = class_path.rpartition(".")
+    try:
+        found = getattr(importlib.import_module(module_name), class_name) if module_name else None
+    except (ImportError, AttributeError):
+        found = None
+    if not isinstance(found, type):
+        raise ValueError(
+            f"--datamodule {class_path}: no such class; name one by its class path, such as "
+            "src.data.FramePairDataModule"
+        )
+    return found
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m src.cli bench sampler", description=__doc__.split("\n\n")[0]
@@ -443,6 +458,7 @@ def dream_costs(
 def main(argv: list[str]) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    _data_class(args.datamodule)  # before any model is loaded
     predictors = [
         SubgoalPredictor.from_checkpoint(
             path,
@@ -477,8 +493,7 @@ def main(argv: list[str]) -> int:
     # What neither the command line nor the first checkpoint says comes from the data
     # module's own defaults.
     data_class_path = args.datamodule
-    module_name, class_name = data_class_path.rsplit(".", 1)
-    defaults = inspect.signature(getattr(importlib.import_module(module_name), class_name))
+    defaults = inspect.signature(_data_class(data_class_path))
     data = {}
     for key in DATA_CONFIG_KEYS:
         if key == "image_size":

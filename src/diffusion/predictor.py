@@ -104,9 +104,22 @@ DATA_CONFIG_KEYS = (
 
 
 def resolve_device(device: str | torch.device = "auto") -> torch.device:
-    """``"auto"`` picks CUDA, then Apple MPS, then the CPU."""
+    """``"auto"`` picks CUDA, then Apple MPS, then the CPU; ``ValueError`` for a name
+    that is no torch device, or a device this machine does not have."""
     if str(device) != "auto":
-        return torch.device(device)
+        try:
+            resolved = torch.device(device)
+        except RuntimeError:
+            raise ValueError(
+                f"device {device!r} is not a torch device: cpu, cuda, cuda:N, mps, or auto"
+            ) from None
+        available = {"cuda": torch.cuda.is_available, "mps": torch.backends.mps.is_available}
+        if resolved.type in available and not available[resolved.type]():
+            raise ValueError(
+                f"device {device!r}: this machine's torch has no {resolved.type} device; "
+                "use cpu, or auto (the best device there is)"
+            )
+        return resolved
     if torch.cuda.is_available():
         return torch.device("cuda")
     if torch.backends.mps.is_available():
@@ -238,6 +251,11 @@ class SubgoalPredictor:
             raise FileNotFoundError(f"no subgoal model at {path}")
         if path.suffix == ".safetensors":
             meta, state_dict = _read_export(path)
+        elif path.suffix == ".zip":  # the other kind of file in checkpoints/
+            raise ValueError(
+                f"{path} is a policy (.zip), not a subgoal model: a subgoal model is a fit "
+                ".ckpt or an exported .safetensors; a policy goes to evaluate or export_policy"
+            )
         else:
             meta, state_dict = _read_lightning_checkpoint(path)
         config_source = _config_path(path) if path.suffix == ".safetensors" else path
@@ -373,7 +391,8 @@ def _read_export(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
     config_path = _config_path(path)
     if not config_path.is_file():
         raise FileNotFoundError(
-            f"{path} needs its config {config_path.name} beside it (written by save_weights)"
+            f"{path} needs its config {config_path.name} beside it (python -m src.cli export "
+            "writes both)"
         )
     try:
         meta = json.loads(config_path.read_text())
@@ -395,7 +414,11 @@ def _read_export(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
 
 def _read_lightning_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
     checkpoint = read_lightning_checkpoint(
-        path, "subgoal-model", "SubgoalDDPM", CHECKPOINT_KEY, "written by SubgoalDDPM in training"
+        path,
+        "subgoal-model",
+        "SubgoalDDPM",
+        CHECKPOINT_KEY,
+        "written by SubgoalDDPM in training; a frame encoder's .ckpt goes to export_encoder",
     )
     meta = _check_meta(checkpoint[CHECKPOINT_KEY], path)
     datamodule = checkpoint.get("datamodule_hyper_parameters") or {}

@@ -120,6 +120,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is not None:  # before the encoder is built: a bad or taken --out costs nothing
         _check_out(args.out, args.overwrite)
     if args.checkpoint is not None:
+        if args.checkpoint.suffix == ".safetensors":
+            raise ValueError(
+                f"--checkpoint {args.checkpoint} is already an export: export_encoder reads a "
+                "FrameEncoder .ckpt from fit; an exported encoder is used as it is "
+                "(env.kwargs.encoder, bench encoder --encoders)"
+            )
         if rest:
             parser.error(f"unrecognized arguments with --checkpoint: {' '.join(rest)}")
         model = model_from_checkpoint(args.checkpoint)

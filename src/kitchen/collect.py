@@ -46,6 +46,7 @@ from src.kitchen.expert import (
     validate_solvable,
 )
 from src.kitchen.tasks import TASKS, tasks_in_progress
+from src.utils.errors import exit_status
 from src.utils.io import replace_directory
 
 DEFAULT_DESCRIPTION = (
@@ -321,19 +322,21 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``python -m src.cli collect``, with the project's one error mapping, also when
+    called as a function."""
+    return exit_status(lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     namespace = parser.parse_args(argv)
     values = namespace.as_dict()
     values.pop("config", None)
-    try:
-        config = CollectConfig(**values)
-    except ValueError as error:
-        parser.error(str(error))
+    # A bad value or a taken id is the project's one error line (exit_status), not the
+    # usage block before it: the values came from a config as often as from flags.
+    config = CollectConfig(**values)
     start = time.perf_counter()
-    try:
-        dataset, coverage = collect_dataset(config)
-    except DatasetExistsError as error:
-        parser.error(str(error))
+    dataset, coverage = collect_dataset(config)
     print(
         f"wrote {config.dataset_id}: {dataset.total_episodes} episodes, "
         f"{dataset.total_steps} steps in {time.perf_counter() - start:.0f} s "

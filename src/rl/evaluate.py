@@ -38,7 +38,12 @@ from src.rl.factories import EVAL_SEED_OFFSET, build_model, make_env
 from src.rl.playback import play_episodes
 from src.rl.records.fingerprint import encoder_files, model_files, model_part
 from src.rl.records.run_fingerprints import FINGERPRINT_FILE, read_fingerprints
-from src.rl.runs.checkpoints import load_latest_checkpoint, load_model_checkpoint
+from src.rl.runs.checkpoints import (
+    CHECKPOINT_DIR,
+    LATEST_CHECKPOINT,
+    load_latest_checkpoint,
+    load_model_checkpoint,
+)
 from src.utils.errors import exit_status
 from src.utils.io import file_sha256
 from src.utils.panels import write_gif
@@ -68,6 +73,15 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
         raise ValueError(f"--policy {path}: no such run directory or model .zip")
     if path.is_dir():
         checkpoint = load_latest_checkpoint(path)
+        if (
+            checkpoint is None
+            and path.name == CHECKPOINT_DIR
+            and (path / LATEST_CHECKPOINT).is_file()
+        ):
+            raise ValueError(
+                f"--policy {path} is a run's checkpoints folder: name the run directory above "
+                f"it ({path.parent}), or one model_*.zip in it"
+            )
         if checkpoint is None:
             raise ValueError(f"{path} holds no checkpoint (checkpoints/latest.json)")
         model, normalization = checkpoint["model"], checkpoint.get("normalization")
@@ -83,6 +97,8 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
             default_config = path.with_suffix(".yaml")
     else:
         raise ValueError(f"--policy {path}: expected a run directory or a model .zip")
+    if config is not None and not config.is_file():
+        raise ValueError(f"--config {config}: no such file; name the policy's rl config")
     config = config or default_config
     if not config.is_file():
         raise ValueError(

@@ -108,8 +108,14 @@ def damaged_checkpoint_error(path: Path, error: BaseException | str) -> ValueErr
             f"{previous_pointer} over {path.parent / LATEST_CHECKPOINT} and run the command "
             "again (rl: with --resume true)"
         )
-    else:
+    elif path.parent.name == CHECKPOINT_DIR:
         fix = "no earlier checkpoint is kept (rl: start a new run, another --output_dir)"
+    else:  # an exported policy, not a run's checkpoint
+        fix = (
+            "restore it, or export the policy again from its run (python -m src.cli export_policy)"
+        )
+    if "allow_pickle" in str(error):  # numpy's advice would be to unpickle it: never here
+        error = "it holds pickled objects, which are never loaded"
     return ValueError(f"{path} is damaged and cannot be read ({error}); {fix}")
 
 

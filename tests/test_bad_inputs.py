@@ -759,6 +759,18 @@ def test_dreams_and_pairs_check_their_options_before_any_work(
         (["bench", "sampler", "--datamodule", "src.data.Nope"], "src.data.Nope: no such class"),
         (["bench", "sampler", "--device", "bogus"], "device 'bogus' is not a torch device"),
         (["bench", "sampler", "--guidance_scale", "nan"], "guidance_scale must be a finite"),
+        (["bench", "sampler", "--num_episodes", "0"], "a number of episodes ≥ 1, or all; got '0'"),
+        (["bench", "sac_update", "--config", "none.yaml"], "--config none.yaml: no such file"),
+        (
+            ["bench", "sac_update", "--config", "configs/rl/sac_state.yaml"]
+            + ["--setting", "--algo ppo", "--setting", ""],
+            "a setting cannot change --algo",
+        ),
+        (
+            ["bench", "precision", "--drift_config", "none.yaml", "--drift_observations", "0"],
+            "--drift_config applies with --drift_observations > 0 only",
+        ),
+        (["bench", "precision", "--drift_config", "none.yaml"], "none.yaml: no such file"),
         # A file of the other kind: named as such, with where it goes.
         (
             [
@@ -781,8 +793,10 @@ def test_collect_and_benchmarks_refuse_bad_values_with_one_error(
 ):
     """Before: Minari's, gymnasium's, numpy's or torch's tracebacks, or for collect a
     malformed id refused only after every episode was recorded."""
-    if any(arg.startswith("checkpoints/") for arg in argv):  # the repository's own files
-        argv = [str(REPO / arg) if arg.startswith("checkpoints/") else arg for arg in argv]
+    # The repository's own files, by their paths in it.
+    argv = [
+        str(REPO / arg) if arg.startswith(("checkpoints/", "configs/")) else arg for arg in argv
+    ]
     monkeypatch.chdir(tmp_path)  # nothing is written into the checkout
     assert _exit_code(argv) == 2
     err = capsys.readouterr().err

@@ -26,6 +26,7 @@ import statistics
 import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -96,7 +97,10 @@ def first_layer_drift(config_path: str, observations: int) -> dict:
                 [*argv, "--sac.buffer_size", "1000", "--output_dir", output_dir]
             )
             if config.algo != "sac":
-                raise ValueError(f"--drift_config {config_path} is a {config.algo} config")
+                raise ValueError(
+                    f"--drift_config {config_path} is a {config.algo} config: the drift is of "
+                    "SAC's first layers; give a SAC config (configs/rl/sac_*.yaml)"
+                )
             # One env in this process (an evaluation env): it only supplies observations.
             venv = make_env(config, 1, config.seed, evaluation=True)
             policies[dtype] = build_model(config, venv).policy
@@ -159,6 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.repeats < 1 or args.drift_observations < 0:
         raise ValueError("--repeats must be ≥ 1 and --drift_observations ≥ 0")
+    if args.drift_observations == 0 and args.drift_config != parser.get_default("drift_config"):
+        raise ValueError("--drift_config applies with --drift_observations > 0 only")
+    if args.drift_observations and not Path(args.drift_config).is_file():
+        raise FileNotFoundError(f"--drift_config {args.drift_config}: no such file")
 
     from src.diffusion.predictor import SHIPPED_CHECKPOINT, SubgoalPredictor
     from src.rl.factories import configure_torch

@@ -24,6 +24,7 @@ import shlex
 import statistics
 import tempfile
 import time
+from pathlib import Path
 
 import torch
 from jsonargparse import ArgumentParser
@@ -52,6 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     settings = args.setting or DEFAULT_SETTINGS
     if len(settings) < 2:
         raise ValueError("give at least two --setting, or none for 1 against 2 threads")
+    if not Path(args.config).is_file():  # else each setting's parse would be blamed
+        raise FileNotFoundError(f"--config {args.config}: no such file; name a SAC rl config")
     if min(args.fill, args.steps, args.repeats) < 1:
         raise ValueError("--fill, --steps and --repeats must be ≥ 1")
 
@@ -61,13 +64,22 @@ def main(argv: list[str] | None = None) -> int:
         try:
             for setting in settings:
                 overrides = ["--config", args.config, "--sac.learning_starts", str(args.fill)]
-                overrides += [*shlex.split(setting), "--output_dir", output_dir]
+                tokens = shlex.split(setting)
+                if any(token.split("=")[0] == "--algo" for token in tokens):
+                    raise ValueError(
+                        f"--setting {setting!r}: this benchmark times SAC updates, so a "
+                        "setting cannot change --algo"
+                    )
+                overrides += [*tokens, "--output_dir", output_dir]
                 try:
                     config, _ = parse_config(overrides)
                 except ValueError as error:
                     raise ValueError(f"--setting {setting!r}: {error}") from error
                 if config.algo != "sac":
-                    raise ValueError(f"{args.config} is a {config.algo} config; give a SAC one")
+                    raise ValueError(
+                        f"{args.config} is a {config.algo} config: this benchmark times SAC "
+                        "updates; give a SAC one"
+                    )
                 if config.sac.her and args.fill <= config.env.max_episode_steps:
                     # HerReplayBuffer samples only from finished episodes.
                     raise ValueError(

@@ -71,8 +71,17 @@ TASK_COLUMNS = ("task", "pairs", "psnr", "psnr_moving", "copy_psnr", "copy_psnr_
 UNSET = object()
 
 
-def _episode_count(value: str) -> int | None:
-    return None if value.lower() in ("all", "null", "none") else int(value)
+def episode_count(value: str) -> int | None:
+    """``--num_episodes``: a count ≥ 1, or all of them (``all``)."""
+    if value.lower() in ("all", "null", "none"):
+        return None
+    try:
+        count = int(value)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise argparse.ArgumentTypeError(f"a number of episodes ≥ 1, or all; got {value!r}")
+    return count
 
 
 def _data_class(class_path: str) -> type:
@@ -110,7 +119,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--dataset", default=UNSET, help="Minari id (default: the model's)")
     parser.add_argument("--k", type=int, default=UNSET, help="frames between I_t and I_{t+k}")
     parser.add_argument(
-        "--num_episodes", "--num-episodes", type=_episode_count, default=UNSET, help="N or 'all'"
+        "--num_episodes", "--num-episodes", type=episode_count, default=UNSET, help="N or 'all'"
     )
     parser.add_argument("--tasks", nargs="*", default=UNSET)
     parser.add_argument("--val_fraction", "--val-fraction", type=float, default=UNSET)

@@ -197,7 +197,8 @@ class ImaginationSettings:
                 "clone that has it, or train one (python -m src.cli fit --config "
                 "configs/diffusion/cpu.yaml)"
                 if self.checkpoint is None
-                else "pass checkpoint= a .ckpt from `fit` or a .safetensors export"
+                else "name a .ckpt from `fit` or a .safetensors export (the env's checkpoint=, "
+                "a benchmark's --checkpoint)"
             )
             raise FileNotFoundError(f"no subgoal model at {path}: {hint}")
         return SubgoalPredictor.from_checkpoint(
@@ -288,7 +289,8 @@ def load_frame_encoder(encoder: str | None = None, device: str = "cpu") -> Frame
             "clone that has it, or train one (python -m src.cli fit --config "
             "configs/encoder/tcn.yaml, then export_encoder)"
             if encoder is None
-            else "pass encoder= an exported .safetensors (python -m src.cli export_encoder)"
+            else "name an exported .safetensors (the env's encoder=, a benchmark's option; "
+            "python -m src.cli export_encoder makes one)"
         )
         raise FileNotFoundError(f"no frame encoder at {path}: {hint}")
     return FrameEncoderModel.from_file(path, device=device)

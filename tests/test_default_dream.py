@@ -244,4 +244,9 @@ def test_export_policy_keeps_every_earlier_file_it_would_replace(tmp_path, capsy
     assert out.read_text() == "an earlier export"
     assert export_main([*argv, "--overwrite"]) == 0
     assert out.read_bytes()[:2] == b"PK" and out.with_suffix(".npz").is_file()
-    assert "policy exported by" in out.with_suffix(".yaml").read_text()
+    # Exported again, it still says which run and commit trained it (before: "from
+    # <the copy>, trained from commit(s) unknown").
+    text = out.with_suffix(".yaml").read_text()
+    assert "# from runs/ppo_dreamer/seed0/checkpoints/model_000151552.zip (step 151552)" in text
+    assert "trained from commit(s) b34b44994f02e8c4faeff35b06590efa35da7e3a." in text
+    assert f"# (exported again, from {source}.)" in text

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import zipfile
 from pathlib import Path
 
 import yaml
@@ -50,6 +51,18 @@ from src.rl.records.fingerprint import encoder_files, model_files
 from src.rl.runs.checkpoints import save_policy
 from src.utils.errors import exit_status
 from src.utils.io import atomic_paths, check_output_file, file_sha256
+
+
+def exported_source(policy_zip: Path) -> dict | None:
+    """Where an exported policy's weights came from (the run's checkpoint, its step and
+    commits), as :func:`save_policy` keeps it in the zip's ``data``; None for a zip
+    without it (a run's own checkpoint)."""
+    try:
+        with zipfile.ZipFile(policy_zip) as archive:
+            source = json.loads(archive.read("data")).get("source")
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    return source if isinstance(source, dict) and "model" in source else None
 
 
 def export_policy(
@@ -82,6 +95,11 @@ def export_policy(
     encoder = encoder_files(experiment)  # [] for a policy that reads no latent
     commits = read_run_commits(run_dir) if run_dir is not None else []
     source = {"model": str(model_path), "step": int(model.num_timesteps), "commits": commits}
+    # An exported policy exported again keeps where its weights first came from.
+    earlier = exported_source(model_path) if run_dir is None else None
+    if earlier is not None and earlier.get("step") == source["step"]:
+        source = {**earlier, "exported_from": str(model_path)}
+        commits = list(source.get("commits") or [])
 
     written = {"policy": str(out), "step": source["step"], "variant": experiment.variant}
     written["deterministic"] = (
@@ -96,9 +114,11 @@ def export_policy(
         values.setdefault("eval", {})["deterministic"] = deterministic
     header = (
         f"# {experiment.variant} policy exported by `python -m src.cli export_policy`\n"
-        f"# from {model_path} (step {source['step']}),\n"
+        f"# from {source['model']} (step {source['step']}),\n"
         f"# trained from commit(s) {', '.join(commits) or 'unknown'}.\n"
     )
+    if "exported_from" in source:
+        header += f"# (exported again, from {source['exported_from']}.)\n"
     if subgoal_files:
         # Named, so that a later default does not change it: the default's bare shipped
         # name where the config named none (it resolves wherever the project is installed).

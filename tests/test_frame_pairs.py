@@ -266,3 +266,11 @@ def test_pairs_command_writes_cache_and_preview(random_kitchen_dataset, tmp_path
     png = (tmp_path / "preview.png").read_bytes()
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
     assert len(list((tmp_path / "cache").glob("*.npz"))) == 1
+
+
+def test_a_task_asked_for_that_labels_no_pair_is_warned_of(random_kitchen_dataset, tmp_path):
+    # Random actions complete nothing, so no pair is ever labelled kettle.
+    spec = _spec(tasks=("kettle",))
+    for _ in range(2):  # built, then from the cache: said both times
+        with pytest.warns(UserWarning, match="no frame pair of .* is labelled kettle"):
+            load_or_build_frame_pairs(spec, tmp_path, progress=False)

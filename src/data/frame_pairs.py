@@ -253,7 +253,7 @@ def load_or_build_frame_pairs(
     path = cache_path(cache_dir, key)
     if path.exists():
         try:
-            return load_frame_pairs(path, expected), path
+            return _said_unlabelled(load_frame_pairs(path, expected), spec), path
         except CacheError as error:
             warnings.warn(f"{error}; rebuilding it", stacklevel=2)
     header = {
@@ -276,4 +276,19 @@ def load_or_build_frame_pairs(
             " or use more episodes"
         )
     save_frame_pairs(path, pairs)
-    return pairs, path
+    return _said_unlabelled(pairs, spec), path
+
+
+def _said_unlabelled(pairs: FramePairs, spec: FramePairSpec) -> FramePairs:
+    """``pairs``, with a warning for each task ``spec`` asks for that labels none of them:
+    the dataset's episodes never do it, so a task-conditioned model would never see it."""
+    seen = {TASKS[index] for index in np.unique(pairs.task) if index != NO_TASK}
+    unseen = [task for task in spec.tasks or () if task not in seen]
+    if unseen:
+        warnings.warn(
+            f"no frame pair of {spec.dataset_id!r} is labelled {', '.join(unseen)}: its "
+            f"episodes never do {'that task' if len(unseen) == 1 else 'those tasks'} "
+            "(pairs.tasks picks among the tasks its episodes do)",
+            stacklevel=3,
+        )
+    return pairs

@@ -76,10 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                 except ValueError as error:
                     raise ValueError(f"--setting {setting!r}: {error}") from error
                 if config.algo != "sac":
-                    raise ValueError(
-                        f"{args.config} is a {config.algo} config: this benchmark times SAC "
-                        "updates; give a SAC one"
-                    )
+                    raise ValueError(f"{args.config} is a {config.algo} config; give a SAC one")
                 if config.sac.her and args.fill <= config.env.max_episode_steps:
                     # HerReplayBuffer samples only from finished episodes.
                     raise ValueError(

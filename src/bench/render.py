@@ -62,8 +62,6 @@ def expert_states(seed: int, max_steps: int) -> list[State]:
 def dataset_states(dataset_id: str, episodes: int) -> list[State]:
     """The states of the first ``episodes`` episodes of a local Minari kitchen dataset."""
     dataset = load_minari_dataset(dataset_id)
-    if episodes < 1:
-        raise ValueError(f"--dataset_episodes must be ≥ 1, got {episodes}")
     observations = []
     for episode in dataset.iterate_episodes(range(min(episodes, dataset.total_episodes))):
         raw = episode.observations

@@ -324,7 +324,7 @@ def _load_predictor(args: argparse.Namespace, default_precision: str) -> Subgoal
 
 # The options of one gallery that the other ignores: given there, they are an error.
 PER_TASK_ONLY = ("split", "episode", "chain", "cache_dir")
-SEQUENCE_ONLY = ("columns", "max_steps", "precision", "no_chain")
+SEQUENCE_ONLY = ("columns", "max_steps", "no_chain")  # --precision serves both
 
 
 def _check_options(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:

@@ -81,7 +81,8 @@ def export_policy(
         raise ValueError(f"--out {out}: expected a path ending in .zip (the policy's file)")
     model_path, config_path, normalization = policy_files(Path(policy), config)
     targets = [out, out.with_suffix(".npz"), out.with_suffix(".yaml")]
-    if any(path.resolve() in (model_path.resolve(), config_path.resolve()) for path in targets):
+    sources = {Path(path).resolve() for path in (model_path, config_path, normalization) if path}
+    if any(path.resolve() in sources for path in targets):
         raise ValueError(
             f"--out {out} is the policy being exported: its header (the run and commits it "
             "came from) would be replaced by this file's name; export to another name"
@@ -146,9 +147,8 @@ def export_policy(
         config_tmp.write_text(header + yaml.safe_dump(values, sort_keys=False))
         for tmp in normalization_tmp:
             shutil.copyfile(normalization, tmp)
-    if (
-        normalization is None
-    ):  # an earlier export to this name left statistics this policy does not use
+    if normalization is None:
+        # An earlier export to this name left statistics this policy does not use.
         targets[1].unlink(missing_ok=True)
     written["config"] = str(out.with_suffix(".yaml"))
     return written

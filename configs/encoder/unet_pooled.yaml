@@ -3,7 +3,8 @@
 # dream itself is computed from). Nothing is trained, so nothing is fitted: export it
 # straight from this preset,
 #   python -m src.cli export_encoder --config configs/encoder/unet_pooled.yaml
-# (fit refuses it with that command).
+# (fit refuses it with that command; add --overwrite to replace the shipped
+# checkpoints/encoder_unet_pooled.safetensors, or give --out another path).
 #
 # Why these choices:
 # - subgoal_model: subgoal_cpu, the env's default model when this encoder was exported

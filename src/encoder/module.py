@@ -208,8 +208,8 @@ class FrameEncoder(pl.LightningModule):
             raise ValueError(
                 "objective unet_pooled is the subgoal UNet frozen: nothing to fit, validate "
                 "or test through Lightning. Export it directly from its preset: python -m "
-                "src.cli export_encoder --config configs/encoder/unet_pooled.yaml (then score "
-                "it with python -m src.cli bench encoder)"
+                "src.cli export_encoder --config configs/encoder/unet_pooled.yaml [--out PATH or "
+                "--overwrite] (then score it with python -m src.cli bench encoder)"
             )
 
     def _check_batch(self, batch: Any) -> Mapping[str, torch.Tensor]:

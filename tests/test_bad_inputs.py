@@ -703,6 +703,12 @@ def test_an_export_refuses_a_taken_or_unwritable_out_before_reading_anything(
     # --overwrite lets it past the out check, to the missing checkpoint.
     assert _exit_code([command, *missing, "--out", str(taken), "--overwrite"]) == 2
     assert "missing.ckpt" in capsys.readouterr().err
+    # An empty --checkpoint is the current folder to a Path: it is named as a folder.
+    assert (
+        _exit_code([command, "--checkpoint", "", "--out", str(tmp_path / "new.safetensors")]) == 2
+    )
+    err = capsys.readouterr().err
+    assert "that is a folder (an empty path is the current folder)" in err, err
 
 
 @pytest.mark.parametrize(

@@ -125,6 +125,15 @@ def test_cache_key_separates_settings(random_kitchen_dataset):
     )
 
 
+def test_a_count_past_the_dataset_shares_the_cache_of_all_episodes():
+    """num_episodes of the dataset's size or more takes every episode: one content, so
+    one cache file, not a copy per count asked for."""
+    every = cache_path("c", cache_key(_spec(num_episodes=None), 4, 48, ["kettle"]))
+    for count in (4, 1000):
+        assert cache_path("c", cache_key(_spec(num_episodes=count), 4, 48, ["kettle"])) == every
+    assert cache_path("c", cache_key(_spec(num_episodes=3), 4, 48, ["kettle"])) != every
+
+
 def test_tasks_in_progress_follow_the_completions():
     observations = np.zeros((12, 59))
     for task in ("kettle", "microwave"):

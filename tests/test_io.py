@@ -26,7 +26,7 @@ def _current_umask() -> int:
     return mask
 
 
-def test_check_output_file_names_what_stands_in_the_way(tmp_path):
+def test_check_output_file_names_what_stands_in_the_way(tmp_path, monkeypatch):
     from src.utils.io import check_output_file
 
     (tmp_path / "folder.zip").mkdir()
@@ -40,6 +40,12 @@ def test_check_output_file_names_what_stands_in_the_way(tmp_path):
     assert (
         check_output_file(tmp_path / "new" / "x.zip", overwrite=False) == tmp_path / "new" / "x.zip"
     )
+    # A folder this process may not write in (a read-only mount: root writes through a
+    # chmod, so the refusal is simulated) is named before anything is written.
+    monkeypatch.setattr("src.utils.io.os.access", lambda path, mode: False)
+    with pytest.raises(ValueError, match=r"--out .*x.zip: the folder .* is not writable"):
+        check_output_file(tmp_path / "new" / "x.zip", "--out")
+    monkeypatch.undo()
     # atomic_path says the same, as the project's error, where no command checked first.
     with pytest.raises(ValueError, match="cannot write .*folder.zip: that is a directory"):
         with atomic_path(tmp_path / "folder.zip"):

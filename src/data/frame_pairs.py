@@ -116,10 +116,15 @@ def _states_sha256(episodes: list[KitchenEpisode]) -> str:
 
 def cache_key(spec: FramePairSpec, total_episodes: int, total_steps: int, tasks: list[str]) -> dict:
     """The fields a cache must match to be used for ``spec`` (the task labels are part
-    of the content: their vocabulary is in the key, their values follow the states)."""
+    of the content: their vocabulary is in the key, their values follow the states).
+    A ``num_episodes`` of the dataset's size or more takes every episode, as null does,
+    so it is null in the key: one cache for the one content."""
+    fields = dataclasses.asdict(spec)
+    if fields["num_episodes"] is not None and fields["num_episodes"] >= total_episodes:
+        fields["num_episodes"] = None
     return {
         "format_version": CACHE_FORMAT_VERSION,
-        **dataclasses.asdict(spec),
+        **fields,
         "tasks": list(tasks),
         "task_vocabulary": list(TASKS),
         "render": render_fingerprint(spec.render_preset),

@@ -28,7 +28,7 @@ from src.diffusion.sampling import (
 )
 from src.diffusion.unet import ConditionalUNet
 from src.utils.frames import frames_to_unit_range, unit_range_to_frames
-from src.utils.io import atomic_paths
+from src.utils.io import atomic_paths, missing_file
 from src.utils.lightning_checkpoint import read_lightning_checkpoint
 from src.utils.precision import bfloat16_is_native
 from src.utils.shipped import shipped_file
@@ -248,7 +248,7 @@ class SubgoalPredictor:
         chooses it wherever it can run."""
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"no subgoal model at {path}")
+            raise FileNotFoundError(missing_file(path, "subgoal model"))
         if path.suffix == ".safetensors":
             meta, state_dict = _read_export(path)
         elif path.suffix == ".zip":  # the other kind of file in checkpoints/

@@ -22,7 +22,7 @@ from torch import nn
 
 from src.encoder.nets import build_encoder_net
 from src.utils.frames import frames_to_unit_range
-from src.utils.io import atomic_paths
+from src.utils.io import atomic_paths, missing_file
 
 ENCODER_FORMAT = "dreamer-frame-encoder/1"
 # The entry of a FrameEncoder training checkpoint that the export reads (with the EMA
@@ -81,7 +81,7 @@ class FrameEncoderModel:
                 "fit is exported first: python -m src.cli export_encoder --checkpoint ...)"
             )
         if not path.is_file():
-            raise FileNotFoundError(f"no frame encoder at {path}")
+            raise FileNotFoundError(missing_file(path, "frame encoder"))
         meta_path = config_path(path)
         if not meta_path.is_file():
             raise FileNotFoundError(f"{path} needs its config {meta_path.name} beside it")

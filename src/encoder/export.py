@@ -30,7 +30,7 @@ from src.encoder.encoder import (
     config_path,
 )
 from src.encoder.nets import build_encoder_net
-from src.utils.io import check_output_file, file_sha256
+from src.utils.io import check_output_file, file_sha256, missing_file
 from src.utils.lightning_checkpoint import read_lightning_checkpoint
 
 EMA_ENCODER_PREFIX = "ema.module.encoder."
@@ -38,7 +38,7 @@ EMA_ENCODER_PREFIX = "ema.module.encoder."
 
 def _read_checkpoint(path: Path) -> Mapping[str, Any]:
     if not path.is_file():
-        raise FileNotFoundError(f"no checkpoint at {path}")
+        raise FileNotFoundError(missing_file(path, "checkpoint"))
     return read_lightning_checkpoint(
         path,
         "frame-encoder",

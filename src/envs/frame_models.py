@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 from src.diffusion.predictor import INFERENCE_DEFAULTS, SHIPPED_CHECKPOINT
+from src.utils.io import missing_file
 from src.utils.shipped import shipped_file
 
 DEFAULT_CHECKPOINT = SHIPPED_CHECKPOINT
@@ -200,7 +201,7 @@ class ImaginationSettings:
                 else "name a .ckpt from `fit` or a .safetensors export (the env's checkpoint=, "
                 "a benchmark's --checkpoint)"
             )
-            raise FileNotFoundError(f"no subgoal model at {path}: {hint}")
+            raise FileNotFoundError(f"{missing_file(path, 'subgoal model')}: {hint}")
         return SubgoalPredictor.from_checkpoint(
             path,
             device=self.device,
@@ -292,7 +293,7 @@ def load_frame_encoder(encoder: str | None = None, device: str = "cpu") -> Frame
             else "name an exported .safetensors (the env's encoder=, a benchmark's option; "
             "python -m src.cli export_encoder makes one)"
         )
-        raise FileNotFoundError(f"no frame encoder at {path}: {hint}")
+        raise FileNotFoundError(f"{missing_file(path, 'frame encoder')}: {hint}")
     return FrameEncoderModel.from_file(path, device=device)
 
 

@@ -32,8 +32,9 @@ class ProjectError(Exception):
     without a library the project needs: src.kitchen.gl's GLUnavailableError)."""
 
 
-# What a user can fix: a bad value, a missing or occupied path, and the project's own.
-USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, ProjectError)
+# What a user can fix: a bad value, a missing, occupied or forbidden path, and the
+# project's own.
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, PermissionError, ProjectError)
 
 
 def debugging() -> bool:

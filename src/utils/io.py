@@ -43,12 +43,27 @@ def check_output_dir(path: str | os.PathLike, option: str | None = None) -> Path
 
 
 def _check_folders(folders: Iterable[Path], what: str) -> None:
-    """``ValueError`` when the first of ``folders`` (innermost first) that exists is a file."""
+    """``ValueError`` when the first of ``folders`` (innermost first) that exists is a
+    file, or a folder this process may not write in (a read-only mount, another user's)."""
     for folder in folders:
         if folder.exists():
             if not folder.is_dir():
                 raise ValueError(f"{what}: {folder} is a file, not a folder; choose another path")
+            if not os.access(folder, os.W_OK | os.X_OK):
+                raise ValueError(
+                    f"{what}: the folder {folder} is not writable; choose another path"
+                )
             return
+
+
+def missing_file(path: str | os.PathLike, what: str) -> str:
+    """The message for ``what`` (a subgoal model, a frame encoder) not found at ``path``;
+    a folder there is named as one, and so is an empty option (the current folder ``.``)."""
+    path = Path(path)
+    if path.is_dir():
+        empty = " (an empty path is the current folder)" if str(path) == "." else ""
+        return f"no {what} at {path}: that is a folder{empty}; name the file itself"
+    return f"no {what} at {path}"
 
 
 @contextlib.contextmanager

@@ -9,13 +9,18 @@ many steps they take and how they step.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
-from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler
-from diffusers.schedulers.scheduling_utils import SchedulerMixin
-from diffusers.utils.torch_utils import randn_tensor
 from torch import nn
+
+# diffusers is imported where a scheduler is made or a sample drawn, not with this
+# module: importing it loads torch._dynamo and scipy.stats, seconds that every process
+# importing the env would pay, those that never dream included (ppo_state's workers,
+# a sweep's trials, the commands that only read results).
+if TYPE_CHECKING:
+    from diffusers import DDPMScheduler
+    from diffusers.schedulers.scheduling_utils import SchedulerMixin
 
 SAMPLERS = ("ddpm", "ddim", "dpmsolver")
 # What the diffusion process generates: the future frame itself (the paper), or the
@@ -58,6 +63,8 @@ def make_training_scheduler(
 
     ``prediction_type`` travels in the scheduler's config, so every sampler built from
     it (:func:`make_scheduler`) reads the network's output the same way."""
+    from diffusers import DDPMScheduler
+
     if prediction_type not in PREDICTION_TYPES:
         raise ValueError(
             f"prediction_type must be one of {PREDICTION_TYPES}, got {prediction_type!r}"
@@ -79,6 +86,8 @@ def make_scheduler(sampler: str, training_config: Mapping[str, Any]) -> Schedule
     Schedulers keep per-run state (timesteps, DPM-Solver's history), so each caller that
     samples gets its own instance.
     """
+    from diffusers import DDIMScheduler, DDPMScheduler, DPMSolverMultistepScheduler
+
     # Naming the source class lets diffusers drop DDPM-only keys (clip_sample, ...)
     # silently instead of warning about them on every call.
     config = {"_class_name": DDPMScheduler.__name__, **training_config}
@@ -130,6 +139,8 @@ def sample_subgoal(
     guided = task is not None and guidance_scale != 1.0
     if guided and null_task is None:
         raise ValueError("classifier-free guidance needs the network's null_task id")
+    from diffusers.utils.torch_utils import randn_tensor
+
     scheduler.set_timesteps(num_inference_steps, device=current.device)
     sample = randn_tensor(
         current.shape, generator=generator, device=current.device, dtype=current.dtype

@@ -17,7 +17,6 @@ from collections.abc import Sequence
 from typing import Any
 
 import torch
-from diffusers import UNet2DModel
 from torch import nn
 
 
@@ -91,6 +90,8 @@ class ConditionalUNet(nn.Module):
             "task_vocabulary": list(task_vocabulary) if task_vocabulary is not None else None,
             "patch_size": patch_size,
         }
+        from diffusers import UNet2DModel  # on first use, as src.diffusion.sampling says why
+
         folded = patch_size * patch_size
         self.unet = UNet2DModel(
             sample_size=sample_size // patch_size,

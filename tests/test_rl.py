@@ -1110,12 +1110,14 @@ def test_bench_train_compares_env_layouts(tiny_models, capsys):
     args = ["--n_steps", "16", "--rollouts", "2", "--max_episode_steps", "8"]
     models = [str(tiny_models[32]), str(tiny_models[64])]
     args += ["--n_envs", "2", "--vec_env", "subproc", "--checkpoint", *models]
-    assert bench_train.main(args) == 0
+    # ppo_state and the two dreamer rows: a ppo_image row would add two more workers'
+    # start-up and nothing that the layouts are compared by.
+    assert bench_train.main([*args, "--variants", "ppo_dreamer"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert report["n_envs"] == [2, 2, 2, 2] and report["vec_env"] == ["subproc"] * 4
+    assert report["n_envs"] == [2, 2, 2] and report["vec_env"] == ["subproc"] * 3
     assert all(row["env_steps"] == 64 for row in report["rows"])  # 2 rollouts × 16 × 2 envs
     # One ppo_dreamer row per subgoal model, in the order given; the ratio is the first's.
-    assert [row["checkpoint"] for row in report["rows"]] == ["", "", *models]
+    assert [row["checkpoint"] for row in report["rows"]] == ["", *models]
     # The env's default runtime, resolved: ONNX Runtime for ppo_dreamer's float32 dreams.
-    assert [row["runtime"] for row in report["rows"]] == ["", "", "onnx", "onnx"]
-    assert report["dreamer_ratio"] == report["rows"][2]["ratio_vs_state"]
+    assert [row["runtime"] for row in report["rows"]] == ["", "onnx", "onnx"]
+    assert report["dreamer_ratio"] == report["rows"][1]["ratio_vs_state"]

@@ -827,3 +827,20 @@ def test_evaluate_and_export_policy_point_a_checkpoints_folder_to_its_run(tmp_pa
     (checkpoints.parent / "config.yaml").write_text("variant: x\n")
     assert _exit_code(argv) == 2
     assert f"--config {missing}: no such file" in capsys.readouterr().err
+
+
+def test_a_forbidden_path_is_a_user_error_where_the_project_meets_it(capsys):
+    """A PermissionError from the project's own open() or rename (a read-only folder)
+    is one error line, as a missing file is; from inside a library it keeps its
+    traceback. Root writes through chmod here, so the error is raised from code
+    compiled under a project file name, which is all that exit_status goes by."""
+    from src.utils.errors import PACKAGE_DIR, exit_status
+
+    raising = "raise PermissionError(13, 'Permission denied', 'out/x.zip')"
+    in_project = compile(raising, str(PACKAGE_DIR / "utils" / "io.py"), "exec")
+    assert exit_status(lambda: exec(in_project)) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: [Errno 13] Permission denied: 'out/x.zip'"), err
+    in_library = compile(raising, "/usr/lib/python3/somewhere.py", "exec")
+    with pytest.raises(PermissionError):
+        exit_status(lambda: exec(in_library))

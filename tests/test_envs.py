@@ -459,18 +459,23 @@ def test_make_with_no_kwargs_uses_the_shipped_model():
 
 
 def test_module_syntax_makes_the_env_without_an_import():
+    """And an env that never dreams, in a process with the training entry point loaded,
+    leaves diffusers unimported (seconds of start-up in every such process: a sweep's
+    ppo_state trials, their workers)."""
     import subprocess
     import sys
 
     code = (
-        "import gymnasium as gym; "
+        "import sys, gymnasium as gym, src.rl.train; "
         "env = gym.make('src.envs:DreamerKitchen-v0', goal_source='current', image_size=32); "
-        "print(env.reset(seed=0)[0]['achieved_goal'].shape)"
+        "print(env.reset(seed=0)[0]['achieved_goal'].shape); "
+        "print('diffusers' in sys.modules)"
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
-    assert result.stdout.strip().endswith("(1, 32, 32)")
+    shape, diffusers_loaded = result.stdout.strip().splitlines()[-2:]
+    assert shape.endswith("(1, 32, 32)") and diffusers_loaded == "False"
 
 
 def test_bench_env_runs_in_a_tiny_form(tiny_models, capsys):

@@ -3,6 +3,7 @@ quote, run in small forms."""
 
 from __future__ import annotations
 
+import csv
 import re
 import shutil
 import sys
@@ -112,6 +113,26 @@ def test_ppo_update_stats_summarises_each_runs_training_statistics(tmp_path, cap
     # Rows made from another stretch of the runs do not mix.
     assert module.main([str(root), "--since", "0.5", "--keep_from", str(out)]) == 2
     assert "was made with --since 0.0" in capsys.readouterr().err
+    # A --keep_from that is not there would drop every kept row: refused, unless it is
+    # --out itself (the first pass of a file each pass adds to).
+    typo = tmp_path / "ppo_updatse.json"
+    assert module.main([str(root), "--keep_from", str(typo), "--out", str(out)]) == 2
+    assert "ppo_updatse.json: no such file" in capsys.readouterr().err
+    assert json.loads(out.read_text()) == again
+    first = tmp_path / "first.json"
+    assert module.main([str(root), "--keep_from", str(first), "--out", str(first)]) == 0
+    capsys.readouterr()
+    # One of an older format (no per-run rows) or another shape is named as such.
+    older = tmp_path / "older.json"
+    older.write_text(json.dumps({"since": 0.0, "variants": {}}))
+    assert module.main([str(root), "--keep_from", str(older)]) == 2
+    assert "holds no per-run rows" in capsys.readouterr().err
+    older.write_text(json.dumps({"since": 0.0, "runs": [{"variant": "small"}]}))
+    assert module.main([str(root), "--keep_from", str(older)]) == 2
+    assert "its runs are not rows of" in capsys.readouterr().err
+    # A bad --out is named before any event file is read.
+    assert module.main([str(root), "--out", str(tmp_path)]) == 2
+    assert "that is a directory" in capsys.readouterr().err
 
 
 def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(tmp_path, capsys):
@@ -174,6 +195,21 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
     assert report([str(study), "dream"])[0]["run"] == "seed0"
     assert module.main([str(study), "nothing"]) == 2
     assert "has no row of nothing" in capsys.readouterr().err
+    # A table whose cells are not numbers, a metric compare does not know: named.
+    summary = study / "summary.csv"
+    with summary.open() as handle:
+        rows = list(csv.DictReader(handle))
+    for row in rows:
+        row["seeds"] = "five" if row["variant"] == "dream" else row["seeds"]
+    with summary.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    assert module.main([str(study), "dream"]) == 2
+    assert "dream's seeds is missing or not a int" in capsys.readouterr().err
+    (study / "sweep.yaml").write_text("metric: nosuch_metric\nbaseline: base\n")
+    assert module.main([str(study), "dream"]) == 2
+    assert "metric 'nosuch_metric' is none of" in capsys.readouterr().err
 
 
 def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, capsys):
@@ -216,3 +252,14 @@ def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, 
     (tmp_path / "sweep.yaml").write_text("- not a sweep config\n")
     assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
     assert "sweep.yaml is not a sweep's config" in capsys.readouterr().err
+    # A variant against itself, a verdict that is no rule, a table of another kind.
+    argv = [str(results / "shaping"), "--hypothesis", "H1", "ppo_state", "ppo_state"]
+    assert module.main(argv) == 2
+    assert "ppo_state against itself" in capsys.readouterr().err
+    (tmp_path / "sweep.yaml").write_text("baseline: b\nverdict: yes\n")
+    assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
+    assert "its verdict is not a rule" in capsys.readouterr().err
+    (tmp_path / "sweep.yaml").write_text("baseline: b\n")
+    (tmp_path / "summary.csv").write_text("name,seeds\na,5\n")
+    assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
+    assert "summary.csv has no variant column" in capsys.readouterr().err

@@ -223,6 +223,12 @@ def test_code_versions_of_a_study_from_git(tmp_path):
     assert "seed0, seed1 and seed2 share V1" in text
     assert "src/utils/helper.py: f" in text  # what changed between S1 and S2
     assert "`ppo.gamma` 0.99 → 0.98" in text
+    # Not a study's folder, or a bad --out: named before git is read (an error line
+    # where the script runs as one, through src.utils.errors.exit_status).
+    with pytest.raises(ValueError, match="commit.txt does not exist"):
+        script.analyse(tmp_path / "nothing", repo)
+    with pytest.raises(ValueError, match="that is a directory"):
+        script.main(["--results", str(results), "--repo", str(repo), "--out", str(tmp_path)])
 
 
 def _committed_run(results: Path, variant: str, seed: int, parts: dict | None, dirty=False):

@@ -264,6 +264,11 @@ def test_a_run_committed_as_csv_counts_as_finished_on_a_machine_without_it(
     # A committed run that stopped short is trained again from the start.
     short = _config(tmp_path, "--total_timesteps", "48")
     assert [t.status for t in sweep.plan(short)] == ["new", "new"]
+    # One whose CSV lost its rows is damaged: refused, not held back and trained over.
+    damaged = results / "runs" / "ppo_state" / "seed0.csv"
+    damaged.write_text(damaged.read_text().splitlines()[0] + "\n")
+    with pytest.raises(ValueError, match="seed0.csv is a per-run CSV with no evaluation rows"):
+        sweep.plan(_config(tmp_path))
 
 
 def test_a_sparse_return_headline_compares_the_success_rates_beside_it(
@@ -818,6 +823,11 @@ def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
     bad = ["--variants", json.dumps(variants), "--comparisons", wrong, "--status"]
     assert sweep.main(_sweep_args(tmp_path, *bad)) == 2
     assert "ppo_dreamer_latent is not a variant of the study" in capsys.readouterr().err
+    # So is a headline baseline the study does not run (a misspelt name): its table
+    # would have no P and no verdict.
+    bad = ["--variants", json.dumps(variants), "--baseline", "ppo_stat", "--status"]
+    assert sweep.main(_sweep_args(tmp_path, *bad)) == 2
+    assert "baseline: ppo_stat is not a variant of the study" in capsys.readouterr().err
 
 
 def _csv_rows(folder: Path) -> list[dict[str, str]]:

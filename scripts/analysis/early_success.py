@@ -20,6 +20,7 @@ from pathlib import Path
 
 from src.rl.evaluations import read_evaluations
 from src.study.compare import ROLLOUT_SUCCESS
+from src.utils.errors import exit_status
 from src.utils.report import emit_report, format_table
 
 
@@ -79,4 +80,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -17,6 +17,7 @@ import numpy as np
 
 from src.rl.config import parse_config
 from src.rl.factories import make_env
+from src.utils.errors import exit_status
 
 
 def main() -> None:
@@ -50,4 +51,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

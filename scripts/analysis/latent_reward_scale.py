@@ -25,6 +25,7 @@ import numpy as np
 from src.data.frame_pairs import FramePairSpec, load_or_build_frame_pairs
 from src.envs.frame_models import encoder_path, load_frame_encoder
 from src.envs.rewards import latent_distance, pixel_distance
+from src.utils.errors import exit_status
 
 
 def main() -> None:
@@ -73,4 +74,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

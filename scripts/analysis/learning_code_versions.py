@@ -33,7 +33,8 @@ from src.study.code_versions import (
     parse_commits,
     variant_config,
 )
-from src.utils.io import atomic_path
+from src.utils.errors import exit_status
+from src.utils.io import atomic_path, check_output_file
 from src.utils.report import format_table
 
 
@@ -47,7 +48,15 @@ def _label(prefix: str, keys: dict[str, str], key: str) -> str:
 def analyse(results: Path, repo: Path) -> dict[str, Any]:
     """The study's runs by code version, and what each label stands for."""
     git = Git(repo)
+    for name in ("commit.txt", "sweep.yaml"):
+        if not (results / name).is_file():
+            raise ValueError(
+                f"{results / name} does not exist: give --results of a study that `sweep` "
+                "wrote (it holds commit.txt and sweep.yaml)"
+            )
     runs = parse_commits((results / "commit.txt").read_text())
+    if not runs:
+        raise ValueError(f"{results / 'commit.txt'} names no run: the study has none finished")
     sweep = yaml.safe_load((results / "sweep.yaml").read_text())
     configs, overrides = {}, {}
     for spec in sweep["variants"]:
@@ -252,8 +261,8 @@ def main(argv: list[str] | None = None) -> int:
         "--out", type=Path, default=None, help="default: <results>/code_versions.md"
     )
     args = parser.parse_args(argv)
+    out = check_output_file(args.out or args.results / "code_versions.md", "--out")
     analysis = analyse(args.results, args.repo)
-    out = args.out or args.results / "code_versions.md"
     with atomic_path(out) as tmp:
         tmp.write_text(report(analysis, args.results))
     summary = {row["run"]: row["code"] for row in analysis["runs"]}
@@ -262,4 +271,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -20,11 +20,13 @@ import argparse
 import csv
 import sys
 from pathlib import Path
+from typing import Any
 
 import yaml
 
 from src.study.compare import load_runs
-from src.study.curves import common_budget, run_scores
+from src.study.curves import SUCCESS_METRICS, common_budget, run_scores
+from src.utils.errors import exit_status
 from src.utils.report import emit_report
 
 # compare's default threshold for a success rate; steps to it are not used here, but
@@ -34,6 +36,17 @@ THRESHOLD = 0.9
 
 def _seed(name: str) -> int:
     return int(name.removeprefix("seed")) if name.removeprefix("seed").isdigit() else 1 << 30
+
+
+def _cell(row: dict[str, str], key: str, table: Path, kind: type) -> Any:
+    """``row[key]`` as ``kind``; ``ValueError`` naming the table and column otherwise."""
+    try:
+        return kind(row[key])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(
+            f"{table}: {row.get('variant')}'s {key} is missing or not a {kind.__name__}: "
+            "write the tables again (`sweep --results_only`)"
+        ) from None
 
 
 def _headline(results: Path, variant: str) -> tuple[dict, dict[str, str]]:
@@ -60,16 +73,27 @@ def median_run(results: Path, variant: str) -> tuple[list[dict], dict]:
     naming the problem when the study holds no such variant, or its tables do not hold
     every committed run yet."""
     config, row = _headline(results, variant)
-    _, variants = load_runs([results / "runs"], config.get("metric", "success_rate"), ())
+    table_path = results / "summary.csv"
+    metric = config.get("metric", "success_rate")
+    if metric not in SUCCESS_METRICS:
+        raise ValueError(
+            f"{results / 'sweep.yaml'}: metric {metric!r} is none of {', '.join(SUCCESS_METRICS)}"
+        )
+    seeds = _cell(row, "seeds", table_path, int)
+    _, variants = load_runs([results / "runs"], metric, ())
     mine = variants.get(variant, [])
-    if len(mine) != int(row["seeds"]):
+    if not mine:
+        raise ValueError(f"{results / 'runs'} holds no committed run of {variant}")
+    if len(mine) != seeds:
         raise ValueError(
             f"{results / 'summary.csv'} counts {row['seeds']} seeds of {variant} and "
             f"{results / 'runs'} holds {len(mine)}: a seed is held back while the study "
             "runs; choose once every seed is in the tables"
         )
     budget = common_budget([run for runs in variants.values() for run in runs])
-    table = (float(row["budget_start_steps"]), float(row["budget_steps"]))
+    table = tuple(
+        _cell(row, key, table_path, float) for key in ("budget_start_steps", "budget_steps")
+    )
     if any(abs(a - b) > 1e-6 * max(1.0, abs(b)) for a, b in zip(budget, table, strict=True)):
         raise ValueError(
             f"the committed runs' common budget {budget[0]:.0f}–{budget[1]:.0f} is not the "
@@ -117,4 +141,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -19,6 +19,7 @@ import torch
 
 from src.diffusion.onnx_runtime import OnnxNet
 from src.diffusion.predictor import SubgoalPredictor
+from src.utils.errors import exit_status
 
 DEFAULT_MODELS = [
     "checkpoints/subgoal_cpu.safetensors",
@@ -62,4 +63,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -17,6 +17,7 @@ import argparse
 import numpy as np
 
 from src.rl.evaluate import SHIPPED_POLICY, load_policy
+from src.utils.errors import exit_status
 
 
 def main() -> None:
@@ -45,4 +46,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -32,6 +32,8 @@ import numpy as np
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from src.study.compare import find_runs, run_directory, scalars_by_step
+from src.utils.errors import exit_status
+from src.utils.io import check_output_file
 from src.utils.report import emit_report
 
 # SB3 PPO's logged update statistics: the KL between the policy before and after an
@@ -74,6 +76,44 @@ def summarise(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
     return summary
 
 
+def _kept_rows(keep_from: Path | None, out: Path | None, since: float) -> list[dict]:
+    """The rows of ``keep_from`` (an earlier JSON of this script), checked; ``ValueError``
+    naming what is wrong. A ``keep_from`` that is not there is refused (a mistyped path
+    would drop every kept row from ``--out``) unless it is ``--out`` itself: the first
+    pass of a file that each pass keeps adding to, as the study's watcher runs it."""
+    if keep_from is None or (not keep_from.exists() and out is not None and keep_from == out):
+        return []
+    if not keep_from.is_file():
+        raise ValueError(
+            f"--keep_from {keep_from}: no such file; give an earlier JSON of this script"
+        )
+    try:
+        earlier = json.loads(keep_from.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"--keep_from {keep_from}: not JSON ({error})") from None
+    if not isinstance(earlier, dict) or "since" not in earlier:
+        raise ValueError(f"--keep_from {keep_from} is not a JSON of this script")
+    if earlier["since"] != since:
+        raise ValueError(
+            f"--keep_from {keep_from} was made with --since {earlier['since']}: its rows "
+            f"would not compare with --since {since}'s"
+        )
+    runs = earlier.get("runs")
+    if runs is None:
+        raise ValueError(
+            f"--keep_from {keep_from} holds no per-run rows (written before this script "
+            "kept them): run without --keep_from, with every run directory at hand"
+        )
+    needed = {"variant", "run", *(tag.removeprefix("train/") for tag in STATISTICS)}
+    if not isinstance(runs, list) or not all(
+        isinstance(row, dict) and needed <= row.keys() for row in runs
+    ):
+        raise ValueError(
+            f"--keep_from {keep_from}: its runs are not rows of {', '.join(sorted(needed))}"
+        )
+    return runs
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+", type=Path, help="run directories or their roots")
@@ -91,23 +131,10 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.since < 1.0:
         print(f"error: --since must be in [0, 1), got {args.since}", file=sys.stderr)
         return 2
-    kept: list[dict] = []
-    if args.keep_from is not None and args.keep_from.is_file():
-        try:
-            earlier = json.loads(args.keep_from.read_text())
-        except json.JSONDecodeError as error:
-            print(f"error: --keep_from {args.keep_from}: not JSON ({error})", file=sys.stderr)
-            return 2
-        if earlier.get("since") != args.since or "runs" not in earlier:
-            print(
-                f"error: --keep_from {args.keep_from} was made with --since "
-                f"{earlier.get('since')} (or holds no runs): its rows would not compare "
-                f"with --since {args.since}'s",
-                file=sys.stderr,
-            )
-            return 2
-        kept = earlier["runs"]
     try:
+        if args.out is not None:  # before the event files are read, not after
+            check_output_file(args.out, "--out")
+        kept = _kept_rows(args.keep_from, args.out, args.since)
         found = find_runs(args.paths)
     except (FileNotFoundError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)
@@ -130,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     if not rows:
         print(
             f"error: no run under {', '.join(map(str, args.paths))} logged PPO's training "
-            f"statistics ({', '.join(STATISTICS)}) up to --min_step {args.min_step}; give "
+            f"statistics ({', '.join(STATISTICS)}) to step {args.min_step} or later; give "
             "the training runs' directories "
             "(runs/<study>), not a study's committed CSVs",
             file=sys.stderr,
@@ -143,4 +170,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -49,6 +49,8 @@ from src.rl.config import parse_config
 from src.rl.evaluate import load_policy, policy_files
 from src.rl.factories import make_env, reward_type_of
 from src.rl.playback import Episodes, play_episodes
+from src.utils.errors import exit_status
+from src.utils.io import check_output_file
 from src.utils.report import emit_report
 
 
@@ -180,6 +182,8 @@ def main() -> None:
         parser.error(f"--episodes must be ≥ 1, got {args.episodes}")
     overrides = ["--env.kwargs.reward_type", args.reward_type] if args.reward_type else []
     try:
+        if args.out is not None:  # before minutes of episodes, not after
+            check_output_file(args.out, "--out")
         config, _ = parse_config(["--config", args.config, *overrides])
     except ValueError as error:
         raise SystemExit(f"error: {error}") from None
@@ -255,4 +259,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -40,6 +40,8 @@ from src.envs.wrappers import make_dreamer_vec_env
 from src.kitchen.expert import KitchenExpert
 from src.rl.config import parse_config
 from src.rl.factories import reward_type_of
+from src.utils.errors import exit_status
+from src.utils.io import check_output_file
 from src.utils.report import emit_report
 
 KINDS = ("within an interval", "refresh")
@@ -159,6 +161,8 @@ def main() -> None:
     if args.episodes < 1 or args.random < 1:
         parser.error(f"--episodes and --random must be ≥ 1, got {args.episodes}, {args.random}")
     try:
+        if args.out is not None:  # before minutes of episodes, not after
+            check_output_file(args.out, "--out")
         config, _ = parse_config(["--config", args.config])
     except ValueError as error:
         raise SystemExit(f"error: {error}") from None
@@ -190,4 +194,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -35,6 +35,8 @@ from src.rl.evaluations import EVALUATIONS_CSV, read_evaluations
 from src.rl.factories import EVAL_SEED_OFFSET
 from src.rl.runs.checkpoints import load_latest_checkpoint
 from src.study.compare import find_runs, run_directory
+from src.utils.errors import exit_status
+from src.utils.io import check_output_file
 from src.utils.report import emit_report
 
 
@@ -66,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
     try:
+        if args.out is not None:  # before minutes of replays, not after
+            check_output_file(args.out, "--out")
         found = find_runs(args.paths)
         rows = []
         for variant, name, source in found:
@@ -120,4 +124,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import yaml
 
+from src.utils.errors import exit_status
 from src.utils.report import emit_report
 
 SAMPLED = "sampled_success_rate"
@@ -32,7 +33,13 @@ SAMPLED = "sampled_success_rate"
 
 def _summary_rows(path: Path) -> dict[str, dict[str, str]]:
     with path.open(newline="", encoding="utf-8") as handle:
-        return {row["variant"]: row for row in csv.DictReader(handle)}
+        reader = csv.DictReader(handle)
+        if "variant" not in (reader.fieldnames or []):
+            raise ValueError(
+                f"{path} has no variant column: not a table of compare's; write it again "
+                "with `sweep --results_only`"
+            )
+        return {row["variant"]: row for row in reader}
 
 
 def _number(row: dict[str, str], key: str, table: Path) -> float:
@@ -53,13 +60,18 @@ def _probability(row: dict[str, str], baseline: str, table: Path) -> str:
 
 def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dict[str, str]:
     """One hypothesis's row; ``ValueError`` naming the missing table or row and the fix."""
+    if variant == baseline:
+        raise ValueError(f"{name}: {variant} against itself; name another baseline")
     try:
         config = yaml.safe_load((results / "sweep.yaml").read_text())
         study_baseline = config["baseline"]
     except (OSError, yaml.YAMLError, KeyError, TypeError) as error:
         raise ValueError(f"{results / 'sweep.yaml'} is not a sweep's config ({error!r})") from None
     metric = config.get("metric", "success_rate")
-    confirm = (config.get("verdict") or {}).get("confirm_metric")
+    rule = config.get("verdict") or {}
+    if not isinstance(rule, dict):
+        raise ValueError(f"{results / 'sweep.yaml'}: its verdict is not a rule ({rule!r})")
+    confirm = rule.get("confirm_metric")
     if baseline == study_baseline:
         folder, tables = results, [results / "summary.csv"]
     else:  # the sweep's layout, or one comparison written by `compare` alone
@@ -79,6 +91,8 @@ def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dic
         what = "no row of" if variant not in rows else "no verdict (no rule) for"
         raise ValueError(f"{name}: {table} has {what} {variant} against {baseline}")
     row = rows[variant]
+    if "seeds" not in row or (baseline in rows and "seeds" not in rows[baseline]):
+        raise ValueError(f"{table} has no seeds column: write it again with `sweep --results_only`")
     borderline = row.get(f"{verdict_key}_borderline", "")
     out = {
         "hypothesis": name,
@@ -129,4 +143,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    # A ValueError raised on purpose is one `error:` line (status 2), as in `src.cli`.
+    raise SystemExit(exit_status(main))

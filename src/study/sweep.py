@@ -249,7 +249,17 @@ def plan(config: SweepConfig) -> list[Trial]:
                 # here whether its run directory is (a shared or local output_root) or
                 # not (another host's disk, a fresh clone).
                 rows = read_evaluations(committed)
-                committed_step = max((row["step"] for row in rows), default=0)
+                if not rows:
+                    # Only a finished run's CSV is ever written there: one without rows
+                    # is damaged, and taken as "not trained yet" it would be held back
+                    # from every table (and trained over) without a word, as compare
+                    # refuses it too.
+                    raise ValueError(
+                        f"{committed} is a per-run CSV with no evaluation rows: a damaged "
+                        f"file; restore it (git checkout -- {committed}), or remove it and "
+                        "its fingerprint to train the seed again"
+                    )
+                committed_step = max(row["step"] for row in rows)
                 if committed_step >= config.total_timesteps:
                     source, step = committed, committed_step
             if source == committed:
@@ -300,9 +310,15 @@ def _first_layer_dtype(config) -> str:
 
 
 def check_comparisons(config: SweepConfig, trials: list[Trial]) -> None:
-    """``ValueError`` for a comparison that names a variant the study does not run, or
-    compares a variant with itself: before any trial starts, not after the last."""
+    """``ValueError`` for a headline ``baseline`` or a comparison that names a variant
+    the study does not run, or compares a variant with itself: before any trial starts,
+    not after the last (a headline without its baseline has no P and no verdict)."""
     planned = dict.fromkeys(trial.variant for trial in trials)
+    if config.baseline not in planned:
+        raise ValueError(
+            f"baseline: {config.baseline} is not a variant of the study "
+            f"(its variants: {', '.join(planned)})"
+        )
     for comparison in config.comparisons:
         named = [comparison.baseline, *comparison.variants]
         unknown = [name for name in named if name not in planned]

@@ -25,6 +25,8 @@ from pathlib import Path
 DEBUG_ENV = "DREAMER_DEBUG"
 USER_ERROR_STATUS = 2
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
+# The repository's own scripts (scripts/analysis/...), whose errors are the project's too.
+SCRIPTS_DIR = PACKAGE_DIR.parent / "scripts"
 
 
 class ProjectError(Exception):
@@ -59,9 +61,13 @@ def debug_mode() -> Iterator[None]:
 
 
 def raised_by_project(error: BaseException) -> bool:
-    """Whether ``error`` was raised by a module of this package (the innermost frame)."""
+    """Whether ``error`` was raised by a module of this package or one of the
+    repository's scripts (the innermost frame)."""
     frames = traceback.extract_tb(error.__traceback__)
-    return bool(frames) and Path(frames[-1].filename).resolve().is_relative_to(PACKAGE_DIR)
+    if not frames:
+        return False
+    where = Path(frames[-1].filename).resolve()
+    return where.is_relative_to(PACKAGE_DIR) or where.is_relative_to(SCRIPTS_DIR)
 
 
 def exit_status(command: Callable[[], int | None]) -> int:

@@ -236,6 +236,17 @@ USER_ERRORS = {
         f"{HEADER}\n",
         [],
     ),
+    # Rows no run writes: two runs' rows in one file, a success rate of 7.
+    "v/seed0.csv holds step 1000 twice": (
+        "v/seed0.csv",
+        f"{HEADER}\n1000,0.5,0,280,10\n1000,0.5,0,280,10\n",
+        [],
+    ),
+    "v/seed0.csv: success_rate 7.0 at step 1000 is no success rate": (
+        "v/seed0.csv",
+        f"{HEADER}\n1000,7.0,0,280,10\n",
+        [],
+    ),
     "is a file, not a directory": ("v/seed0.csv", f"{HEADER}\n1000,0.5,0,280,10\n", ["--out"]),
     "--threshold 1.5: a success rate": ("empty", A_DIRECTORY, ["--threshold", "1.5"]),
     # A number of tasks is a threshold for the sparse return only, which it names.

@@ -259,6 +259,8 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
     if not rows:
         return None
     rows.sort(key=lambda row: row["step"])
+    if source.is_file():
+        _check_rows(rows, source)
     if ROLLOUT_SUCCESS_TAG in present:
         steps = [row["step"] for row in rows]
         rollout = _latest_at(scalars_by_step(accumulator, ROLLOUT_SUCCESS_TAG), steps)
@@ -272,6 +274,27 @@ def load_run(variant: str, name: str, source: Path) -> Run | None:
         for column in RUN_COLUMNS
     }
     return Run(variant, name, evaluations)
+
+
+def _check_rows(rows: list[dict[str, Any]], source: Path) -> None:
+    """``ValueError`` for a CSV no run writes: a step twice (two runs' rows in one file)
+    or a success rate outside [0, 1]; either would be compared as if it were a run."""
+    steps = [row["step"] for row in rows]
+    twice = sorted({step for step in steps if steps.count(step) > 1})
+    if twice:
+        raise ValueError(
+            f"{source} holds step {int(twice[0])} twice: one run evaluates each step once, so "
+            "it is not one run's rows; restore it (git checkout, or compare its run "
+            "directory again)"
+        )
+    for row in rows:
+        for column in RATE_METRICS:
+            value = row.get(column, math.nan)
+            if not (math.isnan(value) or 0.0 <= value <= 1.0):
+                raise ValueError(
+                    f"{source}: {column} {value} at step {int(row['step'])} is no success rate "
+                    "(in [0, 1]); restore the file"
+                )
 
 
 def run_columns(tables: list[dict[str, Any]]) -> list[str]:

@@ -44,7 +44,7 @@ def test_the_table_sorts_runs_by_early_success_and_counts_who_learned(
 
 def test_a_folder_without_runs_is_a_one_line_error(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
-    with pytest.raises(SystemExit, match="does not exist; pass --results"):
+    with pytest.raises(ValueError, match="does not exist; pass --results"):
         _script().main()
 
 
@@ -53,5 +53,5 @@ def test_a_damaged_csv_is_a_one_line_error_naming_it(tmp_path, monkeypatch):
     path = tmp_path / "runs" / "a" / "seed0.csv"
     path.write_text(path.read_text().replace("0.3", "n/a"))
     monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
-    with pytest.raises(SystemExit, match="seed0.csv is not a per-run CSV"):
+    with pytest.raises(ValueError, match="seed0.csv is not a per-run CSV"):
         _script().main()

@@ -1014,7 +1014,7 @@ def test_reward_alignment_pays_every_policy_the_configs_reward(
     # frames, so the script refuses in one line.
     other = config_with(reward_type="pixel", goal_interval=3)
     monkeypatch.setattr(sys, "argv", ["reward_alignment.py", "--config", other, *args])
-    with pytest.raises(SystemExit, match="trained in another env") as refused:
+    with pytest.raises(ValueError, match="trained in another env") as refused:
         module.main()
     assert "env.kwargs.goal_interval: 5 for the policy, 3 in the config" in str(refused.value)
 

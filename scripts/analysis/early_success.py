@@ -16,10 +16,12 @@ then one JSON line.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from src.rl.evaluations import read_evaluations
 from src.study.compare import ROLLOUT_SUCCESS
+from src.study.curves import RUN_CSV
 from src.utils.errors import exit_status
 from src.utils.report import emit_report, format_table
 
@@ -27,14 +29,25 @@ from src.utils.report import emit_report, format_table
 def run_rows(results: Path, learned: float) -> list[dict]:
     """One row per ``runs/<variant>/seed<k>.csv`` under ``results``."""
     rows = []
-    for path in sorted((results / "runs").glob("*/seed*.csv")):
+    # The per-run CSVs compare reads (seed<k>.csv), no other file beside them.
+    paths = [
+        path for path in (results / "runs").glob("*/seed*.csv") if RUN_CSV.fullmatch(path.name)
+    ]
+    for path in sorted(paths):
         try:
             evaluations = read_evaluations(path)
         except (KeyError, ValueError) as error:  # a cell that is not a number, a bad header
-            raise SystemExit(f"error: {path} is not a per-run CSV of `sweep` ({error})") from None
-        if not evaluations or ROLLOUT_SUCCESS not in evaluations[0]:
-            raise SystemExit(f"error: {path} has no {ROLLOUT_SUCCESS} column")
+            raise ValueError(f"{path} is not a per-run CSV of `sweep` ({error})") from None
+        if not evaluations:
+            raise ValueError(f"{path} holds no evaluation rows, only its header: restore it")
+        if ROLLOUT_SUCCESS not in evaluations[0]:
+            raise ValueError(f"{path} has no {ROLLOUT_SUCCESS} column")
         rollout = [row[ROLLOUT_SUCCESS] for row in evaluations]
+        if any(math.isnan(value) for value in rollout):
+            raise ValueError(
+                f"{path}: its {ROLLOUT_SUCCESS} is missing at some evaluations (a CSV from "
+                "before the column); this check needs it at every one"
+            )
         rows.append(
             {
                 "variant": path.parent.name,
@@ -65,14 +78,16 @@ def main() -> None:
     parser.add_argument("--results", type=Path, default=Path("results/figure4"))
     parser.add_argument("--learned", type=float, default=0.1)
     args = parser.parse_args()
+    if not 0.0 < args.learned <= 1.0:  # NaN too
+        raise ValueError(f"--learned {args.learned}: a success rate, in (0, 1]")
     if not (args.results / "runs").is_dir():
-        raise SystemExit(
-            f"error: {args.results / 'runs'} does not exist; pass --results of a study "
+        raise ValueError(
+            f"{args.results / 'runs'} does not exist; pass --results of a study "
             "that `sweep` wrote (it holds runs/<variant>/seed<k>.csv)"
         )
     runs = run_rows(args.results, args.learned)
     if not runs:
-        raise SystemExit(f"error: no per-run CSVs in {args.results / 'runs'}")
+        raise ValueError(f"no per-run CSVs in {args.results / 'runs'}")
     variants = variant_rows(runs)
     print(format_table(variants, ["variant", "learned", "runs"]), end="\n\n", flush=True)
     summary = {"results": str(args.results), "learned_at": args.learned, "variants": variants}

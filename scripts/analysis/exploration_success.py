@@ -15,6 +15,7 @@ import argparse
 
 import numpy as np
 
+from src.bench.options import positive_int
 from src.rl.config import parse_config
 from src.rl.factories import make_env
 from src.utils.errors import exit_status
@@ -22,7 +23,7 @@ from src.utils.errors import exit_status
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--episodes", type=positive_int, default=20)
     parser.add_argument("--variants", nargs="+", default=["ppo_state", "ppo_image"])
     parser.add_argument("--seed", type=int, default=123)
     args = parser.parse_args()

@@ -22,6 +22,7 @@ import json
 
 import numpy as np
 
+from src.bench.options import positive_int
 from src.data.frame_pairs import FramePairSpec, load_or_build_frame_pairs
 from src.envs.frame_models import encoder_path, load_frame_encoder
 from src.envs.rewards import latent_distance, pixel_distance
@@ -33,7 +34,7 @@ def main() -> None:
     parser.add_argument("--encoder", default=None, help="default: the env's default encoder")
     parser.add_argument("--dataset_id", default="dreamer/kitchen-expert-v1")
     parser.add_argument("--episodes", type=int, default=8)
-    parser.add_argument("--k", type=int, default=5)
+    parser.add_argument("--k", type=positive_int, default=5)
     parser.add_argument("--cache_dir", default="runs/cache")
     parser.add_argument("--seed", type=int, default=0, help="draws the random pairs")
     args = parser.parse_args()

@@ -17,6 +17,7 @@ import argparse
 import numpy as np
 import torch
 
+from src.bench.options import positive_int
 from src.diffusion.onnx_runtime import OnnxNet
 from src.diffusion.predictor import SubgoalPredictor
 from src.utils.errors import exit_status
@@ -30,7 +31,7 @@ DEFAULT_MODELS = [
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", nargs="+", default=DEFAULT_MODELS)
-    parser.add_argument("--frames", type=int, default=4)
+    parser.add_argument("--frames", type=positive_int, default=4)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -16,6 +16,7 @@ import argparse
 
 import numpy as np
 
+from src.bench.options import positive_int
 from src.rl.evaluate import SHIPPED_POLICY, load_policy
 from src.utils.errors import exit_status
 
@@ -24,7 +25,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default=str(SHIPPED_POLICY))
     parser.add_argument("--seed", type=int, default=20000)
-    parser.add_argument("--steps", type=int, default=60)
+    parser.add_argument("--steps", type=positive_int, default=60)
     args = parser.parse_args()
     model, env, _, _ = load_policy(args.policy, seed=args.seed)
     env.seed(args.seed)

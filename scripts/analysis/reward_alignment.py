@@ -181,26 +181,20 @@ def main() -> None:
     if args.episodes < 1:
         parser.error(f"--episodes must be ≥ 1, got {args.episodes}")
     overrides = ["--env.kwargs.reward_type", args.reward_type] if args.reward_type else []
-    try:
-        if args.out is not None:  # before minutes of episodes, not after
-            check_output_file(args.out, "--out")
-        config, _ = parse_config(["--config", args.config, *overrides])
-    except ValueError as error:
-        raise SystemExit(f"error: {error}") from None
+    if args.out is not None:  # before minutes of episodes, not after
+        check_output_file(args.out, "--out")
+    config, _ = parse_config(["--config", args.config, *overrides])
     reward_type = config.env.kwargs.get("reward_type")
     for policy in args.policies:  # before minutes of baselines, not after
-        try:
-            _, policy_config, _ = policy_files(Path(policy))
-            trained, _ = parse_config(["--config", str(policy_config)])
-        except ValueError as error:
-            raise SystemExit(f"error: {error}") from None
+        _, policy_config, _ = policy_files(Path(policy))
+        trained, _ = parse_config(["--config", str(policy_config)])
         # Scored by the config's reward (load_policy's reward_type), so that is no difference.
         if reward_type is not None:
             trained.env.kwargs = {**trained.env.kwargs, "reward_type": reward_type}
         differences = _env_differences(trained.env, config.env)
         if differences:
-            raise SystemExit(
-                f"error: {policy} was trained in another env than {args.config} "
+            raise ValueError(
+                f"{policy} was trained in another env than {args.config} "
                 f"({'; '.join(differences)}), so the baselines would play other dreams "
                 "or rewards than it; pass the config it was trained with as --config: "
                 "its variant's, its run's config.yaml, or an exported policy's own .yaml "
@@ -213,12 +207,8 @@ def main() -> None:
         played[kind], sparse[kind] = _play(actor, env, args.episodes, args.seed)
         print(f"{kind}: done", flush=True)
     for policy in args.policies:
-        try:
-            # Scored by the config's reward, whatever reward the policy trained on.
-            loaded = load_policy(Path(policy), args.seed, reward_type=reward_type)
-            model, env, _, _ = loaded
-        except ValueError as error:  # a missing file, a config that does not fit
-            raise SystemExit(f"error: {error}") from None
+        # Scored by the config's reward, whatever reward the policy trained on.
+        model, env, _, _ = load_policy(Path(policy), args.seed, reward_type=reward_type)
         deterministic = args.deterministic == "true"
         played[policy], sparse[policy] = _play(model, env, args.episodes, args.seed, deterministic)
         print(f"{policy}: done", flush=True)

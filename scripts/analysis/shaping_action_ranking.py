@@ -160,15 +160,12 @@ def main() -> None:
     args = parser.parse_args()
     if args.episodes < 1 or args.random < 1:
         parser.error(f"--episodes and --random must be ≥ 1, got {args.episodes}, {args.random}")
-    try:
-        if args.out is not None:  # before minutes of episodes, not after
-            check_output_file(args.out, "--out")
-        config, _ = parse_config(["--config", args.config])
-    except ValueError as error:
-        raise SystemExit(f"error: {error}") from None
+    if args.out is not None:  # before minutes of episodes, not after
+        check_output_file(args.out, "--out")
+    config, _ = parse_config(["--config", args.config])
     if config.env.id != "DreamerKitchen-v0" or reward_type_of(config) != "shaped":
-        raise SystemExit(
-            f"error: {args.config} is not a DreamerKitchen-v0 config with reward_type "
+        raise ValueError(
+            f"{args.config} is not a DreamerKitchen-v0 config with reward_type "
             "shaped; pass one, e.g. configs/rl/ppo_dreamer_shaped.yaml"
         )
     venv, env = _make_env(config)

@@ -111,6 +111,7 @@ from src.study.results import committed_run_csv, held_back, store_run_results, w
 from src.study.sweep_config import COMMITS, SweepConfig, Trial, VariantSpec  # noqa: F401
 from src.study.trials import TRIAL_LOG, run_on_ray, run_serially  # noqa: F401
 from src.utils.errors import exit_status
+from src.utils.io import check_output_dir
 from src.utils.report import format_table
 
 # rl options that the sweep sets for each trial.
@@ -491,6 +492,10 @@ def _sweep(argv: list[str] | None) -> int:
                 f"resources_per_trial: {key}: {amount:g}: custom resources only (CPUs "
                 "are cpus_per_trial), each a positive amount"
             )
+    # Where the runs and the study's tables go: a file in the way is named now, not
+    # taken for "no runs yet" (output_root) or found after the last trial (results_dir).
+    check_output_dir(config.output_root, "output_root")
+    check_output_dir(Path(config.results_dir) / config.study, "results_dir")
     from src.study.compare import SUCCESS_METRICS, check_threshold
 
     if config.metric not in SUCCESS_METRICS:

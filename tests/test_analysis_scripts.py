@@ -206,7 +206,7 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
         writer.writeheader()
         writer.writerows(rows)
     assert module.main([str(study), "dream"]) == 2
-    assert "dream's seeds is missing or not a int" in capsys.readouterr().err
+    assert "dream's seeds is missing or not a whole number" in capsys.readouterr().err
     (study / "sweep.yaml").write_text("metric: nosuch_metric\nbaseline: base\n")
     assert module.main([str(study), "dream"]) == 2
     assert "metric 'nosuch_metric' is none of" in capsys.readouterr().err

@@ -20,12 +20,12 @@ import argparse
 import csv
 import sys
 from pathlib import Path
-from typing import Any
 
 import yaml
 
 from src.study.compare import load_runs
 from src.study.curves import SUCCESS_METRICS, common_budget, run_scores
+from src.study.summary import read_summary, summary_cell
 from src.utils.errors import exit_status
 from src.utils.report import emit_report
 
@@ -38,24 +38,12 @@ def _seed(name: str) -> int:
     return int(name.removeprefix("seed")) if name.removeprefix("seed").isdigit() else 1 << 30
 
 
-def _cell(row: dict[str, str], key: str, table: Path, kind: type) -> Any:
-    """``row[key]`` as ``kind``; ``ValueError`` naming the table and column otherwise."""
-    try:
-        return kind(row[key])
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(
-            f"{table}: {row.get('variant')}'s {key} is missing or not a {kind.__name__}: "
-            "write the tables again (`sweep --results_only`)"
-        ) from None
-
-
 def _headline(results: Path, variant: str) -> tuple[dict, dict[str, str]]:
     """(the study's sweep config, the variant's row of its headline table)."""
     try:
         config = yaml.safe_load((results / "sweep.yaml").read_text())
-        with (results / "summary.csv").open(newline="", encoding="utf-8") as handle:
-            rows = {row["variant"]: row for row in csv.DictReader(handle)}
-    except (OSError, yaml.YAMLError, KeyError, csv.Error) as error:
+        rows = read_summary(results / "summary.csv")
+    except (OSError, yaml.YAMLError, csv.Error) as error:
         raise ValueError(
             f"{results} holds no readable sweep.yaml and summary.csv ({error}): give a "
             "study's results folder, as `sweep` writes it"
@@ -79,7 +67,7 @@ def median_run(results: Path, variant: str) -> tuple[list[dict], dict]:
         raise ValueError(
             f"{results / 'sweep.yaml'}: metric {metric!r} is none of {', '.join(SUCCESS_METRICS)}"
         )
-    seeds = _cell(row, "seeds", table_path, int)
+    seeds = summary_cell(row, "seeds", table_path, int)
     _, variants = load_runs([results / "runs"], metric, ())
     mine = variants.get(variant, [])
     if not mine:
@@ -92,7 +80,7 @@ def median_run(results: Path, variant: str) -> tuple[list[dict], dict]:
         )
     budget = common_budget([run for runs in variants.values() for run in runs])
     table = tuple(
-        _cell(row, key, table_path, float) for key in ("budget_start_steps", "budget_steps")
+        summary_cell(row, key, table_path, float) for key in ("budget_start_steps", "budget_steps")
     )
     if any(abs(a - b) > 1e-6 * max(1.0, abs(b)) for a, b in zip(budget, table, strict=True)):
         raise ValueError(

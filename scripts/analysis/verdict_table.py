@@ -19,42 +19,21 @@ where the study has them. Then one JSON line.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
 import yaml
 
+from src.study.summary import read_summary, summary_cell
 from src.utils.errors import exit_status
 from src.utils.report import emit_report
 
 SAMPLED = "sampled_success_rate"
 
 
-def _summary_rows(path: Path) -> dict[str, dict[str, str]]:
-    with path.open(newline="", encoding="utf-8") as handle:
-        reader = csv.DictReader(handle)
-        if "variant" not in (reader.fieldnames or []):
-            raise ValueError(
-                f"{path} has no variant column: not a table of compare's; write it again "
-                "with `sweep --results_only`"
-            )
-        return {row["variant"]: row for row in reader}
-
-
-def _number(row: dict[str, str], key: str, table: Path) -> float:
-    try:
-        return float(row[key])
-    except (KeyError, TypeError, ValueError):
-        raise ValueError(
-            f"{table}: {row.get('variant')}'s {key} is missing or not a number: a table of "
-            "another comparison; write it again with `sweep --results_only`"
-        ) from None
-
-
 def _probability(row: dict[str, str], baseline: str, table: Path) -> str:
     key = f"p_improvement_vs_{baseline}"
-    point, low, high = (_number(row, key + end, table) for end in ("", "_low", "_high"))
+    point, low, high = (summary_cell(row, key + end, table) for end in ("", "_low", "_high"))
     return f"{point:.2f} [{low:.2f}, {high:.2f}]"
 
 
@@ -85,7 +64,7 @@ def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dic
             "config, written by `python -m src.cli sweep --config <its config> "
             "--results_only`)"
         )
-    rows = _summary_rows(table)
+    rows = read_summary(table)
     verdict_key = f"verdict_vs_{baseline}"
     if variant not in rows or verdict_key not in rows[variant]:
         what = "no row of" if variant not in rows else "no verdict (no rule) for"
@@ -105,10 +84,10 @@ def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dic
     }
     if confirm is not None:  # the metric "helps" also needs, where the rule names one
         out[f"P, {confirm}"] = (
-            f"{_number(row, f'p_improvement_vs_{baseline}_{confirm}', table):.2f}"
+            f"{summary_cell(row, f'p_improvement_vs_{baseline}_{confirm}', table):.2f}"
         )
     sampled = folder / SAMPLED / "summary.csv"
-    if sampled.is_file() and variant in (sampled_rows := _summary_rows(sampled)):
+    if sampled.is_file() and variant in (sampled_rows := read_summary(sampled)):
         out["P, sampled actions [95 % CI]"] = _probability(sampled_rows[variant], baseline, sampled)
     return out
 

@@ -278,3 +278,29 @@ def write_run_table(
     )
     with atomic_path(path) as tmp:
         tmp.write_text(format_table(rows, list(rows[0])) + "\n\n" + notes + "\n")
+
+
+def read_summary(path) -> dict[str, dict[str, str]]:
+    """A ``summary.csv`` that :func:`write_tables` wrote, by variant, for the scripts that
+    quote it; ``ValueError`` for a table of another kind."""
+    with open(path, newline="", encoding="utf-8") as handle:
+        reader = csv.DictReader(handle)
+        if "variant" not in (reader.fieldnames or []):
+            raise ValueError(
+                f"{path} has no variant column: not a table of compare's; write it again "
+                "with `sweep --results_only`"
+            )
+        return {row["variant"]: row for row in reader}
+
+
+def summary_cell(row: dict[str, str], key: str, table, kind: type = float):
+    """``row[key]`` of a :func:`read_summary` table as ``kind``; ``ValueError`` naming the
+    table, the variant and the column where it is missing or not one."""
+    try:
+        return kind(row[key])
+    except (KeyError, TypeError, ValueError):
+        noun = {float: "number", int: "whole number"}.get(kind, kind.__name__)
+        raise ValueError(
+            f"{table}: {row.get('variant')}'s {key} is missing or not a {noun}: write the "
+            "table again (`sweep --results_only`)"
+        ) from None

@@ -801,7 +801,7 @@ def test_exploratory_names_that_swallow_the_runs_or_name_no_run_are_said(tmp_pat
     out = tmp_path / "out"
     args = [str(tmp_path / "csvs"), "--out", str(out), *rule, "--exploratory", "good", "gdoo"]
     assert main(args) == 0
-    printed = capsys.readouterr().out
+    printed = capsys.readouterr().err
     assert "note: --exploratory names gdoo, not among the compared runs" in printed
     assert _rows(out / "summary.csv")["good"]["verdict_vs_base"].endswith("(exploratory)")
     # A baseline no run has drops P(improvement), said with or without a rule.
@@ -810,7 +810,7 @@ def test_exploratory_names_that_swallow_the_runs_or_name_no_run_are_said(tmp_pat
     assert (
         "note: no P(improvement): the baseline bsae is not among the runs (base, good); "
         "pass --baseline with one of them"
-    ) in capsys.readouterr().out
+    ) in capsys.readouterr().err
 
 
 def test_a_bound_within_001_of_its_threshold_is_borderline():

@@ -83,6 +83,7 @@ Its last printed line names the files it wrote.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Collection
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -328,13 +329,17 @@ def compare(
         what = "no P(improvement) and no verdicts" if rule is not None else "no P(improvement)"
         print(
             f"note: {what}: the baseline {baseline} is not among the runs "
-            f"({', '.join(variants)}); pass --baseline with one of them"
+            f"({', '.join(variants)}); pass --baseline with one of them",
+            file=sys.stderr,  # a diagnostic: said where a sweep's summary takes stdout
         )
     absent = [name for name in rule.exploratory if name not in variants] if rule else []
     if absent:
         # A plan's exploratory arm not yet run, or a misspelt name: said, not an error, so
         # that a study's comparison of its first stages still reads.
-        print(f"note: --exploratory names {', '.join(absent)}, not among the compared runs")
+        print(
+            f"note: --exploratory names {', '.join(absent)}, not among the compared runs",
+            file=sys.stderr,
+        )
     rows = [
         summarise(variant, runs, threshold, budget, reference, reps, seed, rule)
         for variant, runs in variants.items()

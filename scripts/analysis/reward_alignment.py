@@ -186,7 +186,7 @@ def main() -> None:
     config, _ = parse_config(["--config", args.config, *overrides])
     reward_type = config.env.kwargs.get("reward_type")
     for policy in args.policies:  # before minutes of baselines, not after
-        _, policy_config, _ = policy_files(Path(policy))
+        _, policy_config, _ = policy_files(Path(policy), option="--policies")
         trained, _ = parse_config(["--config", str(policy_config)])
         # Scored by the config's reward (load_policy's reward_type), so that is no difference.
         if reward_type is not None:

@@ -66,11 +66,13 @@ MODEL_RECORD_LINE = re.compile(r"^#\s+sha256 ([0-9a-f]{64})\s+(\S.*?)\s*$", re.M
 DEFAULT_MODEL_CHANGED = "2026-12-24"
 
 
-def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Path | None]:
+def policy_files(
+    path: Path, config: Path | None = None, option: str = "--policy"
+) -> tuple[Path, Path, Path | None]:
     """(model zip, config YAML, normalisation statistics or None) of a saved policy;
-    ``ValueError`` naming what is missing."""
+    ``ValueError`` naming what is missing (and ``option``, the caller's name for it)."""
     if not path.exists():
-        raise ValueError(f"--policy {path}: no such run directory or model .zip")
+        raise ValueError(f"{option} {path}: no such run directory or model .zip")
     if path.is_dir():
         checkpoint = load_latest_checkpoint(path)
         if (
@@ -79,7 +81,7 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
             and (path / LATEST_CHECKPOINT).is_file()
         ):
             raise ValueError(
-                f"--policy {path} is a run's checkpoints folder: name the run directory above "
+                f"{option} {path} is a run's checkpoints folder: name the run directory above "
                 f"it ({path.parent}), or one model_*.zip in it"
             )
         if checkpoint is None:
@@ -96,7 +98,7 @@ def policy_files(path: Path, config: Path | None = None) -> tuple[Path, Path, Pa
             normalization = path.with_suffix(".npz")
             default_config = path.with_suffix(".yaml")
     else:
-        raise ValueError(f"--policy {path}: expected a run directory or a model .zip")
+        raise ValueError(f"{option} {path}: expected a run directory or a model .zip")
     if config is not None and not config.is_file():
         raise ValueError(f"--config {config}: no such file; name the policy's rl config")
     config = config or default_config

@@ -862,3 +862,16 @@ def test_compare_takes_a_given_budget_within_the_runs_evaluations(runs, tmp_path
     for wrong in ((1000.0, 4000.0), (0.0, 2000.0), (3000.0, 1000.0)):
         with pytest.raises(ValueError, match="not a range within these runs' common evaluations"):
             compare([runs], tmp_path / "wrong", baseline="slow", reps=200, budget=wrong)
+
+
+def test_a_compare_into_an_earlier_out_names_the_per_run_csvs_it_left_there(tmp_path, capsys):
+    """They are kept (a study's results folder holds its only copy of them), but a later
+    compare of that folder would read them too: said on stderr."""
+    _write_run_csvs(tmp_path / "csvs")
+    out = tmp_path / "out"
+    assert main([str(tmp_path / "csvs"), "--out", str(out), "--baseline", "slow", *FAST]) == 0
+    assert "also holds" not in capsys.readouterr().err
+    only_fast = [str(tmp_path / "csvs" / "fast"), "--out", str(out), "--baseline", "fast"]
+    assert main([*only_fast, *FAST]) == 0
+    assert "also holds slow/seed0.csv, not compared now" in capsys.readouterr().err
+    assert (out / "runs" / "slow" / "seed0.csv").is_file()

@@ -376,6 +376,20 @@ def compare(
             path = run_csv_path(out, run.variant, run.name)
             write_run_csv(run, path)
             written.append(path)
+        # Per-run CSVs of an earlier comparison into the same --out stay (a study's
+        # results folder holds its only copy of them), but a later compare of --out
+        # would read them with these: said, not removed.
+        stale = sorted(
+            str(path.relative_to(out / "runs"))
+            for path in (out / "runs").glob("*/seed*.csv")
+            if path not in written
+        )
+        if stale:
+            print(
+                f"note: {out / 'runs'} also holds {', '.join(stale)}, not compared now; "
+                "a compare of that folder reads them too",
+                file=sys.stderr,
+            )
         tensorboard = [tensorboard_run(run) for run in every_run]
         written += write_tensorboard(tensorboard, out / TENSORBOARD_DIR)
     print((out / "summary.md").read_text(), end="")

@@ -55,3 +55,24 @@ def test_a_damaged_csv_is_a_one_line_error_naming_it(tmp_path, monkeypatch):
     monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
     with pytest.raises(ValueError, match="seed0.csv is not a per-run CSV"):
         _script().main()
+
+
+def test_only_per_run_csvs_are_read_and_bad_ones_or_bad_thresholds_are_named(
+    tmp_path, monkeypatch, capsys
+):
+    _write_run(tmp_path, "a", 0, [0.3, 0.5])
+    (tmp_path / "runs" / "a" / "seedA.csv").write_text("not a run\n")  # not seed<k>.csv
+    monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
+    _script().main()
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert [(r["variant"], r["seed"]) for r in report["runs"]] == [("a", 0)]
+    for learned in ("0.0", "nan", "1.5"):
+        argv = ["early_success.py", "--results", str(tmp_path), "--learned", learned]
+        monkeypatch.setattr(sys, "argv", argv)
+        with pytest.raises(ValueError, match=rf"--learned {learned}: a success rate, in \(0, 1\]"):
+            _script().main()
+    path = tmp_path / "runs" / "a" / "seed0.csv"
+    path.write_text(path.read_text().splitlines()[0] + "\n")
+    monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
+    with pytest.raises(ValueError, match="seed0.csv holds no evaluation rows"):
+        _script().main()

@@ -76,3 +76,9 @@ def test_only_per_run_csvs_are_read_and_bad_ones_or_bad_thresholds_are_named(
     monkeypatch.setattr(sys, "argv", ["early_success.py", "--results", str(tmp_path)])
     with pytest.raises(ValueError, match="seed0.csv holds no evaluation rows"):
         _script().main()
+    # A first evaluation before any training episode ended has no rollout success: the
+    # early figure is the first there is.
+    _write_run(tmp_path, "a", 0, [float("nan"), 0.2, 0.5])
+    _script().main()
+    (row,) = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["runs"]
+    assert (row["early_step"], row["early"], row["highest"], row["last"]) == (32.0, 0.2, 0.5, 0.5)

@@ -42,21 +42,25 @@ def run_rows(results: Path, learned: float) -> list[dict]:
             raise ValueError(f"{path} holds no evaluation rows, only its header: restore it")
         if ROLLOUT_SUCCESS not in evaluations[0]:
             raise ValueError(f"{path} has no {ROLLOUT_SUCCESS} column")
-        rollout = [row[ROLLOUT_SUCCESS] for row in evaluations]
-        if any(math.isnan(value) for value in rollout):
+        # An evaluation before any training episode ended has no rollout success (NaN):
+        # the early figure is the first there is. Without one at the last evaluation
+        # (a CSV from before the column) whether the run learned cannot be told.
+        logged = [(row["step"], row[ROLLOUT_SUCCESS]) for row in evaluations]
+        logged = [(step, value) for step, value in logged if not math.isnan(value)]
+        if not logged or math.isnan(evaluations[-1][ROLLOUT_SUCCESS]):
             raise ValueError(
-                f"{path}: its {ROLLOUT_SUCCESS} is missing at some evaluations (a CSV from "
-                "before the column); this check needs it at every one"
+                f"{path}: its {ROLLOUT_SUCCESS} is missing at its last evaluation (a CSV "
+                "from before the column); this check needs it"
             )
         rows.append(
             {
                 "variant": path.parent.name,
                 "seed": int(path.stem.removeprefix("seed")),
-                "early_step": evaluations[0]["step"],
-                "early": rollout[0],
-                "highest": max(rollout),
-                "last": rollout[-1],
-                "learned": rollout[-1] >= learned,
+                "early_step": logged[0][0],
+                "early": logged[0][1],
+                "highest": max(value for _, value in logged),
+                "last": logged[-1][1],
+                "learned": logged[-1][1] >= learned,
             }
         )
     return sorted(rows, key=lambda row: (row["early"], row["variant"], row["seed"]))

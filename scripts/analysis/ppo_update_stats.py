@@ -2,9 +2,9 @@
 run's TensorBoard events), summarised per run and per variant, to tell whether one
 variant's policy moves less per update than another's:
 
-    python scripts/analysis/ppo_update_stats.py runs/shaping [--since 0.5]
-        [--min_step 150000] [--keep_from results/shaping/ppo_updates.json]
-        [--out results/shaping/ppo_updates.json]
+    python scripts/analysis/ppo_update_stats.py runs/latent [--since 0.5]
+        [--min_step 150000] [--keep_from results/latent/ppo_updates.json]
+        [--out results/latent/ppo_updates.json]
 
 For every run directory under the paths (as ``compare`` finds them), the mean of each
 statistic over the updates logged from ``--since`` of the run's last step on (0: all of

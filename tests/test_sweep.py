@@ -830,8 +830,8 @@ def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
     assert "baseline: ppo_stat is not a variant of the study" in capsys.readouterr().err
     # A file where the study's results folder should be is named before any trial.
     (tmp_path / "blocked").write_text("x")
-    bad = ["--results_dir", str(tmp_path / "blocked"), "--status"]
-    assert sweep.main(_sweep_args(tmp_path, *bad)) == 2
+    bad = ["--variants", json.dumps(variants), "--results_dir", str(tmp_path / "blocked")]
+    assert sweep.main(_sweep_args(tmp_path, *bad, "--results_only")) == 2
     assert "blocked is a file, not a folder" in capsys.readouterr().err
 
 

@@ -494,8 +494,10 @@ def _sweep(argv: list[str] | None) -> int:
             )
     # Where the runs and the study's tables go: a file in the way is named now, not
     # taken for "no runs yet" (output_root) or found after the last trial (results_dir).
-    check_output_dir(config.output_root, "output_root")
-    check_output_dir(Path(config.results_dir) / config.study, "results_dir")
+    # --status only reads (a read-only checkout may ask it).
+    if not status_only:
+        check_output_dir(config.output_root, "output_root")
+        check_output_dir(Path(config.results_dir) / config.study, "results_dir")
     from src.study.compare import SUCCESS_METRICS, check_threshold
 
     if config.metric not in SUCCESS_METRICS:

@@ -4,5 +4,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# -n logical: a worker per CPU (pytest-xdist; "auto" counts physical cores, one on a
+# two-thread VM). --dist loadfile: a test file runs whole on one worker, so its module
+# fixtures (a fit, a collected dataset) are made once. -n 0 runs the suite in this one
+# process, as plain pytest does.
 # --durations: the slowest tests at the end, to keep a CI run within its minutes.
-exec .venv/bin/python -m pytest -m "slow or not slow" --durations=20 "$@"
+exec .venv/bin/python -m pytest -m "slow or not slow" -n logical --dist loadfile --durations=20 "$@"

@@ -86,7 +86,6 @@ from __future__ import annotations
 import sys
 from collections.abc import Collection
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 from jsonargparse import ArgumentParser
@@ -137,12 +136,7 @@ from src.study.summary import (
     write_run_table,
     write_tables,
 )
-
-# src.study.tensorboard_export (through torch.utils.tensorboard) imports torch, which
-# reading curves does not need: it is imported where it is used, so that importing this
-# module (the sweep's planning, scripts that want its constants) does not pay for torch.
-if TYPE_CHECKING:
-    from src.study.tensorboard_export import RunScalars
+from src.study.tensorboard_export import TENSORBOARD_DIR, RunScalars, write_tensorboard
 
 
 def print_fingerprints(variants: dict[str, list[Run]]) -> None:
@@ -171,8 +165,6 @@ def tensorboard_run(run: Run) -> RunScalars:
     column under the tag training logs it with, its variant and its seed (from its name
     ``seed<k>``) as hparams. Values as its per-run CSV holds them, so the export is the
     same whether compare read the run's directory or its CSV."""
-    from src.study.tensorboard_export import RunScalars
-
     hyperparameters: dict[str, str | int] = {"variant": run.variant}
     if SEED_DIR.fullmatch(run.name):
         hyperparameters["seed"] = int(run.name.removeprefix("seed"))
@@ -301,8 +293,6 @@ def compare(
     ``budget``: the (start, end) steps to take the figures over, within every compared
     run's evaluations (a study's further comparisons take its headline's, so that all its
     hypotheses are read over one budget); default the compared runs' common budget."""
-    from src.study.tensorboard_export import TENSORBOARD_DIR, write_tensorboard
-
     threshold = _check_settings(metric, threshold, reps, rule, out)
     every_run, variants = load_runs(paths, metric, held_back)
     compared = [run for runs in variants.values() for run in runs]
@@ -398,8 +388,6 @@ def compare(
 
 
 def main(argv: list[str] | None = None) -> int:
-    from src.study.tensorboard_export import TENSORBOARD_DIR
-
     parser = ArgumentParser(
         prog="python -m src.cli compare",
         description="Learning curves and a summary table of runs at a common step budget.",

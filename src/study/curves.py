@@ -22,11 +22,8 @@ from src.rl.evaluations import (
     read_evaluations,
 )
 from src.rl.records.run_fingerprints import RunFingerprints, fingerprint_path, write_fingerprints
+from src.study.tensorboard_export import EVENT_FILE
 from src.utils.io import atomic_path
-
-# src.study.tensorboard_export (through torch.utils.tensorboard) imports torch, which
-# reading curves does not need: it is imported where it is used, so that importing this
-# module (the sweep's planning, scripts that want its constants) does not pay for torch.
 
 # TensorBoard tag of each per-run CSV column (compare reads runs that predate the CSV).
 TAGS = {
@@ -155,8 +152,6 @@ def find_runs(paths: list[Path]) -> list[tuple[str, str, Path]]:
     compare's own TensorBoard export of a run holds the evaluations of its per-run CSV:
     it is read only where that CSV is not among the runs (the export given alone), so a
     study's folder (``runs/`` beside ``tensorboard/``) compares as its CSVs."""
-    from src.study.tensorboard_export import EVENT_FILE
-
     sources: dict[Path, Path] = {}  # run directory or CSV → the file to read
     exports: dict[Path, Path] = {}
     for path in paths:

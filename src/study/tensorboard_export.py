@@ -25,12 +25,11 @@ from pathlib import Path
 from types import SimpleNamespace
 from unittest import mock
 
-from tensorboard.plugins.hparams.plugin_data_pb2 import HParamsPluginData
-from tensorboard.summary.writer import event_file_writer
-from torch.utils.tensorboard import SummaryWriter
-from torch.utils.tensorboard.summary import hparams
-
 from src.utils.io import replace_directory
+
+# The writer (torch.utils.tensorboard, and tensorboard's protobufs) is imported where it
+# writes: this module's names (RunScalars, the folder and file names) are what compare,
+# the sweep's planning and `compare --help` need, and torch alone takes seconds to import.
 
 TENSORBOARD_DIR = "tensorboard"
 # TensorBoard reads any file with "tfevents" in its name; the writer's own name carries
@@ -81,6 +80,8 @@ def _hparam_domains(runs: Sequence[RunScalars]) -> dict[str, list]:
 
 
 def _write_run(run: RunScalars, run_dir: Path, domains: Mapping[str, list]) -> None:
+    from torch.utils.tensorboard import SummaryWriter
+
     start, end = _wall_time(run.wall_clock_s[0]), _wall_time(run.wall_clock_s[-1])
     with _writer_clock(start):
         writer = SummaryWriter(str(run_dir))
@@ -104,6 +105,9 @@ def _hparams_summaries(run: RunScalars, domains: Mapping[str, list]):
     """torch's HParams summaries (experiment, session start, session end) of the run,
     with every scalar tag as a metric: the HParams view shows each one's last value (the
     zeros only name them, as in SB3's ``HParam``)."""
+    from tensorboard.plugins.hparams.plugin_data_pb2 import HParamsPluginData
+    from torch.utils.tensorboard.summary import hparams
+
     experiment, session_start, session_end = hparams(
         dict(run.hparams),
         {tag: 0.0 for tag in run.scalars},
@@ -129,5 +133,7 @@ def _writer_clock(wall_time: float) -> Iterator[None]:
     version) with ``wall_time`` instead of the time now: it takes no time to use, and
     that stamp alone would make every export's bytes differ. Only the writer module's
     name ``time`` is replaced, not the ``time`` module."""
+    from tensorboard.summary.writer import event_file_writer
+
     with mock.patch.object(event_file_writer, "time", SimpleNamespace(time=lambda: wall_time)):
         yield

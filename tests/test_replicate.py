@@ -82,6 +82,13 @@ def test_a_just_finished_run_replicates_row_for_row(study, capsys):
     code, summary, _ = _replicate(capsys, str(committed), "--steps", "16")
     assert (code, summary["match"], summary["rows_compared"]) == (0, True, 1)
 
+    # Elsewhere than the sweep's output_root: under --output_root, the same folders.
+    elsewhere = study.parents[1] / "elsewhere"
+    argv = [str(committed), "--steps", "16", "--output_root", str(elsewhere)]
+    code, summary, _ = _replicate(capsys, *argv)
+    assert (code, summary["match"]) == (0, True)
+    assert summary["rerun_dir"] == str(elsewhere / "replicate" / "smoke" / "ppo_state_seed0")
+
 
 def test_a_failed_rerun_gives_the_earlier_one_back(study, capsys, monkeypatch):
     from src.rl import train
@@ -176,6 +183,7 @@ def test_user_errors_exit_2_before_anything_runs(study, tmp_path, capsys, monkey
     shutil.copy(committed, other_study / "seed0.csv")
     shutil.copy(committed, committed.with_name("seed7.csv"))
     shutil.copy(committed, tmp_path / "seed0.csv")
+    (tmp_path / "a_file").write_text("")
     cases = [
         ([str(committed.with_name("seed3.csv")), "--steps", "16"], "does not exist"),
         ([str(committed), "--steps", "48"], "ends at step 32: --steps must be at most 32"),
@@ -184,6 +192,10 @@ def test_user_errors_exit_2_before_anything_runs(study, tmp_path, capsys, monkey
         ([str(other_study / "seed0.csv"), "--steps", "16"], "is not the results of a sweep"),
         ([str(committed.with_name("seed7.csv")), "--steps", "16"], "runs no ppo_state seed 7"),
         ([str(tmp_path / "seed0.csv"), "--steps", "16"], "is not a study's per-run CSV"),
+        (
+            [str(committed), "--steps", "16", "--output_root", str(tmp_path / "a_file" / "x")],
+            f"--output_root {tmp_path / 'a_file' / 'x'}: {tmp_path / 'a_file'} is a file",
+        ),
     ]
     for argv, message in cases:
         assert cli.main(["replicate", *argv]) == 2, argv

@@ -8,8 +8,10 @@ whether its evaluations come back row for row.
   ``--total_timesteps N`` and a run directory of the rerun's own,
   ``<output_root>/replicate/<study>/<variant>_seed<k>/`` (replaced by the next rerun of
   that run; not ``<variant>/seed<k>``, which ``compare runs/*/*`` would take for the run
-  itself). ``rl``'s output goes to ``rl.log`` there, the rerun's per-run CSV (compare's
-  format, rounded as the committed one is) to ``rerun.csv``.
+  itself). ``output_root`` is ``--output_root``, default the sweep's (relative to the
+  working directory, as the sweep's own runs are). ``rl``'s output goes to ``rl.log``
+  there, the rerun's per-run CSV (compare's format, rounded as the committed one is) to
+  ``rerun.csv``.
 - **What is compared**: every evaluation row of the committed CSV at or before step N,
   column by column, the values as the CSV holds them (a NaN matches a NaN): success
   rate, sparse return, episode length and training-rollout success
@@ -64,6 +66,7 @@ from src.study.sweep import parse as parse_sweep
 from src.study.sweep import trial_options
 from src.study.sweep_config import COMMITS, SweepConfig, VariantSpec
 from src.study.trials import TRIAL_LOG
+from src.utils.io import check_output_dir
 from src.utils.report import emit_report
 
 REPO = SOURCE_ROOT.parent
@@ -125,19 +128,21 @@ def find_committed_run(csv_path: Path) -> CommittedRun:
     return CommittedRun(csv_path, study, variant, seed, sweep, spec, options, rows, columns)
 
 
-def rerun_dir(run: CommittedRun) -> Path:
-    return Path(run.sweep.output_root) / REPLICATE_DIR / run.study / f"{run.variant}_seed{run.seed}"
+def rerun_dir(run: CommittedRun, output_root: Path | None = None) -> Path:
+    """Where the run is trained again: under ``output_root``, default the sweep's."""
+    root = Path(run.sweep.output_root) if output_root is None else output_root
+    return root / REPLICATE_DIR / run.study / f"{run.variant}_seed{run.seed}"
 
 
-def rerun(run: CommittedRun, steps: int) -> tuple[Path, float]:
-    """Train the run again to ``steps`` into its rerun directory; (the directory, seconds).
-    ``RuntimeError`` naming the log when ``rl`` fails.
+def rerun(run: CommittedRun, steps: int, output_root: Path | None = None) -> tuple[Path, float]:
+    """Train the run again to ``steps`` into its rerun directory (:func:`rerun_dir`); (the
+    directory, seconds). ``RuntimeError`` naming the log when ``rl`` fails.
 
     An earlier rerun there is moved aside, not deleted, until this one has finished: a
     rerun that fails (or is stopped) gives it back and is kept beside it as
     ``<dir>.failed``, so nothing finished is lost; one killed outright gets it back at
     the next ``replicate``."""
-    run_dir = rerun_dir(run)
+    run_dir = rerun_dir(run, output_root)
     previous = run_dir.with_name(run_dir.name + ".previous")
     failed = run_dir.with_name(run_dir.name + ".failed")
     if previous.exists():  # a rerun killed before it could give the earlier one back
@@ -355,6 +360,13 @@ def build_parser() -> ArgumentParser:
     )
     parser.add_argument("csv", type=Path, help="results/<study>/runs/<variant>/seed<k>.csv")
     parser.add_argument("--steps", type=int, required=True, help="env steps to rerun")
+    parser.add_argument(
+        "--output_root",
+        type=Path | None,
+        default=None,
+        help="the rerun goes to <output_root>/replicate/<study>/<variant>_seed<k>/ "
+        "(default: the study's sweep's output_root)",
+    )
     return parser
 
 
@@ -363,6 +375,8 @@ def main(argv: list[str] | None = None) -> int:
     # A user's error goes up to src.cli: "error: ...", status 2.
     if args.steps <= 0:
         raise ValueError(f"--steps must be positive, got {args.steps}")
+    if args.output_root is not None:
+        check_output_dir(args.output_root, "--output_root")
     run = find_committed_run(args.csv)
     if not run.rows:
         raise ValueError(f"{run.csv} holds no evaluations")
@@ -376,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
     columns = [column for column in COMPARED if column in run.columns]
 
     try:
-        run_dir, elapsed = rerun(run, args.steps)
+        run_dir, elapsed = rerun(run, args.steps, args.output_root)
     except RuntimeError as error:
         print(f"error: the rerun failed: {error}", file=sys.stderr)
         return 1

@@ -1,4 +1,6 @@
+import os
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -261,7 +263,9 @@ def test_bad_settings_fail_early():
         FramePairSpec(tasks=("kettle", "dishwasher"))
 
 
-def test_pairs_command_writes_cache_and_preview(random_kitchen_dataset, tmp_path, capsys):
+def test_pairs_command_writes_cache_and_preview(
+    random_kitchen_dataset, tmp_path, capsys, monkeypatch
+):
     from src.cli import main
 
     argv = [
@@ -275,6 +279,23 @@ def test_pairs_command_writes_cache_and_preview(random_kitchen_dataset, tmp_path
     png = (tmp_path / "preview.png").read_bytes()
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
     assert len(list((tmp_path / "cache").glob("*.npz"))) == 1
+
+    # A cache this process may not write in (a shared, read-only one: root writes through
+    # a chmod, so the refusal is simulated) serves its hits; a miss is refused before
+    # any frame is rendered, naming the cache.
+    cache, access = tmp_path / "cache", os.access
+    monkeypatch.setattr(os, "access", lambda path, mode: Path(path) != cache and access(path, mode))
+    monkeypatch.setattr(
+        "src.data.frame_pairs.render_frame_pairs", lambda *_, **__: pytest.fail("rendered")
+    )
+    assert main(argv[:-2]) == 0
+    assert "16 pairs (k = 5) from 2 episodes" in capsys.readouterr().out
+    miss = [*argv[:-2], "--pairs.k", "4"]
+    assert main(miss) == 2
+    error = capsys.readouterr().err
+    assert f"error: {tmp_path / 'cache'} holds no frame pairs for these settings (" in error
+    assert "cannot be cached there: " in error and "is not writable" in error
+    assert "Traceback" not in error
 
 
 def test_a_task_asked_for_that_labels_no_pair_is_warned_of(random_kitchen_dataset, tmp_path):

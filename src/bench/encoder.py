@@ -464,7 +464,7 @@ def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     if args.out is not None:  # before the benchmark's minutes, not after them
         check_output_file(args.out, "--out")
-    check_output_dir(args.cache_dir, "--cache_dir")
+    check_output_dir(args.cache_dir, "--cache_dir", writable=False)
     names = _names(args.encoders)
     encoders = {
         n: FrameEncoderModel.from_file(p) for n, p in zip(names, args.encoders, strict=True)

@@ -24,7 +24,7 @@ def build_parser() -> ArgumentParser:
 
 def _check_outputs(args) -> None:
     """Before the cache is built (minutes for a large dataset): where it and the preview go."""
-    check_output_dir(args.cache_dir, "--cache_dir")
+    check_output_dir(args.cache_dir, "--cache_dir", writable=False)
     if args.preview is None:
         if args.preview_pairs != build_parser().get_default("preview_pairs"):
             raise ValueError("--preview_pairs sizes the preview: give --preview PNG too")

@@ -34,7 +34,7 @@ from src.kitchen.render import (
     render_fingerprint,
 )
 from src.kitchen.tasks import NO_TASK, TASKS, tasks_in_progress, validate_tasks
-from src.utils.io import atomic_path
+from src.utils.io import atomic_path, check_output_dir
 
 DEFAULT_DATASET_ID = "dreamer/kitchen-expert-v1"
 # Bump when the cache layout or the way frames are made changes: old caches then
@@ -261,6 +261,15 @@ def load_or_build_frame_pairs(
             return _said_unlabelled(load_frame_pairs(path, expected), spec), path
         except CacheError as error:
             warnings.warn(f"{error}; rebuilding it", stacklevel=2)
+    # A miss: before the frames are rendered (minutes for a large dataset), that the cache
+    # can take them. A read-only cache passes its commands' checks for its hits.
+    try:
+        check_output_dir(path.parent)
+    except ValueError as error:
+        raise ValueError(
+            f"{path.parent} holds no frame pairs for these settings ({path.name}) and they "
+            f"cannot be cached there: {error}"
+        ) from None
     header = {
         **expected,
         "episodes": [

@@ -346,7 +346,7 @@ def _check_options(args: argparse.Namespace, parser: argparse.ArgumentParser) ->
     try:
         check_output_file(out, "--out")
         if not args.sequence:
-            check_output_dir(args.cache_dir, "--cache_dir")
+            check_output_dir(args.cache_dir, "--cache_dir", writable=False)
     except ValueError as error:
         parser.error(str(error))
 

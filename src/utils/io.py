@@ -34,22 +34,28 @@ def check_output_file(
     return path
 
 
-def check_output_dir(path: str | os.PathLike, option: str | None = None) -> Path:
+def check_output_dir(
+    path: str | os.PathLike, option: str | None = None, writable: bool = True
+) -> Path:
     """``path``, or ``ValueError`` naming ``option`` when no folder can be made there:
-    a file stands at ``path`` or where one of the folders above it should be."""
+    a file stands at ``path`` or where one of the folders above it should be. With
+    ``writable`` False a folder this process may not write in passes: a cache that may
+    only be read from (its writer checks again, on a miss, before the build)."""
     path = Path(path)
-    _check_folders([path, *path.parents], f"{option} {path}" if option else f"cannot write {path}")
+    what = f"{option} {path}" if option else f"cannot write {path}"
+    _check_folders([path, *path.parents], what, writable)
     return path
 
 
-def _check_folders(folders: Iterable[Path], what: str) -> None:
+def _check_folders(folders: Iterable[Path], what: str, writable: bool = True) -> None:
     """``ValueError`` when the first of ``folders`` (innermost first) that exists is a
-    file, or a folder this process may not write in (a read-only mount, another user's)."""
+    file, or (``writable``) a folder this process may not write in (a read-only mount,
+    another user's)."""
     for folder in folders:
         if folder.exists():
             if not folder.is_dir():
                 raise ValueError(f"{what}: {folder} is a file, not a folder; choose another path")
-            if not os.access(folder, os.W_OK | os.X_OK):
+            if writable and not os.access(folder, os.W_OK | os.X_OK):
                 raise ValueError(
                     f"{what}: the folder {folder} is not writable; choose another path"
                 )

@@ -1020,4 +1020,9 @@ def test_status_estimates_the_time_left_at_the_pace_of_the_finished_runs(tmp_pat
     (broken.source / EVALUATIONS_CSV).write_text("not,a\ncsv\n")
     assert time_left([broken, trial("c", 1, "new")], 32).startswith("time left: not estimated")
     assert time_left(trials[3:], 32).startswith("time left: not estimated")
+    # Every trial left of a variant without a finished run: nothing estimated, and the
+    # finished variants' pace is not listed.
+    only_b = time_left([*trials[:3], *trials[5:]], 32)
+    why = "no finished run with a wall-clock yet of b"
+    assert only_b == f"time left: not estimated, {why} (2 trials left)"
     assert time_left(trials[:2], 32) == "time left: none, every trial is finished"

@@ -47,22 +47,24 @@ def time_left(trials: list[Trial], total: int) -> str:
     left = [trial for trial in trials if trial.status != "finished"]
     if not left:
         return "time left: none, every trial is finished"
-    seconds, unknown = 0.0, []
+    seconds, unknown, paced = 0.0, [], {}
     for trial in left:
         if trial.variant in pace:
             seconds += pace[trial.variant] * max(0.0, 1 - trial.step / total)
+            paced[trial.variant] = pace[trial.variant]
         elif trial.variant not in unknown:
             unknown.append(trial.variant)
+    # Only the variants with trials left: the pace of a finished variant estimates nothing.
     estimated = len(left) - sum(trial.variant in unknown for trial in left)
+    if not estimated:
+        why = f"no finished run with a wall-clock yet of {', '.join(unknown)}"
+        return f"time left: not estimated, {why} ({len(left)} trials left)"
     line = (
         f"time left: about {seconds / 3600:.1f} h for {estimated} of the {len(left)} "
         "unfinished trials, at the mean wall-clock of each variant's finished runs ("
-        + ", ".join(f"{variant} {pace[variant]:.0f} s" for variant in pace)
+        + ", ".join(f"{variant} {paced[variant]:.0f} s" for variant in paced)
         + ")"
-        if pace
-        else "time left: not estimated, no variant has a finished run with a wall-clock "
-        f"({len(left)} trials left)"
     )
-    if pace and unknown:
+    if unknown:
         line += f"; not estimated, no finished run with a wall-clock yet: {', '.join(unknown)}"
     return line

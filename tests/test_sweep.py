@@ -7,6 +7,7 @@ import csv
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -962,6 +963,10 @@ def test_a_lost_machine_loses_no_evaluation_row_the_watcher_committed(tmp_path):
             assert driver.poll() is None, (tmp_path / "sweep.log").read_text()
             assert time.monotonic() < deadline, (tmp_path / "sweep.log").read_text()
             time.sleep(0.5)
+        # The trial is paused while the watcher passes: the watcher runs at nice 19, and
+        # with the trial on one core and the suite's other worker on the other it would
+        # get next to no CPU. What it commits is the rows written so far either way.
+        os.killpg(driver.pid, signal.SIGSTOP)
         watch = {**env, "WATCH_ONCE": "1", "WATCH_SETTLE_S": "0"}
         subprocess.run(
             ["bash", str(repo / "scripts" / WATCHER.name), "smoke", str(config)],

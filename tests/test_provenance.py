@@ -2,7 +2,7 @@
 
 import subprocess
 
-from src.rl.records.git import git_commit, uncommitted_files
+from src.rl.records.git import REPO, git_commit, uncommitted_files
 
 
 def _git(repo, *args):
@@ -39,6 +39,12 @@ def test_only_changes_to_code_mark_the_commit(tmp_path):
         (tmp_path / name).write_text("changed\n")
         assert git_commit(tmp_path) == f"{clean} (with uncommitted changes)", name
         _git(tmp_path, "checkout", "-q", "--", name)
+
+
+def test_the_default_checkout_is_the_repository_root():
+    # What a run's commits.txt judges (git_commit with no argument): the whole checkout,
+    # configs included, with NOT_CODE's paths taken from its root.
+    assert (REPO / "pyproject.toml").is_file() and (REPO / "configs").is_dir()
 
 
 def test_outside_a_checkout_the_commit_is_unknown(tmp_path):

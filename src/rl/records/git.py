@@ -5,11 +5,17 @@ from __future__ import annotations
 import subprocess
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]  # the checkout: src/rl/records/git.py
 # Tracked files no run executes or reads: committed results (a sweep rewrites them after
 # each trial, just before it starts the next, so they would mark every later trial),
 # notebooks and Markdown prose. A change anywhere else marks the commit.
 NOT_CODE = ("results", "notebooks", "*.md")
+
+
+# A status only reads: without the index refresh it would write back (under
+# .git/index.lock), a commit made beside a run's start (a study's watcher commits as its
+# runs go) never finds the index locked.
+STATUS = ("git", "--no-optional-locks")
 
 
 def git_commit(repo: Path = REPO) -> str:
@@ -23,7 +29,7 @@ def git_commit(repo: Path = REPO) -> str:
             check=True,
         ).stdout.strip()
         status = subprocess.run(
-            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no", "--", "."]
+            [*STATUS, "-C", str(repo), "status", "--porcelain", "--untracked-files=no", "--", "."]
             + [f":(exclude){path}" for path in NOT_CODE],
             capture_output=True,
             text=True,
@@ -49,7 +55,7 @@ def uncommitted_files(paths: list[Path], repo: Path = REPO) -> list[str] | None:
         return []
     try:
         # -z: paths as they are, without quoting; a rename or copy puts its source after.
-        command = ["git", "-C", str(repo), "status", "--porcelain", "-z", "--untracked-files=all"]
+        command = [*STATUS, "-C", str(repo), "status", "--porcelain", "-z", "--untracked-files=all"]
         status = subprocess.run(
             [*command, "--", *inside],
             capture_output=True,

@@ -56,9 +56,11 @@ def private_mesh_cache(tmp_path_factory):
         yield
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(autouse=True, scope="session")
 def minari_store(tmp_path_factory):
-    """A private ``MINARI_DATASETS_PATH`` for the whole session (never ~/.minari)."""
+    """A private ``MINARI_DATASETS_PATH`` for the whole session (never ~/.minari), for
+    every test: one that looks a dataset up without asking for it reads no user's store,
+    whichever tests ran before it on its worker."""
     path = tmp_path_factory.mktemp("minari")
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv("MINARI_DATASETS_PATH", str(path))

@@ -12,9 +12,9 @@ REPO = Path(__file__).resolve().parents[3]  # the checkout: src/rl/records/git.p
 NOT_CODE = ("results", "notebooks", "*.md")
 
 
-# A status only reads: without the index refresh it would write back (under
-# .git/index.lock), a commit made beside a run's start (a study's watcher commits as its
-# runs go) never finds the index locked.
+# git status refreshes the index and writes it back under .git/index.lock. These only
+# read, and without that refresh a commit made beside a run's start (a study's watcher
+# commits as its runs go) never finds the index locked.
 STATUS = ("git", "--no-optional-locks")
 
 

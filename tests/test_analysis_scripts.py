@@ -153,7 +153,7 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
     def tables():
         # The study's tables as the sweep writes them: compare over its per-run CSVs.
         (study / "sweep.yaml").write_text("metric: success_rate\nbaseline: base\n")
-        compare([runs], study, baseline="base", reps=200, write_runs=False)
+        compare([runs], study, baseline="base", reps=200, write_runs=False, overwrite=True)
         capsys.readouterr()
 
     def report(argv):

@@ -424,10 +424,11 @@ def test_tensorboard_holds_every_runs_points_and_hparams(tmp_path):
         }
 
     before = event_files(out / "tensorboard")
-    assert main([str(tmp_path / "csvs"), "--out", str(out), *FAST]) == 0
+    again = [str(tmp_path / "csvs"), "--out", str(out), *FAST, "--overwrite"]
+    assert main(again) == 0
     assert event_files(out / "tensorboard") == before and len(before) == 3
     shutil.rmtree(tmp_path / "csvs" / "slow")
-    assert main([str(tmp_path / "csvs"), "--out", str(out), *FAST]) == 0
+    assert main(again) == 0
     assert sorted(event_files(out / "tensorboard")) == [
         "fast/seed0/events.out.tfevents.0.compare",
         "fast/seed1/events.out.tfevents.0.compare",
@@ -872,6 +873,26 @@ def test_a_compare_into_an_earlier_out_names_the_per_run_csvs_it_left_there(tmp_
     assert main([str(tmp_path / "csvs"), "--out", str(out), "--baseline", "slow", *FAST]) == 0
     assert "also holds" not in capsys.readouterr().err
     only_fast = [str(tmp_path / "csvs" / "fast"), "--out", str(out), "--baseline", "fast"]
-    assert main([*only_fast, *FAST]) == 0
+    assert main([*only_fast, *FAST, "--overwrite"]) == 0
     assert "also holds slow/seed0.csv, not compared now" in capsys.readouterr().err
     assert (out / "runs" / "slow" / "seed0.csv").is_file()
+
+
+def test_a_compare_into_an_earlier_comparison_is_refused_without_overwrite(tmp_path, capsys):
+    """The earlier tables are the only copy of that comparison: replacing them takes
+    --overwrite, and the refusal comes before anything is written."""
+    _write_run_csvs(tmp_path / "csvs")
+    out = tmp_path / "out"
+    first = [str(tmp_path / "csvs"), "--out", str(out), "--baseline", "slow", *FAST]
+    assert cli_main(["compare", *first]) == 0
+    before = {path: path.read_bytes() for path in out.rglob("*") if path.is_file()}
+    capsys.readouterr()
+    only_fast = [str(tmp_path / "csvs" / "fast"), "--out", str(out), "--baseline", "fast"]
+    assert cli_main(["compare", *only_fast, *FAST]) == 2
+    err = capsys.readouterr().err
+    assert "holds an earlier comparison (summary.md, summary.csv, learning_curves.png" in err
+    assert "pass --overwrite" in err and "Traceback" not in err
+    assert {path: path.read_bytes() for path in out.rglob("*") if path.is_file()} == before
+    assert cli_main(["compare", *only_fast, *FAST, "--overwrite"]) == 0
+    assert "| fast" in (out / "summary.md").read_text()
+    assert "| slow" not in (out / "summary.md").read_text()

@@ -64,6 +64,9 @@ Written to ``--out``:
   the variant and seed as hparams (:mod:`src.study.tensorboard_export`), small enough to
   commit: ``tensorboard --logdir DIR/tensorboard`` shows every run at once.
 
+An ``--out`` that holds an earlier comparison's tables is refused unless ``--overwrite``
+is given; its per-run CSVs of runs not compared now are then kept, and named.
+
 Each run's fingerprint (what decided its learning, :mod:`src.rl.records.fingerprint`: its
 run directory's ``fingerprint.json``, or ``runs/<variant>/<run>.fingerprint.json``
 beside a committed CSV, where compare writes it too) groups the runs: every table marks
@@ -88,7 +91,7 @@ from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
-from jsonargparse import ArgumentParser
+from jsonargparse import ActionYesNo, ArgumentParser
 
 from src.rl.records.run_fingerprints import (
     describe_cpu_kinds,
@@ -184,11 +187,22 @@ def tensorboard_run(run: Run) -> RunScalars:
     )
 
 
+# What a comparison writes at the top of its --out: one of them there means an earlier
+# comparison's tables, which a new one would replace.
+TABLES = ("summary.md", "summary.csv", "learning_curves.png", PER_RUN_TABLE)
+
+
 def _check_settings(
-    metric: str, threshold: float | None, reps: int, rule: VerdictRule | None, out: Path
+    metric: str,
+    threshold: float | None,
+    reps: int,
+    rule: VerdictRule | None,
+    out: Path,
+    overwrite: bool,
 ) -> float:
     """The threshold to use (:func:`check_threshold`); ``ValueError`` for a setting out of
-    range, before any run is read."""
+    range, or an ``out`` that holds an earlier comparison without ``overwrite``, before
+    any run is read."""
     if metric not in SUCCESS_METRICS:
         raise ValueError(f"--metric {metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
     threshold = check_threshold(metric, threshold)
@@ -203,6 +217,12 @@ def _check_settings(
             )
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a directory")
+    earlier = [name for name in TABLES if (out / name).exists()]
+    if earlier and not overwrite:
+        raise ValueError(
+            f"--out {out} holds an earlier comparison ({', '.join(earlier)}): pass "
+            "--overwrite to replace its tables, or name another --out"
+        )
     return threshold
 
 
@@ -279,6 +299,7 @@ def compare(
     seed: int = 0,
     appendix: str = "",
     budget: tuple[float, float] | None = None,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Everything ``main`` writes, as a function (the sweep calls it); ``ValueError`` when
     there is nothing to compare, a run lacks ``metric`` or a setting is out of range
@@ -292,8 +313,10 @@ def compare(
     bootstrap's, where it draws at random; ``appendix``: Markdown after summary.md's notes.
     ``budget``: the (start, end) steps to take the figures over, within every compared
     run's evaluations (a study's further comparisons take its headline's, so that all its
-    hypotheses are read over one budget); default the compared runs' common budget."""
-    threshold = _check_settings(metric, threshold, reps, rule, out)
+    hypotheses are read over one budget); default the compared runs' common budget.
+    ``overwrite``: replace an earlier comparison's tables in ``out`` (a sweep rewrites its
+    own results folder after each trial); without it such an ``out`` is refused."""
+    threshold = _check_settings(metric, threshold, reps, rule, out, overwrite)
     every_run, variants = load_runs(paths, metric, held_back)
     compared = [run for runs in variants.values() for run in runs]
     confirm = rule.confirm_metric if rule is not None and baseline in variants else None
@@ -399,6 +422,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--out", type=Path, default=Path("results"))
     parser.add_argument(
+        "--overwrite",
+        action=ActionYesNo,
+        default=False,
+        help="replace the tables of an earlier comparison in --out (its per-run CSVs of "
+        "runs not compared now are kept, and named)",
+    )
+    parser.add_argument(
         "--threshold",
         type=float | None,
         default=None,
@@ -498,6 +528,7 @@ def main(argv: list[str] | None = None) -> int:
         strict=args.strict,
         rule=rule,
         seed=args.bootstrap_seed,
+        overwrite=args.overwrite,
     )
     runs = sum(path.parent.parent == args.out / "runs" for path in written)
     print(

@@ -161,6 +161,7 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
             metric=config.metric,
             held_back=held,
             rule=config.verdict,
+            overwrite=True,
             appendix=attempts_table(config, trials),
         )
         # The same runs by the other measures (the training rollouts' success, sampled
@@ -179,6 +180,7 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
                     metric=metric,
                     write_runs=False,
                     held_back=held,
+                    overwrite=True,
                 )
             except ValueError as error:
                 print(f"note: no {metric} comparison: {error}", file=sys.stderr)
@@ -236,6 +238,7 @@ def _write_comparisons(
                     metric=metric,
                     write_runs=False,
                     held_back=held_here,
+                    overwrite=True,
                     rule=config.verdict if headline else None,
                     appendix=note,
                     budget=budget,

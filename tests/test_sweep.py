@@ -411,8 +411,18 @@ def test_an_interrupted_trial_resumes_and_a_finished_one_is_skipped(runner, tmp_
     before = (finished / "checkpoints" / "latest.json").stat().st_mtime_ns
     if runner == "serial":
         monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    else:
+        # The local Ray's session in a temp dir of its own (short: its sockets live under
+        # it), so that it does not re-point /tmp/ray/session_latest, which a study's sweep
+        # running beside the tests reads.
+        ray_tmp = Path(tempfile.mkdtemp(prefix="rt", dir="/tmp"))
+        monkeypatch.setenv("RAY_TMPDIR", str(ray_tmp))
 
-    assert sweep.main(_sweep_args(tmp_path, "--runner", runner)) == 0
+    try:
+        assert sweep.main(_sweep_args(tmp_path, "--runner", runner)) == 0
+    finally:
+        if runner == "ray":
+            shutil.rmtree(ray_tmp, ignore_errors=True)
     assert (finished / "checkpoints" / "latest.json").stat().st_mtime_ns == before
     resumed = tmp_path / "runs" / "ppo_state" / "seed1"
     assert _checkpoint_step(resumed) == 32
@@ -509,16 +519,19 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-# Ray takes 127.0.0.1 for "this host" and swaps in the host's network address, unless
-# told that it runs one node only: then the cluster and its drivers stay on loopback.
-LOOPBACK = {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+def _loopback() -> dict[str, str]:
+    """The environment for a cluster and its drivers. Ray takes 127.0.0.1 for "this host"
+    and swaps in the host's network address, unless told that it runs one node only: then
+    they stay on loopback. Read at the call, not at import, so that what the conftest and
+    the test set (the mesh cache, a monkeypatched variable) reaches them."""
+    return {**os.environ, "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
 
 
 def _driver(tmp_path: Path, log: str, args: list[str]) -> subprocess.Popen:
     with (tmp_path / log).open("w") as handle:
         return subprocess.Popen(
             [sys.executable, "-c", DRIVER, str(tmp_path / "runs"), *args],
-            cwd=REPO, env=LOOPBACK, stdout=handle, stderr=subprocess.STDOUT,
+            cwd=REPO, env=_loopback(), stdout=handle, stderr=subprocess.STDOUT,
         )  # fmt: skip
 
 
@@ -567,7 +580,9 @@ def test_a_sweep_on_a_real_ray_cluster_continues_after_its_driver_is_killed(tmp_
     first_csv = results / "runs" / "ppo_state" / "seed0.csv"
     drivers = []
     try:
-        subprocess.run(start, cwd=REPO, env=LOOPBACK, check=True, capture_output=True, timeout=300)
+        subprocess.run(
+            start, cwd=REPO, env=_loopback(), check=True, capture_output=True, timeout=300
+        )
         drivers.append(_driver(tmp_path, "first.log", args))
         # Killed as soon as the first trial has handed its results back.
         deadline = time.monotonic() + 300

@@ -152,7 +152,9 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
 
     def tables():
         # The study's tables as the sweep writes them: compare over its per-run CSVs.
-        (study / "sweep.yaml").write_text("metric: success_rate\nbaseline: base\n")
+        (study / "sweep.yaml").write_text(
+            "metric: success_rate\nbaseline: base\ntotal_timesteps: 30\n"
+        )
         compare([runs], study, baseline="base", reps=200, write_runs=False, overwrite=True)
         capsys.readouterr()
 
@@ -170,12 +172,33 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
         write("dream", seed, values)
     write("base", 0, (0, 0), steps=(10, 20))
     tables()
-    chosen, aucs = report([str(study), "dream", "--runs_root", "runs/study"])
+    runs_root = tmp_path / "runs" / "study"
+    (runs_root / "dream" / "seed2").mkdir(parents=True)
+    chosen, aucs = report([str(study), "dream", "--runs_root", str(runs_root)])
     assert (chosen["run"], chosen["auc"], chosen["budget"]) == ("seed2", 0.5, [10, 20])
     assert chosen["command"] == (
-        "python -m src.cli export_policy --policy runs/study/dream/seed2 "
+        f"python -m src.cli export_policy --policy {runs_root / 'dream' / 'seed2'} "
         "--out checkpoints/dream_study.zip"
     )
+    assert chosen["replicate"] is None
+    # Its run directory gone with the machine that trained it: the rerun that replicate
+    # makes is shipped, from where replicate puts it (the sweep's output_root).
+    shutil.rmtree(runs_root / "dream" / "seed2")
+    (study / "sweep.yaml").write_text(
+        "metric: success_rate\nbaseline: base\ntotal_timesteps: 30\noutput_root: elsewhere\n"
+    )
+    chosen, _ = report([str(study), "dream", "--runs_root", str(runs_root)])
+    assert chosen["replicate"] == (
+        f"python -m src.cli replicate {runs / 'dream' / 'seed2.csv'} --steps 30"
+    )
+    rerun = Path("elsewhere") / "replicate" / "study" / "dream_seed2"
+    assert chosen["run_dir"] == str(rerun)
+    assert chosen["command"] == (
+        f"python -m src.cli export_policy --policy {rerun} --out checkpoints/dream_study.zip"
+    )
+    (study / "sweep.yaml").write_text("metric: success_rate\nbaseline: base\n")
+    assert module.main([str(study), "dream", "--runs_root", str(runs_root)]) == 2
+    assert "gives no total_timesteps (None), which a rerun" in capsys.readouterr().err
     # Its AUCs are per_run.md's, the table compare wrote.
     table = [
         [cell.strip() for cell in line.strip("|").split("|")]

@@ -12,6 +12,12 @@ table (a seed held back while the study runs is refused, not counted). With an e
 number of seeds the lower of the two middle runs is taken; equal AUCs are ordered by
 seed. Prints the chosen run and the ``export_policy`` command for its run directory, then
 the variant's runs by AUC and one JSON line.
+
+A run directory that is not on this machine (it went with the machine that trained it)
+is named, with the ``replicate`` command that trains the run again from its committed
+config, to run from the study's pinned checkout on its CPU kind; the ``export_policy``
+command then names the rerun, to ship only where ``replicate`` says that every evaluation
+row came back.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import yaml
 
 from src.study.compare import load_runs
 from src.study.curves import SUCCESS_METRICS, common_budget, run_scores
+from src.study.replicate import rerun_path
 from src.study.summary import read_summary, summary_cell
 from src.utils.errors import exit_status
 from src.utils.report import emit_report
@@ -99,6 +106,21 @@ def median_run(results: Path, variant: str) -> tuple[list[dict], dict]:
     return rows, {**rows[(len(rows) - 1) // 2], "budget": [int(budget[0]), int(budget[1])]}
 
 
+def _rerun(results: Path, variant: str, run: str) -> tuple[str, Path]:
+    """(the ``replicate`` command that trains ``run`` again, the rerun's directory), from
+    the study's ``sweep.yaml``, as ``replicate`` reads it."""
+    config = yaml.safe_load((results / "sweep.yaml").read_text())
+    steps = config.get("total_timesteps")
+    if not isinstance(steps, int) or isinstance(steps, bool):
+        raise ValueError(
+            f"{results / 'sweep.yaml'} gives no total_timesteps ({steps!r}), which a rerun "
+            "of the run needs: give the study's results folder, as `sweep` writes it"
+        )
+    command = f"python -m src.cli replicate {results / 'runs' / variant / run}.csv --steps {steps}"
+    root = Path(config.get("output_root", "runs"))
+    return command, rerun_path(root, results.name, variant, _seed(run))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("results", type=Path, help="a study's results folder (results/<study>)")
@@ -116,14 +138,33 @@ def main(argv: list[str] | None = None) -> int:
     runs_root = args.runs_root or Path("runs") / args.results.name
     run_dir = runs_root / args.variant / chosen["run"]
     name = args.name or f"{args.variant}_{args.results.name}"
-    command = f"python -m src.cli export_policy --policy {run_dir} --out checkpoints/{name}.zip"
     print(
         f"the median eval AUC of {len(rows)} runs of {args.variant}, over env steps "
-        f"{chosen['budget'][0]}–{chosen['budget'][1]}: {chosen['run']} ({chosen['auc']:.3f})\n"
-        f"to ship it: {command}\n"
+        f"{chosen['budget'][0]}–{chosen['budget'][1]}: {chosen['run']} ({chosen['auc']:.3f})"
     )
+    replicate = None
+    if not run_dir.is_dir():
+        try:
+            replicate, rerun_dir = _rerun(args.results, args.variant, chosen["run"])
+        except ValueError as error:
+            print(f"error: {error}", file=sys.stderr)
+            return 2
+        print(
+            f"its run directory {run_dir} is not on this machine: train it again from the "
+            "study's pinned checkout, on the study's CPU kind, and ship the rerun only where "
+            f"replicate says that every evaluation row came back:\n  {replicate}"
+        )
+        run_dir = rerun_dir
+    command = f"python -m src.cli export_policy --policy {run_dir} --out checkpoints/{name}.zip"
+    print(f"to ship it: {command}\n")
     table = [{**row, "chosen": "median" if row["run"] == chosen["run"] else ""} for row in rows]
-    summary = {"variant": args.variant, **chosen, "run_dir": str(run_dir), "command": command}
+    summary = {
+        "variant": args.variant,
+        **chosen,
+        "run_dir": str(run_dir),
+        "replicate": replicate,
+        "command": command,
+    }
     emit_report(summary, table, list(table[0]))
     return 0
 

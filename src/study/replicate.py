@@ -128,10 +128,16 @@ def find_committed_run(csv_path: Path) -> CommittedRun:
     return CommittedRun(csv_path, study, variant, seed, sweep, spec, options, rows, columns)
 
 
+def rerun_path(output_root: Path, study: str, variant: str, seed: int) -> Path:
+    """Where a study's run is trained again under ``output_root`` (also what
+    ``scripts/analysis/median_run.py`` names, for a run to ship that a machine took)."""
+    return output_root / REPLICATE_DIR / study / f"{variant}_seed{seed}"
+
+
 def rerun_dir(run: CommittedRun, output_root: Path | None = None) -> Path:
     """Where the run is trained again: under ``output_root``, default the sweep's."""
     root = Path(run.sweep.output_root) if output_root is None else output_root
-    return root / REPLICATE_DIR / run.study / f"{run.variant}_seed{run.seed}"
+    return rerun_path(root, run.study, run.variant, run.seed)
 
 
 def rerun(run: CommittedRun, steps: int, output_root: Path | None = None) -> tuple[Path, float]:

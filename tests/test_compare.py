@@ -160,6 +160,16 @@ def test_training_rollout_success_is_a_second_metric_kept_in_the_run_csvs(tmp_pa
     assert "no rollout_success_rate at every evaluation of v/seed0" in capsys.readouterr().err
 
 
+def test_a_comparison_without_out_goes_to_outputs_not_into_the_committed_results(
+    runs, tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)
+    assert main(["runs", *FAST]) == 0
+    assert (tmp_path / "outputs" / "compare" / "summary.md").is_file()
+    assert not (tmp_path / "results").exists()
+    assert main(["runs", *FAST, "--overwrite"]) == 0  # its CSVs are not read back as runs
+
+
 def test_sampled_action_evaluations_compare_as_a_metric_of_their_own(tmp_path):
     run_dir = tmp_path / "runs" / "v" / "seed0"
     header = ",".join(EVALUATION_COLUMNS + SAMPLED_COLUMNS)

@@ -51,7 +51,8 @@ AUC pointing the same way: its point estimate above ``helps_above``), **hurts** 
 bound below ``hurts_below``) or **no evidence either way**, marked **borderline** where a
 bound lies within 0.01 of its threshold. Without a rule no word is printed.
 
-Written to ``--out``:
+Written to ``--out`` (by default ``outputs/compare``, ignored by git; a study's own is
+``results/<study>``):
 
 - ``learning_curves.png``: one panel per variant with each run's success against env
   steps and the IQM over its runs with the 95 % band (as far as all of its runs reach),
@@ -420,7 +421,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "runs", nargs="*", type=Path, help="run directories, per-run CSVs, or folders above them"
     )
-    parser.add_argument("--out", type=Path, default=Path("results"))
+    # Not results/, which holds the project's committed studies, nor under runs/, where
+    # `compare runs/*/*` would read its per-run CSVs back as runs: outputs/, as the
+    # quickstart's and the galleries'.
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("outputs") / "compare",
+        help="where the tables, curves and per-run CSVs go; a study's is results/<study>",
+    )
     parser.add_argument(
         "--overwrite",
         action=ActionYesNo,

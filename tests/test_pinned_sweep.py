@@ -97,12 +97,16 @@ def test_a_refused_sweep_is_reported_and_starts_no_watcher(checkout):
 
 def test_a_running_sweep_gets_its_watcher_and_a_second_start_is_refused(checkout):
     commit = _git(checkout, "rev-parse", "HEAD")
-    result = _run(checkout, STUDY, commit, WAIT_S="2")
+    # A config named third (main's, its budget changed after the pin) reaches both.
+    config = str(checkout / CONFIG)
+    result = _run(checkout, STUDY, commit, config, WAIT_S="2")
     assert result.returncode == 0, result.stderr
     pid = int(result.stdout.split("(pid ")[1].split(")")[0])
     try:
-        assert _wait_for(checkout.parent / "record.watcher") == f"{STUDY}\n"
-        again = _run(checkout, STUDY, commit, WAIT_S="2")
+        assert _wait_for(checkout.parent / "record.watcher") == f"{STUDY} {config}\n"
+        (call,) = (checkout.parent / "record").read_text().splitlines()
+        assert call.endswith(f"|-m src.cli sweep --config {config}")
+        again = _run(checkout, STUDY, commit, config, WAIT_S="2")
         assert again.returncode == 2 and "is already running" in again.stderr
         # The links made by the first start are taken as they are.
         assert len((checkout.parent / "record").read_text().splitlines()) == 1

@@ -17,13 +17,13 @@ set -u
 usage="usage: scripts/pinned_sweep.sh STUDY COMMIT [SWEEP_CONFIG]"
 study=${1:?$usage}
 commit=${2:?$usage}
+fail() { echo "error: $*" >&2; exit 2; }
 config=configs/sweeps/${study}.yaml
 if [ -n "${3:-}" ]; then  # absolute: the sweep reads it from the pinned checkout
-  config=$(realpath -- "$3") && [ -f "$config" ] || { echo "error: no sweep config $3" >&2; exit 2; }
+  config=$(realpath -- "$3") && [ -f "$config" ] || fail "no sweep config $3"
 fi
 cd "$(dirname "$0")/.."
 main=$PWD
-fail() { echo "error: $*" >&2; exit 2; }
 
 [ -d "results/$study" ] || fail "no results/$study here; name a study of results/"
 [ -x .venv/bin/python ] || fail "no .venv/bin/python here: run bash scripts/setup.sh first"

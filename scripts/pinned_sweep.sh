@@ -11,7 +11,7 @@
 # where it is not the pinned checkout's configs/sweeps/<study>.yaml (a budget changed on
 # main after the pin: docs/sweeps.md). The script then waits WAIT_S seconds (default 90): a
 # sweep that has exited by then (a refusal: another CPU kind, another fingerprint) is
-# reported with its log's last lines, and no watcher is started.
+# reported with this start's last lines of its log, and no watcher is started.
 # Logs: runs/logs/<study>_sweep.log and runs/logs/<study>_watch.log, appended to.
 set -u
 usage="usage: scripts/pinned_sweep.sh STUDY COMMIT [SWEEP_CONFIG]"
@@ -69,6 +69,8 @@ watch_log=runs/logs/${study}_watch.log
 if pgrep -f -- "src\.cli sweep --config ${config}\$" > /dev/null; then
   fail "a sweep of $config is already running (pgrep -af 'src.cli sweep'): stop it first"
 fi
+# The log is appended to across sessions: a refusal reports this start's lines only.
+start_line=$(($([ -f "$sweep_log" ] && wc -l < "$sweep_log" || echo 0) + 1))
 echo "$(date -u +%FT%TZ) pinned_sweep: $study at ${full:0:7} from $pinned" >> "$sweep_log"
 # PYTHONPATH puts the pinned src/ first for the driver and Ray's trial workers (the
 # editable install maps src to this checkout otherwise). nohup keeps it running after
@@ -84,8 +86,9 @@ for ((waited = 0; waited < ${WAIT_S:-90}; waited++)); do
   if ! kill -0 "$sweep_pid" 2> /dev/null; then
     wait "$sweep_pid"
     code=$?
-    echo "error: the sweep exited with status $code within ${waited} s; the end of $sweep_log:" >&2
-    tail -n 15 "$sweep_log" >&2
+    echo "error: the sweep exited with status $code within ${waited} s; its output" \
+      "(the end of this start's lines in $sweep_log):" >&2
+    tail -n +"$start_line" "$sweep_log" | tail -n 15 >&2
     exit 1
   fi
   sleep 1

@@ -79,10 +79,16 @@ def _wait_for(path: Path) -> str:
 
 def test_a_refused_sweep_is_reported_and_starts_no_watcher(checkout):
     commit = _git(checkout, "rev-parse", "HEAD")
+    log = checkout / "runs" / "logs" / f"{STUDY}_sweep.log"
+    log.parent.mkdir(parents=True)
+    log.write_text("an earlier session's start\nerror: an earlier refusal\n")
     result = _run(checkout, STUDY, commit[:7], FAKE_EXIT="2")
     assert result.returncode == 1
     assert "the sweep exited with status 2" in result.stderr
-    assert "error: refused, as a sweep on another kind" in result.stderr  # the log's end
+    assert "error: refused, as a sweep on another kind" in result.stderr  # this start's
+    assert "pinned_sweep: " in result.stderr
+    assert "earlier" not in result.stderr  # the log is kept, its earlier lines not reported
+    assert log.read_text().startswith("an earlier session's start\n")
     pinned = checkout.parent / f"{STUDY}_code"
     assert _git(pinned, "rev-parse", "HEAD") == commit
     for name, target in [(f"results/{STUDY}", f"results/{STUDY}"), ("runs", "runs"),
@@ -92,7 +98,6 @@ def test_a_refused_sweep_is_reported_and_starts_no_watcher(checkout):
     (call,) = (checkout.parent / "record").read_text().splitlines()
     assert call == f"{pinned}|{pinned}|egl|-m src.cli sweep --config {CONFIG}"
     assert not (checkout.parent / "record.watcher").exists()
-    assert (checkout / "runs" / "logs" / f"{STUDY}_sweep.log").is_file()
 
 
 def test_a_running_sweep_gets_its_watcher_and_a_second_start_is_refused(checkout):

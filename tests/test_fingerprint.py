@@ -348,6 +348,41 @@ def test_the_fingerprint_records_the_cpu_kind_and_each_start_its_model_and_time(
     assert again["started_at"] != start["started_at"]
 
 
+def test_a_variable_that_picks_other_kernels_is_in_the_fingerprint_and_none_set_adds_nothing(
+    tmp_path, monkeypatch
+):
+    from src.utils.cpu import KERNEL_ENVIRONMENT, CpuKind
+
+    monkeypatch.setattr(fingerprint, "SOURCE_ROOT", tmp_path / "src")
+    _write(tmp_path, {"src/learn.py": "x = 1\n"})
+    kind = CpuKind("AuthenticAMD", "AMD EPYC", ("avx2", "avx512f"))
+    monkeypatch.setattr(fingerprint, "read_cpu_kind", lambda: kind)
+    for name in KERNEL_ENVIRONMENT:
+        monkeypatch.delenv(name, raising=False)
+
+    def parts():
+        return fingerprint.fingerprint_parts(_config(), "float32", ["src/learn.py"])
+
+    plain = parts()
+    # None set: the part a run recorded before these variables were, the same hash.
+    assert set(plain["precision"]) == {
+        "imagination", "first_layer_dtype", "cpu_bfloat16_native", "cpu_vendor",
+        "cpu_features",
+    }  # fmt: skip
+    monkeypatch.setenv("MKL_CBWR", "AVX2")
+    monkeypatch.setenv("ATEN_CPU_CAPABILITY", "avx2")
+    capped = parts()
+    assert capped["precision"]["kernel_environment"] == {
+        "ATEN_CPU_CAPABILITY": "avx2", "MKL_CBWR": "AVX2",
+    }  # fmt: skip
+    # Another fingerprint, though the kind is the same: the sweep refuses to mix them.
+    assert run_fingerprints.cpu_kind_of(capped) == run_fingerprints.cpu_kind_of(plain)
+    assert run_fingerprints.digest(capped) != run_fingerprints.digest(plain)
+    (difference,) = run_fingerprints.differing_parts(plain, capped)
+    assert difference.startswith("precision (") and "MKL_CBWR" in difference
+    assert "ATEN_CPU_CAPABILITY" in difference
+
+
 def test_runs_that_differ_only_in_cpu_features_are_marked_mixed_and_old_ones_unknown(
     tmp_path, capsys
 ):

@@ -12,6 +12,7 @@ describe a kind without it.
 
 from __future__ import annotations
 
+import os
 import platform
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,21 @@ from pathlib import Path
 # AVX-512 foundation, and the bfloat16 units (AVX512-BF16, AMX tiles and their bf16).
 ISA_FEATURES = ("avx2", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
 CPUINFO = Path("/proc/cpuinfo")
+# The environment variables that pick other float kernels on one machine: torch's
+# vectorised ops, MKL's and oneDNN's instruction sets, numpy's dispatch and OpenBLAS's
+# core. Set to cap an AVX-512 machine at AVX2, they did not make it train the AVX2
+# machine's run: they changed a run that came back row for row without them
+# (docs/design.md, "CPUs differ"). So a run records the ones that are set.
+KERNEL_ENVIRONMENT = (
+    "ATEN_CPU_CAPABILITY",
+    "MKL_CBWR",
+    "MKL_ENABLE_INSTRUCTIONS",
+    "ONEDNN_MAX_CPU_ISA",
+    "DNNL_MAX_CPU_ISA",
+    "NPY_DISABLE_CPU_FEATURES",
+    "NPY_ENABLE_CPU_FEATURES",
+    "OPENBLAS_CORETYPE",
+)
 
 
 @dataclass(frozen=True)
@@ -64,3 +80,8 @@ def describe_kind(vendor: str, features: list[str] | tuple[str, ...] | None) -> 
     if features is None:
         return f"{vendor} (features unknown)"
     return f"{vendor} {'+'.join(features) or 'no ' + '/'.join(ISA_FEATURES[:2])}"
+
+
+def kernel_environment() -> dict[str, str]:
+    """The variables of :data:`KERNEL_ENVIRONMENT` that this process has set, by name."""
+    return {name: os.environ[name] for name in KERNEL_ENVIRONMENT if name in os.environ}

@@ -36,6 +36,9 @@ Every ``rl`` run writes ``fingerprint.json`` into its run directory when trainin
   another run on another kind (docs/design.md, "CPUs differ"), so a kind is part of
   what decided a run. Fingerprints recorded before 2026-12-24 lack these two keys:
   their CPU kind is unknown (:func:`src.rl.records.run_fingerprints.cpu_kind_of`).
+  Where a variable that picks other kernels on one machine is set (``MKL_CBWR``,
+  ``ATEN_CPU_CAPABILITY``, …: :data:`src.utils.cpu.KERNEL_ENVIRONMENT`), the part holds
+  them as ``kernel_environment``: set, they changed a run (the same docs section).
 
 Beside the hash, each start of the run records its step, its commit, whether it was
 **dirty** (git had uncommitted changes in a file the run read: a source file above, or
@@ -71,7 +74,7 @@ from src.rl.records.run_fingerprints import (
     digest,
     kept_starts,
 )
-from src.utils.cpu import read_cpu_kind
+from src.utils.cpu import kernel_environment, read_cpu_kind
 from src.utils.io import atomic_path, file_sha256
 from src.utils.precision import bfloat16_is_native
 
@@ -251,10 +254,15 @@ def fingerprint_parts(
 
 
 def cpu_kind_part() -> dict[str, Any]:
-    """This machine's CPU kind as the ``precision`` part holds it."""
+    """This machine's CPU kind as the ``precision`` part holds it, and the variables set
+    that pick other kernels on it (``kernel_environment``), only where any is set: a run
+    without them keeps the fingerprint it had before they were recorded."""
     kind = read_cpu_kind()
     features = list(kind.features) if kind.features is not None else None
-    return {"cpu_vendor": kind.vendor, "cpu_features": features}
+    part: dict[str, Any] = {"cpu_vendor": kind.vendor, "cpu_features": features}
+    if environment := kernel_environment():
+        part["kernel_environment"] = environment
+    return part
 
 
 def record_run_fingerprint(

@@ -286,3 +286,37 @@ def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, 
     (tmp_path / "summary.csv").write_text("name,seeds\na,5\n")
     assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
     assert "summary.csv has no variant column" in capsys.readouterr().err
+
+
+def test_kernel_hashes_names_the_computations_another_kind_computes_otherwise(
+    tmp_path, monkeypatch, capsys
+):
+    import json
+
+    out = tmp_path / "kernel_hashes"
+    argv = ["--steps", "2", "--out", str(out)]
+    first = _run("kernel_hashes", argv, monkeypatch, capsys)
+    (path,) = out.glob("*.json")
+    record = json.loads(path.read_text())
+    assert "no file of another kind yet" in first
+    # The default variant renders, encodes and dreams: every computation is hashed.
+    assert all(record["hashes"][name] for name in ("physics", "frames", "observation",
+                                                   "encoder", "dream", "mlp"))  # fmt: skip
+    # Another kind that dreamed otherwise, and this kind's file with other frames.
+    other = {**record, "cpu_kind": "GenuineIntel avx2+avx512f+amx_tile"}
+    other["hashes"] = {**record["hashes"], "dream": "0" * 16}
+    (out / "GenuineIntel.json").write_text(json.dumps(other))
+    mine = {**record, "hashes": {**record["hashes"], "frames": "1" * 16}}
+    path.write_text(json.dumps(mine))
+    second = _run("kernel_hashes", argv, monkeypatch, capsys)
+    assert json.loads(path.read_text()) == mine  # kept, not overwritten
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ")[1:] for line in
+            second.splitlines() if line.startswith("| ") and "computation" not in line}  # fmt: skip
+    # Columns: this kind's kept file, then the other kind. The rest came back alike.
+    assert [cell.strip(" |") for cell in rows["frames"]] == ["differs", "same"]
+    assert [cell.strip(" |") for cell in rows["dream"]] == ["same", "differs"]
+    assert [cell.strip(" |") for cell in rows["physics"]] == ["same", "same"]
+    assert "holds other hashes of this kind; kept as it was" in second
+    (out / "notes.json").write_text("[1, 2]")
+    with pytest.raises(ValueError, match="notes.json is not a file of kernel_hashes.py"):
+        _run("kernel_hashes", argv, monkeypatch, capsys)

@@ -23,9 +23,10 @@ ISA_FEATURES = ("avx2", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16")
 CPUINFO = Path("/proc/cpuinfo")
 # The environment variables that pick other float kernels on one machine: torch's
 # vectorised ops, MKL's and oneDNN's instruction sets, numpy's dispatch and OpenBLAS's
-# core. Set to cap an AVX-512 machine at AVX2, they did not make it train the AVX2
-# machine's run: they changed a run that came back row for row without them
-# (docs/design.md, "CPUs differ"). So a run records the ones that are set.
+# core. Set to cap an AVX-512 machine at AVX2, the first five did not make it train the
+# AVX2 machine's run: they changed a run that came back row for row without them
+# (docs/design.md, "CPUs differ"). So a run records the ones that are set. This project's
+# machines set OPENBLAS_CORETYPE=Haswell in their own environment.
 KERNEL_ENVIRONMENT = (
     "ATEN_CPU_CAPABILITY",
     "MKL_CBWR",

@@ -29,8 +29,10 @@ fi
 trap 'kill $! 2> /dev/null; exit 0' TERM  # a child, so that the command line stays the sweep's
 sleep "${FAKE_SLEEP:-30}" & wait $!
 """
+# Written whole, then renamed: a test that sees the file sees all of it (`>` alone made
+# the file empty for an instant, and a test under load once read it so).
 FAKE_WATCHER = """#!/usr/bin/env bash
-echo "$*" > "$FAKE_RECORD.watcher"
+echo "$*" > "$FAKE_RECORD.watcher.part" && mv "$FAKE_RECORD.watcher.part" "$FAKE_RECORD.watcher"
 """
 
 

@@ -46,7 +46,7 @@ from src.envs.frame_models import ImaginationSettings, load_frame_encoder
 from src.envs.kitchen_state import kitchen_state
 from src.rl.config import DREAMER_KITCHEN_ID, parse_config
 from src.rl.factories import make_env
-from src.rl.records.fingerprint import versions
+from src.rl.records.fingerprint import learning_config, versions
 from src.rl.records.git import git_commit
 from src.utils.cpu import describe_kind, kernel_environment, read_cpu_kind
 from src.utils.errors import exit_status
@@ -96,7 +96,8 @@ def env_hashes(config, steps: int, seed: int) -> dict[str, str | None]:
         for _ in range(steps):
             for value in observation.values() if isinstance(observation, dict) else [observation]:
                 hashes["observation"].add(value)
-            hashes["physics"].add(kitchen_state(env.kitchen)["physics"])
+            # DreamerKitchen holds its kitchen; FrankaKitchen-v1 (ppo_state) is one.
+            hashes["physics"].add(kitchen_state(getattr(env, "kitchen", env))["physics"])
             if getattr(env, "renderer", None) is not None:
                 hashes["frames"].add(env.current_frame())
             action = np.clip(draws.normal(size=(1, *venv.action_space.shape)), -1, 1)
@@ -112,8 +113,9 @@ def model_hashes(config, seed: int) -> dict[str, str | None]:
     found: dict[str, str | None] = {"encoder": None, "dream": None}
     if config.env.id != DREAMER_KITCHEN_ID:
         return found
-    uses_latent = "latent" in (kwargs.get("goal_representation"), kwargs.get("potential"))
-    dreams = kwargs.get("goal_source", "diffusion") == "diffusion"
+    completed = learning_config(config)["env"]["kwargs"]  # with the env's defaults
+    uses_latent = "latent" in (completed["goal_representation"], completed["potential"])
+    dreams = completed["goal_source"] == "diffusion"
     predictor = ImaginationSettings.from_env_kwargs(kwargs).load() if dreams else None
     encoder = load_frame_encoder(kwargs.get("encoder") or None) if uses_latent else None
     size = (predictor or encoder).image_size if (predictor or encoder) else None

@@ -54,7 +54,7 @@ from src.utils.io import atomic_path
 
 REPO = Path(__file__).resolve().parents[2]
 COMPUTATIONS = ("physics", "frames", "observation", "encoder", "dream", "mlp")
-# What has to agree for two files' hashes to be compared at all.
+# What a file's hashes depend on beside the CPU kind: a file that differs in one is noted.
 SETTINGS = ("config", "steps", "seed", "versions", "kernel_environment", "commit")
 PROBE_FRAMES = 4
 
@@ -76,8 +76,8 @@ class Hasher:
         return None if self.empty else self._hash.hexdigest()[:16]
 
 
-def _dreamer_env(venv) -> Any:
-    """The DreamerKitchen env under ``venv``'s wrappers (one env, a DummyVecEnv)."""
+def _unwrapped_env(venv) -> Any:
+    """The one env under ``venv``'s wrappers (a DummyVecEnv of one), unwrapped."""
     base = venv
     while hasattr(base, "venv"):
         base = base.venv
@@ -87,7 +87,7 @@ def _dreamer_env(venv) -> Any:
 def env_hashes(config, steps: int, seed: int) -> dict[str, str | None]:
     """``physics``, ``frames`` and ``observation`` over ``steps`` seeded random actions."""
     venv = make_env(config, 1, seed, evaluation=False)
-    env = _dreamer_env(venv)
+    env = _unwrapped_env(venv)
     draws = np.random.default_rng(seed)
     hashes = {name: Hasher() for name in ("physics", "frames", "observation")}
     venv.seed(seed)
@@ -118,9 +118,10 @@ def model_hashes(config, seed: int) -> dict[str, str | None]:
     dreams = completed["goal_source"] == "diffusion"
     predictor = ImaginationSettings.from_env_kwargs(kwargs).load() if dreams else None
     encoder = load_frame_encoder(kwargs.get("encoder") or None) if uses_latent else None
-    size = (predictor or encoder).image_size if (predictor or encoder) else None
-    if size is None:
+    model = predictor if predictor is not None else encoder
+    if model is None:
         return found
+    size = model.image_size
     frames = np.random.default_rng(seed).integers(0, 256, (PROBE_FRAMES, size, size), np.uint8)
     if encoder is not None:
         hasher = Hasher()
@@ -135,7 +136,7 @@ def model_hashes(config, seed: int) -> dict[str, str | None]:
     return found
 
 
-def mlp_hash(seed: int) -> str | None:
+def mlp_hash(seed: int) -> str:
     """A 59 → 256 → 256 → 9 tanh MLP's parameters after 20 Adam steps on seeded data."""
     torch.manual_seed(seed)
     net = torch.nn.Sequential(
@@ -152,7 +153,7 @@ def mlp_hash(seed: int) -> str | None:
     hasher = Hasher()
     for parameter in net.parameters():
         hasher.add(parameter.detach().numpy())
-    return hasher.hexdigest()
+    return str(hasher.hexdigest())  # never empty: the net has parameters
 
 
 def read_record(path: Path) -> dict[str, Any]:
@@ -216,7 +217,7 @@ def main() -> None:
     cpu = read_cpu_kind()
     kind = describe_kind(cpu.vendor, cpu.features)
     path = args.out / kind_file_name(kind)
-    # Read before the minute of hashing, so that a stray file stops it at once.
+    # Read before the hashing, so that a stray file stops it at once.
     earlier = read_record(path) if path.is_file() else None
     others = [read_record(other) for other in sorted(args.out.glob("*.json")) if other != path]
     record = {

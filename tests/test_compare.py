@@ -870,9 +870,14 @@ def test_compare_takes_a_given_budget_within_the_runs_evaluations(runs, tmp_path
     assert {(r["budget_start_steps"], r["budget_steps"]) for r in rows.values()} == {
         ("1000.0", "2000.0")
     }
-    for wrong in ((1000.0, 4000.0), (0.0, 2000.0), (3000.0, 1000.0)):
+    for wrong in ((1000.0, 4000.0), (0.0, 2000.0), (3000.0, 1000.0), (2000.0, 2000.0)):
         with pytest.raises(ValueError, match="not a range within these runs' common evaluations"):
             compare([runs], tmp_path / "wrong", baseline="slow", reps=200, budget=wrong)
+    # The command's --budget is the same budget (a study's, read again by hand).
+    out = tmp_path / "cli"
+    assert main([str(runs), "--out", str(out), "--baseline", "slow", "--budget", "1000", "2000",
+                 *FAST]) == 0  # fmt: skip
+    assert _rows(out / "summary.csv") == rows
 
 
 def test_a_compare_into_an_earlier_out_names_the_per_run_csvs_it_left_there(tmp_path, capsys):

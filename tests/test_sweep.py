@@ -851,6 +851,75 @@ def test_a_studys_further_comparisons_read_the_rule_against_their_own_baselines(
     assert "blocked is a file, not a folder" in capsys.readouterr().err
 
 
+def test_a_studys_own_budget_holds_every_table_to_it_while_a_stage_is_held_back(
+    tmp_path, capsys, monkeypatch
+):
+    """A plan fixes the steps its hypotheses are read over (the latent study's
+    16,384–150,000, SAC's end). Without ``budget`` the tables take the finished runs'
+    common budget, which moves once a held-back stage joins them; with it, every table
+    is read over the plan's steps whichever runs are in yet."""
+    variants = [
+        {"config": str(REPO / f"configs/rl/{name}.yaml"), "seeds": [0, 1], "stage": stage}
+        for name, stage in (
+            ("ppo_state", 0), ("ppo_dreamer", 0), ("ppo_image", 1), ("ppo_dreamer_latent", 1)
+        )
+    ]  # fmt: skip
+    against = json.dumps([{"baseline": "ppo_dreamer", "variants": ["ppo_state"]}])
+    args = ["--variants", json.dumps(variants), "--comparisons", against]
+    config, _, _ = sweep.parse(_sweep_args(tmp_path, *args))
+    results = tmp_path / "results" / "smoke"
+    for variant, steps in (("ppo_state", (16, 32, 40)), ("ppo_dreamer", (16, 32, 40))):
+        for seed in (0, 1):
+            path = sweep.committed_run_csv(config, variant, seed)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            rows = [f"{step},0.5,0,8,{step / 16},0.0" for step in steps]
+            path.write_text("\n".join([",".join(RUN_CSV_COLUMNS), *rows]) + "\n")
+    # Stage 1's ppo_image seed 0 is in, evaluated to 32 only; its stage's seed is not
+    # complete, so it waits outside the tables.
+    path = sweep.committed_run_csv(config, "ppo_image", 0)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(",".join(RUN_CSV_COLUMNS) + "\n16,0.5,0,8,1,0.0\n32,0.5,0,8,2,0.0\n")
+    monkeypatch.setattr(sweep, "run_serially", lambda *_: pytest.fail("a trial started"))
+    monkeypatch.setattr(sweep, "run_on_ray", lambda *_: pytest.fail("Ray started"))
+    folders = (
+        results,
+        results / "rollout_success_rate",
+        results / "vs_ppo_dreamer" / "success_rate",
+    )
+
+    def budgets() -> set[tuple[str, str]]:
+        return {
+            (row["budget_start_steps"], row["budget_steps"])
+            for folder in folders
+            for row in _csv_rows(folder)
+        }
+
+    assert sweep.main(_sweep_args(tmp_path, *args, "--results_only")) == 0
+    assert budgets() == {("16.0", "40.0")}  # the runs in the tables reach 40
+    fixed = [*args, "--budget", "[16, 32]"]
+    assert sweep.main(_sweep_args(tmp_path, *fixed, "--results_only")) == 0
+    assert budgets() == {("16.0", "32.0")}
+    assert (
+        "is the study's own (its sweep config's `budget`)" in (results / "summary.md").read_text()
+    )
+    vs_note = (results / "vs_ppo_dreamer" / "success_rate" / "summary.md").read_text()
+    assert "is the study's headline table's (its sweep config's `budget`)" in vs_note
+    capsys.readouterr()
+    # A budget that is no range of steps, or ends past the study's, is refused before any
+    # trial, naming the fix.
+    for wrong in ("[32, 16]", "[16, 64]", "[-1, 32]"):
+        bad = [*args, "--budget", wrong, "--status"]
+        assert sweep.main(_sweep_args(tmp_path, *bad)) == 2
+        assert "give [start, end] env steps with 0 <= start < end" in capsys.readouterr().err
+    # One within the study's steps but not within its runs' evaluations (none at 8):
+    # the error names the runs' range, with no traceback.
+    bad = [*args, "--budget", "[8, 32]", "--results_only"]
+    assert sweep.main(_sweep_args(tmp_path, *bad)) == 2
+    error = capsys.readouterr().err
+    assert "not a range within these runs' common evaluations, 16–40" in error
+    assert "Traceback" not in error
+
+
 def _csv_rows(folder: Path) -> list[dict[str, str]]:
     with (folder / "summary.csv").open() as handle:
         return list(csv.DictReader(handle))

@@ -72,6 +72,12 @@ verdict:
   hurts_below: 0.5
   confirm_metric: rollout_success_rate
   exploratory: [ppo_vision, ppo_vision_dreamer]
+# The steps every table is read over, 16,384 to 150,000 (PLAN.md, "Added 2026-12-24
+# (third session)": SAC's last evaluation ends the study's budget; each PPO run's success
+# there is interpolated between its evaluations at 147,456 and 151,552). Without it the
+# tables would end at 151,552 while stage 1's runs wait outside them (added on main
+# 2026-12-25, before any figure was read; the pinned checkout's config lacks it).
+budget: [16384, 150000]
 comparisons:
   - baseline: ppo_image_latent
     variants: [ppo_dreamer_latent]

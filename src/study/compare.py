@@ -325,7 +325,7 @@ def compare(
     own = common_budget(compared)
     if budget is None:
         budget = own
-    elif not own[0] <= budget[0] <= budget[1] <= own[1]:
+    elif not own[0] <= budget[0] < budget[1] <= own[1]:
         raise ValueError(
             f"the budget {budget[0]:.0f}–{budget[1]:.0f} is not a range within these runs' "
             f"common evaluations, {own[0]:.0f}–{own[1]:.0f}"
@@ -504,6 +504,15 @@ def main(argv: list[str] | None = None) -> int:
         "as results/figure4's). Without it such variants are marked MIXED or unknown in "
         "every table",
     )
+    parser.add_argument(
+        "--budget",
+        nargs=2,
+        type=float,
+        default=None,
+        metavar=("START", "END"),
+        help="the env steps to read every figure over, within every run's evaluations (a "
+        "study's sweep config's budget); default the runs' common budget",
+    )
     args = parser.parse_args(argv)
     # A user's error (no runs, a bad value) goes up to src.cli: "error: ...", status 2.
     if not args.runs:
@@ -537,6 +546,7 @@ def main(argv: list[str] | None = None) -> int:
         strict=args.strict,
         rule=rule,
         seed=args.bootstrap_seed,
+        budget=tuple(args.budget) if args.budget else None,
         overwrite=args.overwrite,
     )
     runs = sum(path.parent.parent == args.out / "runs" for path in written)

@@ -151,6 +151,15 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
         return [out / "sweep.yaml", out / COMMITS]
     # None: compare's default for a success rate.
     rate_threshold = config.threshold if config.metric in RATE_METRICS else None
+    appendix = attempts_table(config, trials)
+    # As floats, the type of the budget compare finds itself (its CSVs write 16384.0).
+    budget = None if config.budget is None else (float(config.budget[0]), float(config.budget[1]))
+    if config.budget is not None:
+        appendix = (
+            f"The common budget, env steps {config.budget[0]}–{config.budget[1]}, is the "
+            "study's own (its sweep config's `budget`), whichever of its runs are in the "
+            "tables yet; some were evaluated further.\n\n" + appendix
+        )
     with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
         written = compare(
             sources,
@@ -162,7 +171,8 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
             held_back=held,
             rule=config.verdict,
             overwrite=True,
-            appendix=attempts_table(config, trials),
+            appendix=appendix,
+            budget=budget,
         )
         # The same runs by the other measures (the training rollouts' success, sampled
         # actions; the evaluations' success under a headline sparse return), each in a
@@ -181,15 +191,17 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
                     write_runs=False,
                     held_back=held,
                     overwrite=True,
+                    budget=budget,
                 )
             except ValueError as error:
                 print(f"note: no {metric} comparison: {error}", file=sys.stderr)
         # One budget for all of a study's hypotheses, whichever of its variants each
-        # compares: the headline's, over every run in it (SAC's last evaluation at
-        # 150,000 ends the latent study's; its PPO-only comparisons' own would run to
-        # 151,552).
-        _, headline = load_runs(sources, config.metric, held)
-        budget = common_budget([run for runs in headline.values() for run in runs])
+        # compares: the study's own where its config fixes one, else the headline's,
+        # over every run in it (SAC's last evaluation at 150,000 ends the latent study's;
+        # its PPO-only comparisons' own would run to 151,552).
+        if budget is None:
+            _, headline = load_runs(sources, config.metric, held)
+            budget = common_budget([run for runs in headline.values() for run in runs])
         written += _write_comparisons(finished, config, held, rate_threshold, budget)
     return [*written, out / "sweep.yaml", out / COMMITS]
 
@@ -212,8 +224,14 @@ def _write_comparisons(
     written: list[Path] = []
     note = (
         f"The common budget, env steps {budget[0]:.0f}–{budget[1]:.0f}, is the study's "
-        "headline table's (every variant of the study), so that all its hypotheses are "
-        "read over the same steps; these runs alone may have been evaluated further."
+        "headline table's ("
+        + (
+            "its sweep config's `budget`"
+            if config.budget is not None
+            else "over every variant of the study"
+        )
+        + "), so that all its hypotheses are read over the same steps; these runs alone "
+        "may have been evaluated further."
     )
     for comparison in config.comparisons:
         names = {comparison.baseline, *comparison.variants}

@@ -504,6 +504,14 @@ def _sweep(argv: list[str] | None) -> int:
         raise ValueError(f"metric {config.metric!r}: expected one of {', '.join(SUCCESS_METRICS)}")
     # compare would refuse it only after the trials, in write_results.
     check_threshold(config.metric, config.threshold, option="threshold")
+    if config.budget is not None and not 0 <= config.budget[0] < config.budget[1] <= (
+        config.total_timesteps
+    ):
+        raise ValueError(
+            f"budget {list(config.budget)}: give [start, end] env steps with "
+            f"0 <= start < end <= total_timesteps ({config.total_timesteps}), the steps "
+            "every table is read over"
+        )
     if config.resources_per_trial and address is None:
         raise ValueError(
             "resources_per_trial needs --address: the local Ray that the sweep starts "

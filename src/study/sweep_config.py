@@ -78,6 +78,10 @@ class SweepConfig:
     # Further comparisons, each against a baseline of its own (PLAN.md's hypotheses that
     # read the rule against another variant than ``baseline``).
     comparisons: list[Comparison] = field(default_factory=list)
+    # (start, end) env steps that every table of the study is read over, as its PLAN.md
+    # fixed them; None: the headline's finished runs' common budget, which moves as runs
+    # come in (a stage's runs join the tables once every variant of it has their seed).
+    budget: tuple[int, int] | None = None
     # Which attempt of a seed counts (:mod:`src.study.attempts`): first_to_budget, the
     # first attempt that reaches total_timesteps at the study's code and CPU kind.
     attempts: Literal["first_to_budget"] = "first_to_budget"

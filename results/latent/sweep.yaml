@@ -91,4 +91,17 @@ verdict:
   exploratory:
   - ppo_vision
   - ppo_vision_dreamer
+comparisons:
+- baseline: ppo_image_latent
+  variants:
+  - ppo_dreamer_latent
+- baseline: ppo_dreamer_latent
+  variants:
+  - ppo_dreamer_latent_shaped
+- baseline: sac_state
+  variants:
+  - sac_her_dreamer_latent
+budget:
+- 16384
+- 150000
 attempts: first_to_budget

@@ -238,6 +238,8 @@ def test_median_run_picks_the_seed_of_median_auc_over_the_studys_common_budget(t
 def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, capsys):
     import json
 
+    import yaml
+
     module = load_analysis_script("verdict_table")
     results = Path(__file__).resolve().parents[1] / "results"
     # The shaping study: its headline and its comparison against the dream as input, in
@@ -266,10 +268,42 @@ def test_verdict_table_quotes_the_rules_words_from_each_studys_tables(tmp_path, 
         ("0.18 [0.00, 0.50]", "no evidence either way (borderline)"),
         ("0.64 [0.20, 1.00]", "no evidence either way"),
     ]
-    # A comparison not written yet names the command that writes it.
-    argv = [str(results / "shaping"), "--hypothesis", "H9", "ppo_state_shaped", "ppo_image"]
+    # A comparison the sweep does not write names the command that would; a name the
+    # study does not run is refused as such.
+    argv = [str(results / "shaping"), "--hypothesis", "H9", "ppo_dreamer_input", "ppo_state_shaped"]
     assert module.main(argv) == 2
     assert "--results_only" in capsys.readouterr().err
+    argv = [str(results / "shaping"), "--hypothesis", "H9", "ppo_state_shaped", "ppo_image"]
+    assert module.main(argv) == 2
+    assert "ppo_image is not a variant of the study" in capsys.readouterr().err
+    # A hypothesis whose planned seeds are not all in reads "not decided", with how many
+    # have finished, whether its table is not written yet or holds part of the seeds.
+    study = tmp_path / "partial"
+    (study / "runs" / "sac").mkdir(parents=True)
+    (study / "sweep.yaml").write_text(yaml.safe_dump({
+        "baseline": "ppo", "total_timesteps": 32, "verdict": {"helps_above": 0.5},
+        "variants": [{"config": "configs/rl/ppo.yaml", "seeds": [0, 1]},
+                     {"config": "configs/rl/sac.yaml", "seeds": [0, 1]},
+                     {"config": "configs/rl/her.yaml", "seeds": [0, 1]}],
+        "comparisons": [{"baseline": "sac", "variants": ["her"]}],
+    }))  # fmt: skip
+    header = "step,success_rate\n"
+    (study / "runs" / "sac" / "seed0.csv").write_text(header + "16,0.5\n32,0.5\n")
+    (study / "runs" / "sac" / "seed1.csv").write_text(header + "16,0.5\n")  # cut at 16
+    (study / "runs" / "ppo").mkdir()
+    for seed in (0, 1):
+        (study / "runs" / "ppo" / f"seed{seed}.csv").write_text(header + "16,0.5\n32,0.5\n")
+    (study / "summary.csv").write_text(
+        "variant,seeds,p_improvement_vs_ppo,p_improvement_vs_ppo_low,p_improvement_vs_ppo_high,"
+        "verdict_vs_ppo\nppo,2,0.5,0.1,0.9,baseline\nsac,1,0.9,0.6,1.0,helps\n"
+    )
+    argv = [str(study), "--hypothesis", "H1", "sac", "ppo", "--hypothesis", "H4", "her", "sac"]
+    assert module.main(argv) == 0
+    rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["hypotheses"]
+    assert [(r["seeds"], r["verdict"], r["P(AUC > baseline) [95 % CI]"]) for r in rows] == [
+        ("1 of 2 against 2 of 2 finished", "not decided", "–"),  # not "helps" from 1 seed
+        ("0 of 2 against 1 of 2 finished", "not decided", "–"),
+    ]
     assert module.main([str(tmp_path), "--hypothesis", "H1", "a", "b"]) == 2
     assert "give a study's results folder" in capsys.readouterr().err
     (tmp_path / "sweep.yaml").write_text("- not a sweep config\n")

@@ -14,6 +14,11 @@ variant > AUC of the baseline) on the headline evaluations with its 95 % interva
 verdict there, P on the rule's ``confirm_metric`` (the training rollouts, which "helps"
 also needs where the plan says so), and P on the sampled-action evaluations beside it
 where the study has them. Then one JSON line.
+
+A hypothesis whose seeds are not all in (its sweep config's ``variants`` plan more
+seeds of the variant or its baseline than the tables hold, or hold none yet) reads **not
+decided**, with how many of each have finished (per-run CSVs in ``runs/`` that reach
+``total_timesteps``): no word is quoted from a part of the plan's seeds.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from pathlib import Path
 
 import yaml
 
+from src.rl.evaluations import read_evaluations
 from src.study.summary import read_summary, summary_cell
 from src.utils.errors import exit_status
 from src.utils.report import emit_report
@@ -35,6 +41,45 @@ def _probability(row: dict[str, str], baseline: str, table: Path) -> str:
     key = f"p_improvement_vs_{baseline}"
     point, low, high = (summary_cell(row, key + end, table) for end in ("", "_low", "_high"))
     return f"{point:.2f} [{low:.2f}, {high:.2f}]"
+
+
+def planned_seeds(config: dict) -> dict[str, int]:
+    """Seeds the sweep config plans, by variant (each ``rl`` config's name is its
+    variant's, as ``configs/rl/`` has them); empty for a config without ``variants``."""
+    planned: dict[str, int] = {}
+    for spec in config.get("variants") or []:
+        try:
+            name, seeds = Path(spec["config"]).stem, len(spec["seeds"])
+        except (KeyError, TypeError):
+            raise ValueError(f"sweep.yaml: {spec!r} is not a variant with seeds") from None
+        planned[name] = planned.get(name, 0) + seeds  # a variant may be listed twice
+    return planned
+
+
+def finished_seeds(results: Path, variant: str, total: int) -> int:
+    """The per-run CSVs of ``variant`` in ``results/runs/`` whose last evaluation reached
+    ``total`` steps: its finished runs, those held out of the tables included."""
+    return sum(
+        bool(rows) and rows[-1]["step"] >= total
+        for rows in map(read_evaluations, sorted((results / "runs" / variant).glob("seed*.csv")))
+    )
+
+
+def not_decided(
+    results: Path, name: str, variant: str, baseline: str, config: dict, planned: dict[str, int]
+) -> dict[str, str]:
+    """The row of a hypothesis whose planned seeds are not all in the tables yet."""
+    total = config.get("total_timesteps")
+    if not isinstance(total, int):
+        raise ValueError(f"{results / 'sweep.yaml'} has no total_timesteps")
+    done = {who: f"{finished_seeds(results, who, total)} of {planned[who]}" for who in planned}
+    return {
+        "hypothesis": name,
+        "comparison": f"`{variant}` above `{baseline}`",
+        "seeds": f"{done[variant]} against {done[baseline]} finished",
+        "P(AUC > baseline) [95 % CI]": "–",
+        "verdict": "not decided",
+    }
 
 
 def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dict[str, str]:
@@ -51,12 +96,26 @@ def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dic
     if not isinstance(rule, dict):
         raise ValueError(f"{results / 'sweep.yaml'}: its verdict is not a rule ({rule!r})")
     confirm = rule.get("confirm_metric")
+    planned = planned_seeds(config)
+    unknown = [n for n in (variant, baseline) if planned and n not in planned]
+    if unknown:
+        raise ValueError(
+            f"{name}: {', '.join(unknown)} is not a variant of the study (its variants: "
+            f"{', '.join(planned)})"
+        )
+    comparisons = config.get("comparisons") or []
+    written_by_sweep = baseline == study_baseline or any(
+        isinstance(c, dict) and c.get("baseline") == baseline and variant in c.get("variants", [])
+        for c in comparisons
+    )
     if baseline == study_baseline:
         folder, tables = results, [results / "summary.csv"]
     else:  # the sweep's layout, or one comparison written by `compare` alone
         folder = results / f"vs_{baseline}"
         tables = [folder / metric / "summary.csv", folder / "summary.csv"]
     table = next((path for path in tables if path.is_file()), None)
+    if table is None and planned and written_by_sweep:  # its runs are not in yet
+        return not_decided(results, name, variant, baseline, config, planned)
     if table is None:
         raise ValueError(
             f"{name}: no {tables[0]}: compare {variant} against {baseline} first (a "
@@ -66,6 +125,13 @@ def hypothesis_row(results: Path, name: str, variant: str, baseline: str) -> dic
         )
     rows = read_summary(table)
     verdict_key = f"verdict_vs_{baseline}"
+    if planned and any(
+        summary_cell(rows[who], "seeds", table, int) < planned[who]
+        if who in rows and "seeds" in rows[who]
+        else who not in rows
+        for who in (variant, baseline)
+    ):
+        return not_decided(results, name, variant, baseline, config, planned)
     if variant not in rows or verdict_key not in rows[variant]:
         what = "no row of" if variant not in rows else "no verdict (no rule) for"
         raise ValueError(f"{name}: {table} has {what} {variant} against {baseline}")

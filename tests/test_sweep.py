@@ -904,6 +904,12 @@ def test_a_studys_own_budget_holds_every_table_to_it_while_a_stage_is_held_back(
     )
     vs_note = (results / "vs_ppo_dreamer" / "success_rate" / "summary.md").read_text()
     assert "is the study's headline table's (its sweep config's `budget`)" in vs_note
+    # The headline names the planned seeds not in its tables, so that no word is read
+    # as a verdict from part of them.
+    assert (
+        "Not every planned seed is in these tables yet: ppo_image 0 of 2, ppo_dreamer_latent "
+        "0 of 2" in (results / "summary.md").read_text()
+    )
     capsys.readouterr()
     # A budget that is no range of steps, or ends past the study's, is refused before any
     # trial, naming the fix.

@@ -92,6 +92,23 @@ def store_run_results(config: SweepConfig, trial: Trial, handed: dict[str, Any])
     trial.source, trial.step = path, handed["step"]
 
 
+def seeds_not_in_tables(trials: list[Trial], total_timesteps: int) -> dict[str, tuple[int, int]]:
+    """(seeds in the tables, seeds planned) of each variant that has fewer in than its
+    study plans: not finished yet, or finished and :func:`held_back`."""
+    held = {(trial.variant, trial.seed) for trial in held_back(trials, total_timesteps)}
+    counts: dict[str, list[int]] = {}
+    for trial in trials:
+        tabled = trial.step >= total_timesteps and (trial.variant, trial.seed) not in held
+        count = counts.setdefault(trial.variant, [0, 0])
+        count[0] += tabled
+        count[1] += 1
+    return {
+        variant: (tabled, planned)
+        for variant, (tabled, planned) in counts.items()
+        if tabled < planned
+    }
+
+
 def held_back(trials: list[Trial], total_timesteps: int) -> list[Trial]:
     """The finished trials left out of the comparison: those of a stage's seed (a rank,
     the n-th seed of each variant of the stage) that not every variant has finished.
@@ -159,6 +176,17 @@ def write_results(trials: list[Trial], config: SweepConfig, sweep_yaml: str) -> 
             f"The common budget, env steps {config.budget[0]}–{config.budget[1]}, is the "
             "study's own (its sweep config's `budget`), whichever of its runs are in the "
             "tables yet; some were evaluated further.\n\n" + appendix
+        )
+    missing = seeds_not_in_tables(trials, config.total_timesteps)
+    if missing:
+        appendix = (
+            "Not every planned seed is in these tables yet: "
+            + ", ".join(
+                f"{variant} {tabled} of {planned}" for variant, (tabled, planned) in missing.items()
+            )
+            + " (a stage's finished runs wait outside them until every variant of the stage "
+            "has their seed). A variant's word is its plan's verdict only once all its seeds "
+            "and its baseline's are in.\n\n" + appendix
         )
     with contextlib.redirect_stdout(io.StringIO()):  # the sweep prints its own summary
         written = compare(

@@ -72,7 +72,10 @@ def not_decided(
     total = config.get("total_timesteps")
     if not isinstance(total, int):
         raise ValueError(f"{results / 'sweep.yaml'} has no total_timesteps")
-    done = {who: f"{finished_seeds(results, who, total)} of {planned[who]}" for who in planned}
+    done = {
+        who: f"{finished_seeds(results, who, total)} of {planned[who]}"
+        for who in (variant, baseline)
+    }
     return {
         "hypothesis": name,
         "comparison": f"`{variant}` above `{baseline}`",

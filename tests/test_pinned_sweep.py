@@ -158,3 +158,22 @@ def test_bad_input_names_the_fix(checkout, setup, args, message):
     assert result.returncode == 2 and message in result.stderr
     assert "Traceback" not in result.stderr
     assert not (checkout.parent / f"{STUDY}_code").exists()
+
+
+def test_low_priority_runs_a_command_in_a_session_of_its_own_at_nice_19():
+    """``scripts/low_priority.sh``: what runs beside a study's training gets the CPU the
+    training leaves, where the kernel shares it between sessions first (autogroup)."""
+    script = REPO / "scripts" / "low_priority.sh"
+    probe = "nice; echo $PROBE; cat /proc/self/autogroup 2> /dev/null || echo none"
+    completed = subprocess.run(
+        ["bash", str(script), "PROBE=given", "sh", "-c", probe],
+        capture_output=True, text=True, check=True, timeout=30,
+    )  # fmt: skip
+    niceness, value, group = completed.stdout.splitlines()
+    assert (niceness, value) == ("19", "given")
+    # Its own group, at nice 19 (not this test's), where the kernel has groups at all.
+    mine = Path("/proc/self/autogroup")
+    if mine.exists():
+        assert group.endswith("nice 19") and group.split()[0] != mine.read_text().split()[0]
+    completed = subprocess.run(["bash", str(script)], capture_output=True, text=True, timeout=30)
+    assert completed.returncode == 2 and "usage: scripts/low_priority.sh" in completed.stderr

@@ -5,7 +5,8 @@
 # (autogroup, /proc/sys/kernel/sched_autogroup_enabled = 1): the CPU is shared between
 # sessions first, so a job started from another shell took half the cores whatever its
 # nice (sac_state at 18 env steps/s beside a CI run, 37 without). In a session of its own
-# whose group is at nice 19, it gets what the training leaves (docs/sweeps.md, measured).
+# whose group is at nice 19, it gets what the training leaves: a CI run's tests cost
+# sac_state about 8 % (docs/sweeps.md, measured).
 set -u
 [ $# -gt 0 ] || { echo "usage: scripts/low_priority.sh [VAR=value ...] COMMAND [ARGS ...]" >&2; exit 2; }
 exec setsid bash -c '

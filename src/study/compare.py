@@ -328,7 +328,8 @@ def compare(
     elif not own[0] <= budget[0] < budget[1] <= own[1]:
         raise ValueError(
             f"the budget {budget[0]:.0f}–{budget[1]:.0f} is not a range within these runs' "
-            f"common evaluations, {own[0]:.0f}–{own[1]:.0f}"
+            f"common evaluations, {own[0]:.0f}–{own[1]:.0f}: give a start below its end, "
+            "within that range (a sweep config's budget, compare's --budget)"
         )
     reference = None
     if baseline in variants:

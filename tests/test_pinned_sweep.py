@@ -169,11 +169,17 @@ def test_low_priority_runs_a_command_in_a_session_of_its_own_at_nice_19():
         ["bash", str(script), "PROBE=given", "sh", "-c", probe],
         capture_output=True, text=True, check=True, timeout=30,
     )  # fmt: skip
-    niceness, value, group = completed.stdout.splitlines()
+    niceness, value, *group_line = completed.stdout.splitlines()
     assert (niceness, value) == ("19", "given")
-    # Its own group, at nice 19 (not this test's), where the kernel has groups at all.
+    group = group_line[0] if group_line else ""  # empty where the kernel shows no group
+    # Its own group, at nice 19 (not this test's), where the kernel has groups at all. A
+    # process in a cgroup of its own (as a CI harness may put this test) reads an empty
+    # file: the kernel shows a group only for tasks it schedules by autogroup.
     mine = Path("/proc/self/autogroup")
-    if mine.exists():
-        assert group.endswith("nice 19") and group.split()[0] != mine.read_text().split()[0]
+    own = mine.read_text().split() if mine.exists() else []
+    if group not in ("", "none"):
+        assert group.endswith("nice 19")
+        if own:
+            assert group.split()[0] != own[0]
     completed = subprocess.run(["bash", str(script)], capture_output=True, text=True, timeout=30)
     assert completed.returncode == 2 and "usage: scripts/low_priority.sh" in completed.stderr

@@ -173,8 +173,8 @@ def test_low_priority_runs_a_command_in_a_session_of_its_own_at_nice_19():
     assert (niceness, value) == ("19", "given")
     group = group_line[0] if group_line else ""  # empty where the kernel shows no group
     # Its own group, at nice 19 (not this test's), where the kernel has groups at all. A
-    # process in a cgroup of its own (as a CI harness may put this test) reads an empty
-    # file: the kernel shows a group only for tasks it schedules by autogroup.
+    # process left in the kernel's root group (as CI's harness left this test) reads an
+    # empty file: the kernel shows only groups that setsid made.
     mine = Path("/proc/self/autogroup")
     own = mine.read_text().split() if mine.exists() else []
     if group not in ("", "none"):

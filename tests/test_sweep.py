@@ -992,6 +992,43 @@ def test_every_attempt_is_kept_and_the_first_to_reach_the_budget_counts(
     ]
 
 
+def test_a_start_from_step_0_again_in_its_own_run_directory_replaces_no_kept_row(tmp_path):
+    from src.study.attempts import _started, read_attempts, record_attempt, rows_of_csv_text
+
+    def start(step: int, at: str) -> dict:
+        return {"step": step, "started_at": at, "fingerprint": "f", "commit": "c"}
+
+    def rows(*lines: str) -> list[dict[str, float]]:
+        return rows_of_csv_text(",".join(RUN_CSV_COLUMNS) + "\n" + "".join(lines))
+
+    a, b, c, d = (start(0, "t1"), start(0, "t2"), start(0, "t3"), start(16, "t4"))
+    row16, row16_again = "16,0.5,0,8,1,0.0\n", "16,0.1,0,8,1,0.0\n"
+    snapshots = [
+        ([a], []),  # stopped before its first checkpoint and evaluation,
+        ([a, b], []),  # so its start again from step 0 is the same attempt
+        ([a, b], rows(row16)),
+        # An evaluation before the first checkpoint (a config with eval.freq below
+        # checkpoint_freq), then a start from step 0 again: another attempt, which keeps
+        # the first attempt's row at 16 where its own row at 16 differs.
+        ([a, b, c], []),
+        ([a, b, c], rows(row16_again)),
+        ([a, b, c, d], rows(row16_again, "32,0.5,0,8,2,0.0\n")),  # its resume
+        ([start(0, "t5")], []),  # a run directory lost with its machine
+    ]
+    names = [
+        record_attempt(tmp_path, found, {"starts": starts, "fingerprints": {}}).name
+        for starts, found in snapshots
+    ]
+    assert names == ["attempt1.csv"] * 3 + ["attempt2.csv"] * 3 + ["attempt3.csv"]
+    first, second, third = read_attempts(tmp_path)
+    assert [(row["step"], row["success_rate"]) for row in first.rows] == [(16, 0.5)]
+    assert [row["step"] for row in second.rows] == [16, 32]
+    assert second.rows[0]["success_rate"] == 0.1
+    assert _started(first, []) == "t1 (again from step 0, before a first checkpoint, at t2)"
+    assert _started(second, [first]) == "t3"
+    assert _started(third, [first, second]) == "t5"
+
+
 def test_the_trial_module_imports_nothing_of_the_project_at_its_top():
     # A Ray trial's worker imports it before training: what it loads of src/ would join
     # the run's fingerprint, and a Ray trial would record another than a serial one.

@@ -4,7 +4,12 @@ An **attempt** is one run directory's life: it starts from step 0 (a seed's firs
 a run started over because its run directory went with its machine) and goes on through
 every resume from its own checkpoints. It is known by its first start in the run's
 ``fingerprint.json``, which records when it started (:mod:`src.rl.records.fingerprint`):
-a run directory with another first start is another attempt.
+a run directory with another first start is another attempt. A run that finds no
+checkpoint in its own run directory (it stopped before its first) starts again there from
+step 0, its evaluations.csv emptied: that is the same attempt where the attempt has kept no
+evaluation yet, and the attempts table shows when it began again; where it has (a config
+that evaluates before its first checkpoint), it is another attempt, so that no row of the
+earlier one is replaced.
 
 ``<results_dir>/<study>/attempts/<variant>/seed<k>/``:
 
@@ -68,9 +73,13 @@ class Attempt:
     raw_fingerprints: dict[str, Any] | None
 
     @property
+    def starts(self) -> list[dict[str, Any]]:
+        """Its run's starts as last seen, kept or replaced."""
+        return list((self.raw_fingerprints or {}).get("starts") or [])
+
+    @property
     def first_start(self) -> dict[str, Any] | None:
-        starts = (self.raw_fingerprints or {}).get("starts") or []
-        return starts[0] if starts else None
+        return self.starts[0] if self.starts else None
 
     @property
     def step(self) -> int:
@@ -147,14 +156,20 @@ def _write_if_changed(path: Path, text: str, suffix: str | None = None) -> bool:
 def record_attempt(
     directory: Path, rows: list[dict[str, float]], raw_fingerprints: dict[str, Any]
 ) -> Path:
-    """Keep ``rows`` (a run's evaluations now) and its ``fingerprint.json`` in the
-    attempt its first start names, a new one when no kept attempt has that first start;
-    rows kept before stay where the run no longer has them. Returns the attempt's CSV."""
-    first = (raw_fingerprints.get("starts") or [None])[0]
-    if first is None:
+    """Keep ``rows`` (a run's evaluations now) and its ``fingerprint.json`` in its
+    attempt, a new one when it has none: the kept attempt with the run's first start that
+    holds the start of the run's training now (its last start from step 0), else one with
+    that first start and no evaluation yet. Rows kept before stay where the run no longer
+    has them. Returns the attempt's CSV."""
+    starts = raw_fingerprints.get("starts") or []
+    if not starts:
         raise ValueError(f"{directory}: a fingerprint without starts names no attempt")
+    life = _life_start(starts)
     attempts = read_attempts(directory)
-    same = next((attempt for attempt in attempts if attempt.first_start == first), None)
+    ours = [attempt for attempt in attempts if attempt.first_start == starts[0]]
+    same = next((attempt for attempt in ours if life in attempt.starts), None)
+    if same is None:  # a start from step 0 since: only an attempt with no row takes it in
+        same = next((attempt for attempt in ours if not attempt.rows), None)
     number = same.number if same else max((a.number for a in attempts), default=0) + 1
     merged = {row["step"]: row for row in (same.rows if same else [])}
     merged.update({row["step"]: row for row in rows})
@@ -164,6 +179,12 @@ def record_attempt(
     _write_if_changed(fingerprint_path(path), fingerprints)
     _write_if_changed(path, _csv_text([merged[step] for step in sorted(merged)]), ".csv")
     return path
+
+
+def _life_start(starts: list[dict[str, Any]]) -> dict[str, Any]:
+    """The start that the run's training now began with: its last from step 0 (its first
+    where none is: a run that recorded starts only from a resume on)."""
+    return next((start for start in reversed(starts) if start["step"] == 0), starts[0])
 
 
 def run_rows(variant: str, seed: int, run_dir: Path) -> list[dict[str, float]]:
@@ -268,15 +289,12 @@ def attempts_table(config: SweepConfig, trials: list[Trial]) -> str:
             recorded = read_fingerprints(fingerprint_path(trial.source))
             first = recorded.starts[0] if recorded is not None else None
             # Its first kept start is one of its attempt's starts (the first, unless a
-            # resume from step 0 replaced it).
-            in_tables = next(
-                (a for a in attempts if first in (a.raw_fingerprints or {}).get("starts", [])),
-                None,
-            )
+            # start from step 0 replaced it).
+            in_tables = next((a for a in attempts if first in a.starts), None)
             if in_tables is None:
                 rows.append(_committed_row(config, trial, recorded))
         counted_first = False
-        for attempt in attempts:
+        for index, attempt in enumerate(attempts):
             reason = disqualified(attempt, hashes.get(trial.variant, set()), kinds)
             if attempt is in_tables:
                 counted = "yes"
@@ -294,7 +312,7 @@ def attempts_table(config: SweepConfig, trials: list[Trial]) -> str:
             counted_first = counted_first or (
                 attempt.step >= config.total_timesteps and reason is None
             )
-            rows.append(_attempt_row(config, trial, attempt, counted))
+            rows.append(_attempt_row(config, trial, attempt, attempts[:index], counted))
     if not rows:
         return ""
     table = format_table(rows, list(rows[0]))
@@ -313,14 +331,30 @@ def _last(rows: list[dict[str, float]], metric: str) -> str:
     return f"{rows[-1][metric]:.2f} at {int(rows[-1]['step'])}"
 
 
-def _attempt_row(config: SweepConfig, trial: Trial, attempt: Attempt, counted: str) -> dict:
+def _started(attempt: Attempt, earlier: list[Attempt]) -> str:
+    """When ``attempt`` started, and when it started again from step 0 in its run
+    directory (found no checkpoint there: its run had stopped before the first): its starts
+    from step 0 that no ``earlier`` attempt holds."""
+    held = [start for other in earlier for start in other.starts]
+    own = [s for s in attempt.starts if s["step"] == 0 and s not in held] or attempt.starts[:1]
+    if not own:
+        return "unknown"
+    text = own[0].get("started_at", "unknown")
+    if len(own) > 1:
+        again = ", ".join(start.get("started_at", "unknown") for start in own[1:])
+        text += f" (again from step 0, before a first checkpoint, at {again})"
+    return text
+
+
+def _attempt_row(
+    config: SweepConfig, trial: Trial, attempt: Attempt, earlier: list[Attempt], counted: str
+) -> dict:
     recorded = attempt.fingerprints
-    first = attempt.first_start or {}
     return {
         "variant": trial.variant,
         "seed": trial.seed,
         "attempt": attempt.number,
-        "started (UTC)": first.get("started_at", "unknown"),
+        "started (UTC)": _started(attempt, earlier),
         "CPU": recorded.describe_cpu() if recorded else "unknown",
         "steps reached": attempt.step,
         f"last {config.metric}": _last(attempt.rows, config.metric),

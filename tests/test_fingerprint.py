@@ -137,6 +137,25 @@ def test_a_run_records_its_fingerprint_dirty_and_a_resume_with_another(
     assert len(json.loads((run_dir / run_fingerprints.FINGERPRINT_FILE).read_text())["starts"]) == 4
 
 
+def test_what_a_start_does_before_its_fingerprint_is_written_waits_for_a_readable_file(
+    tmp_path,
+):
+    run_dir = tmp_path / "run"
+    seen = []
+
+    def before_write(start):  # what the file holds when the start is about to be added
+        path = run_dir / run_fingerprints.FINGERPRINT_FILE
+        seen.append((start["step"], len(json.loads(path.read_text())["starts"])))
+
+    fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 0)
+    fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 0, before_write)
+    assert seen == [(0, 1)]  # read, and not yet holding this start
+    (run_dir / run_fingerprints.FINGERPRINT_FILE).write_text("{not json")
+    with pytest.raises(ValueError, match="not a readable run fingerprint"):
+        fingerprint.record_run_fingerprint(run_dir, _config(), "float32", 0, before_write)
+    assert seen == [(0, 1)]  # a refused start did nothing to the run directory
+
+
 def test_a_damaged_fingerprint_file_is_an_error_naming_it(tmp_path):
     path = tmp_path / run_fingerprints.FINGERPRINT_FILE
     assert run_fingerprints.read_fingerprints(path) is None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import tempfile
 import zipfile
 from pathlib import Path
@@ -397,6 +398,30 @@ def test_resumed_evaluations_csv_drops_rows_past_the_checkpoint(tiny_models, tmp
     csv_path = run_dir / EVALUATIONS_CSV
     csv_path.write_text(csv_path.read_text() + "40,0.5,0.5,8,1.0\n")
     assert main([*args, "--total_timesteps", "48", "--resume", "true"]) == 0
+    assert [row["step"] for row in read_evaluations(csv_path)] == [16, 32, 48]
+
+
+def test_a_start_from_step_0_again_sets_the_earlier_evaluations_aside(tiny_models, tmp_path):
+    run_dir = tmp_path / "run"
+    args = [*_overrides("ppo_state", tiny_models), "--output_dir", str(run_dir)]
+    assert main(args) == 0
+    # As if stopped before its first checkpoint, after an evaluation (a marker row at 40):
+    # the next start finds no checkpoint and starts again from step 0 there.
+    csv_path = run_dir / EVALUATIONS_CSV
+    earlier = csv_path.read_text() + "40,0.5,0.5,8,1.0\n"
+    csv_path.write_text(earlier)
+    shutil.rmtree(run_dir / "checkpoints")
+    assert main([*args, "--resume", "auto"]) == 0
+    starts = json.loads((run_dir / "fingerprint.json").read_text())["starts"]
+    assert [start["step"] for start in starts] == [0, 0]
+    stamp = starts[1]["started_at"].replace("+00:00", "Z").replace(":", "-")
+    (aside,) = run_dir.glob("evaluations.until_*.csv")
+    assert aside.name == f"evaluations.until_{stamp}.csv"
+    assert aside.read_text() == earlier  # the earlier start's rows, whole
+    assert [row["step"] for row in read_evaluations(csv_path)] == [16, 32]
+    # A resume from a checkpoint sets nothing aside: its rows are the same life's.
+    assert main([*args, "--total_timesteps", "48", "--resume", "true"]) == 0
+    assert list(run_dir.glob("evaluations.until_*.csv")) == [aside]
     assert [row["step"] for row in read_evaluations(csv_path)] == [16, 32, 48]
 
 

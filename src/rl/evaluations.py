@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 
 EVALUATIONS_CSV = "evaluations.csv"
@@ -41,3 +42,21 @@ def read_evaluations(path: Path) -> list[dict[str, float]]:
     except (UnicodeDecodeError, csv.Error) as error:
         raise ValueError(f"{path} is not a CSV text file ({error})") from error
     return rows
+
+
+def set_aside_evaluations(run_dir: Path, started_at: str) -> Path | None:
+    """Move the ``evaluations.csv`` of a run directory's earlier life out of the way of a
+    start from step 0 there (a run that stopped before its first checkpoint, which a
+    config that evaluates before it can leave with rows), and return where it went: None
+    when there was none. The evaluation callback would drop those rows only at its first
+    evaluation, so until then the new life would read as holding the earlier one's. The
+    file is kept, not removed, as ``evaluations.until_<started_at>.csv``, the new start's
+    time as ``fingerprint.json`` records it (colons, which some file systems refuse, as
+    hyphens); nothing reads it as a run's evaluations."""
+    path = Path(run_dir) / EVALUATIONS_CSV
+    if not path.is_file():
+        return None
+    stamp = started_at.replace("+00:00", "Z").replace(":", "-")
+    aside = path.with_name(f"evaluations.until_{stamp}.csv")
+    os.replace(path, aside)  # one rename: a reader sees the file here or there, whole
+    return aside

@@ -9,14 +9,17 @@ checkpoint's state). A run lands in ``runs/<variant>/seed<k>/``: TensorBoard eve
 of each start), ``fingerprint.json`` (what decides its learning:
 :mod:`src.rl.records.fingerprint`), ``checkpoints/``, ``gifs/`` and ``rl.lock`` (one training
 process at a time: :mod:`src.rl.runs.lock`), so ``tensorboard --logdir runs`` shows the
-variants side by side.
+variants side by side. A run that starts again from step 0 in its own directory (it stopped
+before its first checkpoint) keeps its earlier start's rows as
+``evaluations.until_<time of the new start>.csv``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from contextlib import ExitStack
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -33,7 +36,7 @@ from src.rl.callbacks import (
     SuccessEvalCallback,
 )
 from src.rl.config import ExperimentConfig, parse_config
-from src.rl.evaluations import EVALUATIONS_CSV
+from src.rl.evaluations import EVALUATIONS_CSV, set_aside_evaluations
 from src.rl.factories import (
     EVAL_SEED_OFFSET,
     build_model,
@@ -206,12 +209,33 @@ def record_start(
             f"{run_dir} changed while this run was starting (another process saved a "
             "checkpoint there); run the command again"
         )
-    start = record_run_fingerprint(run_dir, config, model.first_layer_dtype, model.num_timesteps)
+    # A start from step 0 in a run directory with evaluations (an earlier life that
+    # evaluated before its first checkpoint) sets them aside before fingerprint.json shows
+    # the start, so a snapshot never files the earlier life's rows under the new one.
+    set_aside = None if checkpoint is not None else _set_aside_earlier_evaluations(run_dir)
+    start = record_run_fingerprint(
+        run_dir, config, model.first_layer_dtype, model.num_timesteps, before_write=set_aside
+    )
     with atomic_path(run_dir / "config.yaml") as tmp:
         tmp.write_text(config_yaml)
     record_run_commit(run_dir, model.num_timesteps)
     dirty = f" (uncommitted: {', '.join(start['uncommitted'] or ['unknown'])})"
     print(f"fingerprint {start['fingerprint']}{dirty * start['dirty']}")
+
+
+def _set_aside_earlier_evaluations(run_dir: Path) -> Callable[[dict[str, Any]], None]:
+    """What a start from step 0 does to the run directory before its fingerprint records
+    it: :func:`src.rl.evaluations.set_aside_evaluations`, said where there was a file."""
+
+    def set_aside(start: dict[str, Any]) -> None:
+        aside = set_aside_evaluations(run_dir, start["started_at"])
+        if aside is not None:
+            print(
+                f"note: {run_dir} starts again from step 0 (no checkpoint there); the "
+                f"evaluations of its earlier start are kept as {aside.name}"
+            )
+
+    return set_aside
 
 
 def run_callbacks(

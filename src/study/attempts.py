@@ -6,10 +6,10 @@ every resume from its own checkpoints. It is known by its first start in the run
 ``fingerprint.json``, which records when it started (:mod:`src.rl.records.fingerprint`):
 a run directory with another first start is another attempt. A run that finds no
 checkpoint in its own run directory (it stopped before its first) starts again there from
-step 0, its evaluations.csv emptied: that is the same attempt where the attempt has kept no
-evaluation yet, and the attempts table shows when it began again; where it has (a config
-that evaluates before its first checkpoint), it is another attempt, so that no row of the
-earlier one is replaced.
+step 0, its evaluations.csv set aside first (src/rl/train.py): that is the same attempt
+where the attempt has kept no evaluation yet, and the attempts table shows when it began
+again; where it has (a config that evaluates before its first checkpoint), it is another
+attempt, so that no row of the earlier one is replaced.
 
 ``<results_dir>/<study>/attempts/<variant>/seed<k>/``:
 

@@ -59,7 +59,7 @@ import inspect
 import json
 import platform
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -266,12 +266,18 @@ def cpu_kind_part() -> dict[str, Any]:
 
 
 def record_run_fingerprint(
-    run_dir: Path, config: ExperimentConfig, first_layer_dtype: str, step: int
+    run_dir: Path,
+    config: ExperimentConfig,
+    first_layer_dtype: str,
+    step: int,
+    before_write: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Add this start's fingerprint to the run's ``fingerprint.json`` (written
     atomically) and return the start's entry; call it when training is about to start,
     with every module the run uses loaded. A resume with another fingerprint than the
-    run's last says which parts differ."""
+    run's last says which parts differ. ``before_write(start)`` runs once the file has
+    been read (an unreadable one refuses the start first) and before the start is in it:
+    what the run directory must no longer hold once a reader sees the start."""
     sources = loaded_learning_sources()
     parts = fingerprint_parts(config, first_layer_dtype, sources)
     fingerprint = digest(parts)
@@ -314,6 +320,8 @@ def record_run_fingerprint(
             f"note: {run_dir} resumes from step {step} with fingerprint {fingerprint}, not its "
             f"{before}: {'; '.join(changed)}; the run now has both"
         )
+    if before_write is not None:
+        before_write(start)
     data["starts"].append(start)
     data["fingerprints"][fingerprint] = parts
     _write(path, data)

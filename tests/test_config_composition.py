@@ -106,6 +106,15 @@ def flatten(values: dict, prefix: str = "") -> dict:
     return flat
 
 
+def test_the_shared_base_sets_the_config_classes_defaults():
+    # What every variant shares is what a run without a variant's base gets, and what
+    # `rl --help` shows: one grid, however a config is written.
+    parser = build_parser()
+    defaults = flatten(yaml.safe_load(parser.dump(parser.get_defaults(), skip_none=False)))
+    shared = flatten(yaml.safe_load((CONFIGS / "base" / "common.yaml").read_text()))
+    assert shared and {key: defaults.get(key, "<missing>") for key in shared} == shared
+
+
 @pytest.mark.parametrize("variant", sorted(json.loads(RESOLVED_BEFORE.read_text())))
 def test_variant_resolves_to_its_recorded_settings(variant):
     expected = json.loads(RESOLVED_BEFORE.read_text())[variant]

@@ -162,7 +162,10 @@ class SACConfig:
 class EvalConfig:
     """Evaluation on a separate env, scored by the kitchen's sparse success."""
 
-    freq: int = 5000  # env steps
+    # The defaults of this class and of ExperimentConfig are configs/rl/base/common.yaml's,
+    # which every shipped variant inherits and which says why (a test holds them equal),
+    # so that `rl --help` and a config of one's own without that base get the same grid.
+    freq: int = 16_384  # env steps
     episodes: int = 10
     deterministic: bool = True
     # true: each evaluation also plays its episodes (the same initial states) with actions
@@ -170,7 +173,7 @@ class EvalConfig:
     # columns sampled_success_rate and sampled_sparse_return, eval_sampled/* in
     # TensorBoard. It doubles an evaluation's cost.
     sampled: bool = False
-    gif_freq: int = 50_000  # env steps between rollout GIFs; 0 turns them off
+    gif_freq: int = 65_536  # env steps between rollout GIFs; 0 turns them off
 
 
 @dataclass
@@ -185,8 +188,8 @@ class ExperimentConfig:
     sac: SACConfig = field(default_factory=SACConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     seed: int = 0
-    total_timesteps: int = 100_000
-    checkpoint_freq: int = 10_000  # env steps
+    total_timesteps: int = 150_000
+    checkpoint_freq: int = 8192  # env steps
     # Default: runs/<variant>/seed<seed>
     output_dir: str | None = None
     # true: continue from the run's latest checkpoint (weights, optimizer states,

@@ -30,4 +30,5 @@ verdict:
   hurts_below: 0.5
   confirm_metric: rollout_success_rate
   exploratory: []
+comparisons: []
 attempts: first_to_budget
